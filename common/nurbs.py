@@ -7,6 +7,7 @@ control points and weights, is then evaluated at S samples with a handful of mat
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -93,17 +94,21 @@ class CurveSamples:
     d1: np.ndarray         # (P, S, 2) dC/ds
     d2: np.ndarray         # (P, S, 2) d2C/ds2
 
-    @property
+    @cached_property
     def speed(self) -> np.ndarray:
         """Parametric speed |C'(s)|, (P, S)."""
         return np.hypot(self.d1[..., 0], self.d1[..., 1])
+
+    @cached_property
+    def stationary_speed(self) -> np.ndarray:
+        """(P, 1): parametric speeds at or below this count as stationary."""
+        return _STATIONARY_FRACTION * np.maximum(self.speed.mean(axis=-1, keepdims=True), 1e-300)
 
     def curvature(self) -> np.ndarray:
         """Unsigned curvature |C' x C''| / |C'|^3, (P, S); 0 where the curve is stationary."""
         cross = self.d1[..., 0] * self.d2[..., 1] - self.d1[..., 1] * self.d2[..., 0]
         speed = self.speed
-        threshold = _STATIONARY_FRACTION * np.maximum(speed.mean(axis=-1, keepdims=True), 1e-300)
-        moving = speed > threshold
+        moving = speed > self.stationary_speed
         safe = np.where(moving, speed, 1.0)
         return np.where(moving, np.abs(cross) / safe**3, 0.0)
 
@@ -124,7 +129,10 @@ class NurbsBasis:
         self.n_control = n_control
         self.knots = uniform_knots(n_control, degree) if knots is None else np.asarray(knots, float)
         self.params = np.asarray(params, dtype=float)
-        self.B0, self.B1, self.B2 = basis_matrices(self.knots, degree, self.params)
+        self.stacked = basis_matrices(self.knots, degree, self.params)   # (3, S, Np)
+        self.B0, self.B1, self.B2 = self.stacked
+        self._all_rows = self.stacked.reshape(-1, n_control).T.copy()     # (Np, 3S)
+        self.by_sample = self.stacked.transpose(1, 0, 2).copy()           # (S, 3, Np)
 
     @classmethod
     def over_moving_domain(cls, n_control: int, degree: int, samples: int) -> "NurbsBasis":
@@ -133,11 +141,17 @@ class NurbsBasis:
 
     def evaluate(self, control_points: np.ndarray, weights: np.ndarray) -> CurveSamples:
         """Evaluate P rational curves: control_points (P, Np, 2), weights (P, Np)."""
-        wq = control_points * weights[..., None]                # (P, Np, 2)
-        n0, n1, n2 = (B @ wq for B in (self.B0, self.B1, self.B2))  # (P, S, 2)
-        w0, w1, w2 = (weights @ B.T for B in (self.B0, self.B1, self.B2))  # (P, S)
-        w0, w1, w2 = w0[..., None], w1[..., None], w2[..., None]
+        # One matrix product gives all three: rows x*w, y*w, w of every curve, columns the
+        # samples of B, B' and B''. The results are (2, P, S) underneath, so that the x and y
+        # planes the constraints read are contiguous.
+        pop, s = weights.shape[0], len(self.params)
+        homogeneous = np.concatenate([control_points[..., 0] * weights,
+                                      control_points[..., 1] * weights, weights])  # (3P, Np)
+        r = (homogeneous @ self._all_rows).reshape(3, pop, 3, s)
+        n0, n1, n2 = r[:2, :, 0], r[:2, :, 1], r[:2, :, 2]                       # (2, P, S)
+        w0, w1, w2 = r[2, :, 0], r[2, :, 1], r[2, :, 2]                          # (P, S)
         c = n0 / w0
         d1 = (n1 - w1 * c) / w0
         d2 = (n2 - 2.0 * w1 * d1 - w2 * c) / w0
+        c, d1, d2 = (np.moveaxis(a, 0, -1) for a in (c, d1, d2))                # (P, S, 2)
         return CurveSamples(self.params, c, d1, d2)

@@ -23,31 +23,56 @@ _COARSE = 8  # fine instants per coarse instant in the temporal check
 _TRAJECTORY_CACHE = 512
 
 
+class ArcLookup:
+    """Positions at given arc lengths along P sampled curves (row-wise linear interpolation).
+
+    Each row has its own grid, which np.interp cannot do; scaling every row into its own
+    disjoint interval [2p, 2p + 1] turns all the searches into one searchsorted. The scaled
+    grid is built once and serves every query on these curves.
+    """
+
+    def __init__(self, arc: np.ndarray, values: np.ndarray):
+        self.n = arc.shape[1]
+        self.values = values                                   # (P, S, 2)
+        self.start = arc[:, 0]
+        self.span = np.maximum(arc[:, -1] - self.start, 1e-300)
+        self.offset = 2.0 * np.arange(arc.shape[0])
+        self.grid = ((arc - self.start[:, None]) / self.span[:, None]
+                     + self.offset[:, None])                    # (P, S)
+        self.flat = self.grid.ravel()
+        self.flat_x = np.ravel(values[..., 0])                 # no copy when values is (2, P, S)
+        self.flat_y = np.ravel(values[..., 1])                 # underneath (NurbsBasis.evaluate)
+
+    def rows(self, query: np.ndarray) -> np.ndarray:
+        """query (P, M) arc lengths, row p on curve p -> (P, M, 2)."""
+        rows = np.broadcast_to(np.arange(query.shape[0])[:, None], query.shape)
+        return self.pairs(rows, query)
+
+    def pairs(self, rows: np.ndarray, query: np.ndarray) -> np.ndarray:
+        """Arc length query[i] on curve rows[i] (any equal shapes) -> (..., 2)."""
+        q = (np.clip((query - self.start[rows]) / self.span[rows], 0.0, 1.0)
+             + self.offset[rows])
+        found = np.searchsorted(self.flat, q.ravel(), side="right").reshape(q.shape) - 1
+        base = self.n * rows
+        idx = np.clip(found - base, 0, self.n - 2) + base    # flat index of the left sample
+        g0, g1 = self.flat.take(idx), self.flat.take(idx + 1)
+        frac = np.clip((q - g0) / np.maximum(g1 - g0, 1e-300), 0.0, 1.0)
+        out = np.empty(q.shape + (2,))
+        for axis, flat in enumerate((self.flat_x, self.flat_y)):
+            v0 = flat.take(idx)
+            out[..., axis] = v0 + frac * (flat.take(idx + 1) - v0)
+        return out
+
+
 def interp_rows(query: np.ndarray, grid: np.ndarray, values: np.ndarray) -> np.ndarray:
     """Row-wise linear interpolation: query (P, M), grid (P, S) increasing, values (P, S, 2)."""
-    rows = np.broadcast_to(np.arange(grid.shape[0])[:, None], query.shape)
-    return interp_pairs(rows, query, grid, values)
+    return ArcLookup(grid, values).rows(query)
 
 
 def interp_pairs(rows: np.ndarray, query: np.ndarray, grid: np.ndarray,
                  values: np.ndarray) -> np.ndarray:
-    """Linear interpolation of `query` on the grid of row `rows` (same shapes).
-
-    Each row has its own grid, which np.interp cannot do; offsetting every row into its own
-    disjoint interval turns all the searches into one searchsorted.
-    """
-    n = grid.shape[1]
-    start = grid[:, :1]
-    span = np.maximum(grid[:, -1:] - start, 1e-300)
-    offset = 2.0 * np.arange(grid.shape[0])[:, None]
-    g = (grid - start) / span + offset
-    q = np.clip((query - start[rows, 0]) / span[rows, 0], 0.0, 1.0) + offset[rows, 0]
-    idx = np.searchsorted(g.ravel(), q.ravel(), side="right").reshape(q.shape) - 1
-    idx = np.clip(idx - n * rows, 0, n - 2)
-    g0, g1 = g[rows, idx], g[rows, idx + 1]
-    frac = np.clip((q - g0) / np.maximum(g1 - g0, 1e-300), 0.0, 1.0)[..., None]
-    v0, v1 = values[rows, idx], values[rows, idx + 1]
-    return v0 + frac * (v1 - v0)
+    """Linear interpolation of `query` on the grid of row `rows` (same shapes)."""
+    return ArcLookup(grid, values).pairs(rows, query)
 
 
 @dataclass(frozen=True)
@@ -314,18 +339,20 @@ class RobotProblem:
         cols = cols + 1
         fine = self.geometry.fine
         idx = cols[:, None] * _REFINE + np.arange(-_REFINE + 1, _REFINE)[None, :]  # (Q, R')
-        w = weights[rows]                                  # (Q, Np)
-        wq = points[rows] * w[..., None]                   # (Q, Np, 2)
-        b0, b1, b2 = fine.B0[idx], fine.B1[idx], fine.B2[idx]  # (Q, R', Np)
-        n0, n1, n2 = (np.einsum("qrn,qnd->qrd", b, wq) for b in (b0, b1, b2))
-        w0, w1, w2 = (np.einsum("qrn,qn->qr", b, w)[..., None] for b in (b0, b1, b2))
+        w = weights[rows]                                             # (Q, Np)
+        homogeneous = np.concatenate([points[rows] * w[..., None], w[..., None]], axis=-1)
+        # One batched product for the basis and both derivatives: (Q, 3R', Np) @ (Q, Np, 3).
+        b = fine.by_sample[idx].reshape(len(rows), -1, w.shape[1])   # (Q, R' * 3, Np)
+        r = (b @ homogeneous).reshape(len(rows), idx.shape[1], 3, 3)
+        n0, n1, n2 = r[:, :, 0, :2], r[:, :, 1, :2], r[:, :, 2, :2]
+        w0, w1, w2 = r[:, :, 0, 2:], r[:, :, 1, 2:], r[:, :, 2, 2:]
         c = n0 / w0
         d1 = (n1 - w1 * c) / w0
         d2 = (n2 - 2.0 * w1 * d1 - w2 * c) / w0
         # As CurveSamples.curvature, but "stationary" relative to the whole curve's mean speed.
         cross = d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0]
         spd = np.hypot(d1[..., 0], d1[..., 1])
-        moving = spd > 1e-4 * cs.speed.mean(axis=1)[rows, None]
+        moving = spd > cs.stationary_speed[rows]
         ref = np.where(moving, np.abs(cross) / np.where(moving, spd, 1.0) ** 3, 0.0)
         excess = np.maximum(0.0, ref - kappa_max[rows, None]).max(axis=1)
         np.add.at(h1, rows, excess)
@@ -351,35 +378,40 @@ class RobotProblem:
         # Relative position moves at most (v_i + v_j) * dt between instants: half a step of margin.
         needed = (self._others_radius + self.robot.safety_radius + cfg.separation_margin
                   + 0.5 * dt * (speed[:, None] + self._others_speed))                # (P, J)
-        length = arc[:, -1:]
+        length = arc[:, -1]
+        along = ArcLookup(arc, points)
 
         coarse = np.arange(0, steps, _COARSE)
         if coarse[-1] != steps - 1:
             coarse = np.append(coarse, steps - 1)
-        own_c = interp_rows(np.minimum(speed[:, None] * (dt * coarse), length), arc, points)
-        gap = others[None, :, coarse] - own_c[:, None]                              # (P, J, C, 2)
-        dist_c = np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2)
+        own_c = along.rows(np.minimum(speed[:, None] * (dt * coarse), length[:, None]))
+        at_c = others[:, coarse]                                                    # (J, C, 2)
+        dx = at_c[None, :, :, 0] - own_c[:, None, :, 0]                             # (P, J, C)
+        dy = at_c[None, :, :, 1] - own_c[:, None, :, 1]
+        dist_c = np.sqrt(dx * dx + dy * dy)
         # How fast the interpolated positions can move (a chord may outrun its arc estimate).
         chord = np.hypot(*np.diff(points, axis=1).transpose(2, 0, 1))
         rate = np.max(chord / np.maximum(np.diff(arc, axis=1), 1e-300), axis=1, initial=1.0)
         reach = (speed * rate)[:, None, None] + self._others_reach[None, :, None]   # (P, J, 1)
         span = dt * np.diff(coarse)                                                 # (C - 1,)
-        slack = (np.minimum(dist_c[..., :-1], dist_c[..., 1:]) - 0.5 * reach * span
+        # Inside a window the distance is at least max(d0 - r (t - t0), d1 - r (t1 - t)) >=
+        # (d0 + d1 - r (t1 - t0)) / 2.
+        slack = (0.5 * (dist_c[..., :-1] + dist_c[..., 1:] - reach * span)
                  - needed[..., None])
-        unsafe = slack < 0.0                                                        # (P, J, C-1)
-        rows = np.flatnonzero(unsafe.any(axis=(1, 2)))
-        if rows.size == 0:
+        p, j, c = np.nonzero(slack < 0.0)                                           # unsafe windows
+        if p.size == 0:
             return np.zeros(pop)
-        window = np.append(np.repeat(np.arange(len(coarse) - 1), np.diff(coarse)),
-                           len(coarse) - 2)                                          # (K,)
-        r, j, k = np.nonzero(unsafe[rows][:, :, window])
-        # Each candidate is checked only until both it and the others rest, whatever the
-        # rest of its batch needs: its h2 must not depend on which batch it came in.
+        # Window c holds instants coarse[c] .. coarse[c+1] - 1; the last one also steps - 1.
+        # Each candidate is checked only until both it and the others rest, whatever the rest
+        # of its batch needs: its h2 must not depend on which batch it came in.
         own_steps = np.ceil(np.maximum(travel_time, self._others_horizon) / dt) + 1
-        keep = k < own_steps[rows[r]]
-        r, j, k = r[keep], j[keep], k[keep]
-        p = rows[r]
-        own = interp_pairs(p, np.minimum(speed[p] * (dt * k), length[p, 0]), arc, points)
+        end = np.where(c == len(coarse) - 2, steps, coarse[np.minimum(c + 1, len(coarse) - 1)])
+        k = coarse[c][:, None] + np.arange(_COARSE + 1)                             # (Q, W)
+        inside = k < np.minimum(end, own_steps[p])[:, None]
+        k = k[inside]
+        p = np.broadcast_to(p[:, None], inside.shape)[inside]
+        j = np.broadcast_to(j[:, None], inside.shape)[inside]
+        own = along.pairs(p, np.minimum(speed[p] * (dt * k), length[p]))
         g = others[j, k] - own
         excess = np.maximum(0.0, needed[p, j] - np.sqrt(g[:, 0] ** 2 + g[:, 1] ** 2))
         return np.bincount(p, weights=excess, minlength=pop)
