@@ -21,7 +21,8 @@ import numpy as np
 from .encoding import Curve
 from .lshade import LshadeCop
 from .model import Scenario
-from .problem import RobotProblem, ScenarioGeometry, evaluate_solution, solution_totals
+from .problem import RobotProblem, ScenarioGeometry
+from .solution import SolutionEvaluator, SolutionTerms
 
 _ORDER_STREAM = 0x0DE5  # keeps the coordinator's random stream apart from the agents'
 
@@ -252,6 +253,7 @@ class Coevolution:
         if self.schedule not in ("ring", "parallel"):
             raise ValueError(f"unknown schedule {self.schedule!r}")
         self.geometry = ScenarioGeometry(scenario)
+        self.solutions = SolutionEvaluator(self.geometry)
         self.n = len(scenario.robots)
         self.shared = [SharedCurve(i, 0, enc.straight_reference())
                        for i, enc in enumerate(self.geometry.encodings)]
@@ -271,17 +273,17 @@ class Coevolution:
         return [int(i) for i in rng.permutation(self.n)]
 
     # --- decisions ------------------------------------------------------------------------
-    def evaluate(self, shared: list[SharedCurve]):
-        evals = evaluate_solution(self.geometry, [s.curve for s in shared])
-        return evals, solution_totals(evals)
+    def evaluate(self, shared: list[SharedCurve]) -> SolutionTerms:
+        return self.solutions.evaluate([s.curve for s in shared])
 
     def absorb_initial(self, results: list[EvolveResult]) -> EpochRecord:
         """Lines 5-7: the initial bests form the first complete solution, unconditionally."""
         for r in results:
             self.shared[r.robot] = SharedCurve(r.robot, 1, r.curve)
             self.evaluations += r.evaluations
-        evals, (self.cost, self.violation) = self.evaluate(self.shared)
-        return self._close_epoch(0, list(range(self.n)), list(range(self.n)), evals)
+        terms = self.evaluate(self.shared)
+        self.cost, self.violation = terms.cost, terms.violation
+        return self._close_epoch(0, list(range(self.n)), list(range(self.n)), terms)
 
     def consider(self, result: EvolveResult) -> bool:
         """Line 14: accept the candidate if the complete solution does not get worse."""
@@ -289,7 +291,8 @@ class Coevolution:
         trial = list(self.shared)
         version = self.shared[result.robot].version + 1
         trial[result.robot] = SharedCurve(result.robot, version, result.curve)
-        _, (cost, violation) = self.evaluate(trial)
+        terms = self.evaluate(trial)
+        cost, violation = terms.cost, terms.violation
         feasible_better = cost <= self.cost and violation == 0.0 and self.violation == 0.0
         less_violating = violation <= self.violation and self.violation > 0.0
         if feasible_better or less_violating:
@@ -299,13 +302,11 @@ class Coevolution:
         return False
 
     def close_epoch(self, epoch: int, order: list[int], accepted: list[int]) -> EpochRecord:
-        evals, _ = self.evaluate(self.shared)
-        return self._close_epoch(epoch, order, accepted, evals)
+        return self._close_epoch(epoch, order, accepted, self.evaluate(self.shared))
 
-    def _close_epoch(self, epoch, order, accepted, evals) -> EpochRecord:
+    def _close_epoch(self, epoch, order, accepted, terms: SolutionTerms) -> EpochRecord:
         record = EpochRecord(epoch, self.cost, self.violation, order, accepted,
-                             robot_costs=[float(e.cost[0]) for e in evals],
-                             robot_violations=[float(e.violation[0]) for e in evals])
+                             robot_costs=list(terms.costs), robot_violations=list(terms.violations))
         self.history.append(record)
         self.epoch = epoch
         return record

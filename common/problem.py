@@ -10,6 +10,7 @@ passes at the samples also passes the dense check of `common.validate`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -20,7 +21,20 @@ from .nurbs import CurveSamples, NurbsBasis
 
 
 _COARSE = 8  # fine instants per coarse instant in the temporal check
+_TOP = 4     # coarse windows per top window in the temporal check
 _TRAJECTORY_CACHE = 512
+
+
+def _distance(ax, ay, bx, by) -> np.ndarray:
+    dx, dy = ax - bx, ay - by
+    return np.sqrt(dx * dx + dy * dy)
+
+
+def _unsafe(d0, d1, reach, span, needed) -> np.ndarray:
+    """Whether a window may hold an instant closer than `needed`: the distance moves at most
+    `reach` per second, so inside it is at least max(d0 - r (t - t0), d1 - r (t1 - t)) >=
+    (d0 + d1 - r (t1 - t0)) / 2."""
+    return 0.5 * (d0 + d1 - reach * span) < needed
 
 
 class ArcLookup:
@@ -43,13 +57,13 @@ class ArcLookup:
         self.flat_x = np.ravel(values[..., 0])                 # no copy when values is (2, P, S)
         self.flat_y = np.ravel(values[..., 1])                 # underneath (NurbsBasis.evaluate)
 
-    def rows(self, query: np.ndarray) -> np.ndarray:
-        """query (P, M) arc lengths, row p on curve p -> (P, M, 2)."""
+    def rows(self, query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """query (P, M) arc lengths, row p on curve p -> x and y, each (P, M)."""
         rows = np.broadcast_to(np.arange(query.shape[0])[:, None], query.shape)
         return self.pairs(rows, query)
 
-    def pairs(self, rows: np.ndarray, query: np.ndarray) -> np.ndarray:
-        """Arc length query[i] on curve rows[i] (any equal shapes) -> (..., 2)."""
+    def pairs(self, rows: np.ndarray, query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Arc length query[i] on curve rows[i] (any equal shapes) -> x and y (that shape)."""
         q = (np.clip((query - self.start[rows]) / self.span[rows], 0.0, 1.0)
              + self.offset[rows])
         found = np.searchsorted(self.flat, q.ravel(), side="right").reshape(q.shape) - 1
@@ -57,22 +71,20 @@ class ArcLookup:
         idx = np.clip(found - base, 0, self.n - 2) + base    # flat index of the left sample
         g0, g1 = self.flat.take(idx), self.flat.take(idx + 1)
         frac = np.clip((q - g0) / np.maximum(g1 - g0, 1e-300), 0.0, 1.0)
-        out = np.empty(q.shape + (2,))
-        for axis, flat in enumerate((self.flat_x, self.flat_y)):
-            v0 = flat.take(idx)
-            out[..., axis] = v0 + frac * (flat.take(idx + 1) - v0)
-        return out
+        x0, y0 = self.flat_x.take(idx), self.flat_y.take(idx)
+        return (x0 + frac * (self.flat_x.take(idx + 1) - x0),
+                y0 + frac * (self.flat_y.take(idx + 1) - y0))
 
 
 def interp_rows(query: np.ndarray, grid: np.ndarray, values: np.ndarray) -> np.ndarray:
     """Row-wise linear interpolation: query (P, M), grid (P, S) increasing, values (P, S, 2)."""
-    return ArcLookup(grid, values).rows(query)
+    return np.stack(ArcLookup(grid, values).rows(query), axis=-1)
 
 
 def interp_pairs(rows: np.ndarray, query: np.ndarray, grid: np.ndarray,
                  values: np.ndarray) -> np.ndarray:
     """Linear interpolation of `query` on the grid of row `rows` (same shapes)."""
-    return ArcLookup(grid, values).pairs(rows, query)
+    return np.stack(ArcLookup(grid, values).pairs(rows, query), axis=-1)
 
 
 @dataclass(frozen=True)
@@ -91,6 +103,12 @@ class Trajectory:
     @property
     def travel_time(self) -> float:
         return self.length / self.speed
+
+    @cached_property
+    def reach(self) -> float:
+        """Top speed of the interpolated position: speed x the largest chord / arc ratio."""
+        chord = np.hypot(*np.diff(self.points, axis=0).T)
+        return self.speed * max(1.0, float(np.max(chord / np.maximum(np.diff(self.arc), 1e-300))))
 
     def position_at(self, t: np.ndarray) -> np.ndarray:
         s = np.minimum(self.speed * np.asarray(t), self.length)
@@ -289,11 +307,8 @@ class RobotProblem:
         self._others_radius = np.array([o.safety_radius for o in self.others])
         self._others_speed = np.array([o.speed for o in self.others])
         # Top speed of each other's interpolated position (speed x largest chord/arc ratio).
-        self._others_reach = np.array([
-            o.speed * max(1.0, float(np.max(np.hypot(*np.diff(o.points, axis=0).T)
-                                            / np.maximum(np.diff(o.arc), 1e-300))))
-            for o in self.others])
-        self._others_cache: np.ndarray | None = None
+        self._others_reach = np.array([o.reach for o in self.others])
+        self._others_x = self._others_y = np.zeros((len(self.others), 0))
 
     def evaluate(self, x: np.ndarray) -> Evaluation:
         cfg = self.geometry.config
@@ -374,7 +389,7 @@ class RobotProblem:
         cfg = self.geometry.config
         dt = cfg.time_step
         steps = int(np.ceil(max(travel_time.max(), self._others_horizon) / dt)) + 1
-        others = self._others_at(steps)                                            # (J, K, 2)
+        self._extend_others(steps)
         # Relative position moves at most (v_i + v_j) * dt between instants: half a step of margin.
         needed = (self._others_radius + self.robot.safety_radius + cfg.separation_margin
                   + 0.5 * dt * (speed[:, None] + self._others_speed))                # (P, J)
@@ -384,21 +399,33 @@ class RobotProblem:
         coarse = np.arange(0, steps, _COARSE)
         if coarse[-1] != steps - 1:
             coarse = np.append(coarse, steps - 1)
-        own_c = along.rows(np.minimum(speed[:, None] * (dt * coarse), length[:, None]))
-        at_c = others[:, coarse]                                                    # (J, C, 2)
-        dx = at_c[None, :, :, 0] - own_c[:, None, :, 0]                             # (P, J, C)
-        dy = at_c[None, :, :, 1] - own_c[:, None, :, 1]
-        dist_c = np.sqrt(dx * dx + dy * dy)
+        own_x, own_y = along.rows(np.minimum(speed[:, None] * (dt * coarse), length[:, None]))
+        at_x, at_y = self._others_x[:, coarse], self._others_y[:, coarse]          # (J, C)
         # How fast the interpolated positions can move (a chord may outrun its arc estimate).
         chord = np.hypot(*np.diff(points, axis=1).transpose(2, 0, 1))
         rate = np.max(chord / np.maximum(np.diff(arc, axis=1), 1e-300), axis=1, initial=1.0)
-        reach = (speed * rate)[:, None, None] + self._others_reach[None, :, None]   # (P, J, 1)
-        span = dt * np.diff(coarse)                                                 # (C - 1,)
-        # Inside a window the distance is at least max(d0 - r (t - t0), d1 - r (t1 - t)) >=
-        # (d0 + d1 - r (t1 - t0)) / 2.
-        slack = (0.5 * (dist_c[..., :-1] + dist_c[..., 1:] - reach * span)
-                 - needed[..., None])
-        p, j, c = np.nonzero(slack < 0.0)                                           # unsafe windows
+        reach = (speed * rate)[:, None] + self._others_reach[None, :]               # (P, J)
+
+        # Top pass over windows of _TOP coarse windows (pairs far apart for a while are then
+        # skipped); then the coarse windows inside the unsafe top ones.
+        top = np.arange(0, len(coarse), _TOP)
+        if top[-1] != len(coarse) - 1:
+            top = np.append(top, len(coarse) - 1)
+        dist_t = _distance(at_x[None, :, top], at_y[None, :, top],
+                           own_x[:, None, top], own_y[:, None, top])                 # (P, J, U)
+        p, j, u = np.nonzero(_unsafe(dist_t[..., :-1], dist_t[..., 1:], reach[..., None],
+                                     dt * np.diff(coarse[top]), needed[..., None]))
+        if p.size == 0:
+            return np.zeros(pop)
+        c = top[u][:, None] + np.arange(_TOP)                                        # (Q, _TOP)
+        inside = c < top[u + 1][:, None]
+        c = c[inside]
+        p = np.broadcast_to(p[:, None], inside.shape)[inside]
+        j = np.broadcast_to(j[:, None], inside.shape)[inside]
+        d0 = _distance(at_x[j, c], at_y[j, c], own_x[p, c], own_y[p, c])
+        d1 = _distance(at_x[j, c + 1], at_y[j, c + 1], own_x[p, c + 1], own_y[p, c + 1])
+        near = _unsafe(d0, d1, reach[p, j], dt * (coarse[c + 1] - coarse[c]), needed[p, j])
+        p, j, c = p[near], j[near], c[near]                                          # unsafe windows
         if p.size == 0:
             return np.zeros(pop)
         # Window c holds instants coarse[c] .. coarse[c+1] - 1; the last one also steps - 1.
@@ -411,19 +438,18 @@ class RobotProblem:
         k = k[inside]
         p = np.broadcast_to(p[:, None], inside.shape)[inside]
         j = np.broadcast_to(j[:, None], inside.shape)[inside]
-        own = along.pairs(p, np.minimum(speed[p] * (dt * k), length[p]))
-        g = others[j, k] - own
-        excess = np.maximum(0.0, needed[p, j] - np.sqrt(g[:, 0] ** 2 + g[:, 1] ** 2))
+        x, y = along.pairs(p, np.minimum(speed[p] * (dt * k), length[p]))
+        excess = np.maximum(0.0, needed[p, j] - _distance(self._others_x[j, k],
+                                                          self._others_y[j, k], x, y))
         return np.bincount(p, weights=excess, minlength=pop)
 
-    def _others_at(self, steps: int) -> np.ndarray:
-        """The other robots' positions at t_k = k * dt, k < steps (they rest at their goals)."""
-        cached = self._others_cache
-        if cached is None or cached.shape[1] < steps:
+    def _extend_others(self, steps: int) -> None:
+        """self._others_x / _others_y (J, >= steps): the other robots' positions at
+        t_k = k * dt (they rest at their goals); computed once per run, extended on demand."""
+        if self._others_x.shape[1] < steps:
             t = self.geometry.config.time_step * np.arange(steps)
-            cached = np.stack([o.position_at(t) for o in self.others])
-            self._others_cache = cached
-        return cached[:, :steps]
+            at = np.stack([o.position_at(t) for o in self.others])                 # (J, K, 2)
+            self._others_x, self._others_y = at[..., 0].copy(), at[..., 1].copy()
 
 
 def evaluate_solution(geometry: ScenarioGeometry, curves: list[Curve]) -> list[Evaluation]:

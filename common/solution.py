@@ -1,0 +1,121 @@
+"""Cost and violation of complete solutions, the coordinator's side of the acceptance rule.
+
+The coordinator judges every candidate by the complete solution it would make (Algorithm 1,
+line 14). Evaluating that from scratch means every robot against every other: N^2 pair checks
+per candidate, N^3 per epoch. But a candidate changes one robot, so this keeps what does not
+change: each robot's own terms (cost, h0, h1) per curve, and each pair's temporal term per pair
+of curves. A candidate then costs one own evaluation and N - 1 pair sums.
+
+The temporal term of a pair is the one `RobotProblem` charges each robot of the pair: the
+excess of rho_i + rho_j + separation margin + dt (v_i + v_j) / 2 over their distance, summed
+over t_k = k dt for k < K, where K = ceil(T_max / dt) + 1 and T_max is the latest arrival of
+the whole solution. Once both robots of a pair rest, its excess is a constant, so the sum
+splits into a cached part up to their own later arrival and that constant times the rest.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .encoding import Curve
+from .problem import RobotProblem, ScenarioGeometry
+
+_CACHE = 4096  # entries per table; a run touches a few per robot and epoch
+
+
+def _key(curve: Curve) -> tuple:
+    return (curve.speed, curve.control_points.tobytes(), curve.weights.tobytes())
+
+
+@dataclass(frozen=True)
+class _Own:
+    cost: float
+    violation: float      # h0 + h1
+    travel_time: float
+    positions: np.ndarray  # (K_i, 2): at t_k until the first instant at rest, inclusive
+
+
+@dataclass(frozen=True)
+class SolutionTerms:
+    """Per-robot cost and violation (own terms plus its pairs) of one complete solution."""
+
+    costs: list[float]
+    violations: list[float]
+
+    @property
+    def cost(self) -> float:
+        return float(sum(self.costs))
+
+    @property
+    def violation(self) -> float:
+        return float(sum(self.violations))
+
+
+class SolutionEvaluator:
+    """Complete-solution evaluation with own and pair terms memoised by curve."""
+
+    def __init__(self, geometry: ScenarioGeometry):
+        self.geometry = geometry
+        self.dt = geometry.config.time_step
+        self._own: dict[tuple, _Own] = {}
+        self._pairs: dict[tuple, tuple[float, float, int]] = {}
+
+    def evaluate(self, curves: list[Curve]) -> SolutionTerms:
+        keys = [_key(c) for c in curves]
+        own = [self._own_terms(i, keys[i], c) for i, c in enumerate(curves)]
+        steps = math.ceil(max(o.travel_time for o in own) / self.dt) + 1
+        pair_total = np.zeros(len(curves))
+        for i in range(len(curves)):
+            for j in range(i + 1, len(curves)):
+                head, rest, k_both = self._pair(i, keys[i], own[i], j, keys[j], own[j])
+                term = head + (steps - k_both) * rest
+                pair_total[i] += term
+                pair_total[j] += term
+        return SolutionTerms([o.cost for o in own],
+                             [o.violation + float(p) for o, p in zip(own, pair_total)])
+
+    def _own_terms(self, index: int, key: tuple, curve: Curve) -> _Own:
+        found = self._own.get((index, key))
+        if found is None:
+            problem = RobotProblem(self.geometry, index, curve, {})
+            e = problem.evaluate(problem.encoding.encode_at_reference(curve)[None, :])
+            trajectory = self.geometry.trajectory(index, curve)
+            k_rest = math.ceil(trajectory.travel_time / self.dt) + 1
+            positions = trajectory.position_at(self.dt * np.arange(k_rest))
+            found = _Own(float(e.cost[0]), float(e.violation[0]), float(e.travel_time[0]),
+                         positions)
+            _remember(self._own, (index, key), found)
+        return found
+
+    def _pair(self, i: int, key_i: tuple, own_i: _Own, j: int, key_j: tuple, own_j: _Own
+              ) -> tuple[float, float, int]:
+        """(sum of the excess for k < K_ij, excess once both rest, K_ij)."""
+        found = self._pairs.get((i, key_i, j, key_j))
+        if found is None:
+            robots = self.geometry.scenario.robots
+            cfg = self.geometry.config
+            speed_i, speed_j = key_i[0], key_j[0]
+            needed = (robots[i].safety_radius + robots[j].safety_radius + cfg.separation_margin
+                      + 0.5 * self.dt * (speed_i + speed_j))
+            k_both = max(len(own_i.positions), len(own_j.positions))
+            a, b = _extend(own_i.positions, k_both), _extend(own_j.positions, k_both)
+            gap = a - b
+            excess = np.maximum(0.0, needed - np.sqrt(gap[:, 0] ** 2 + gap[:, 1] ** 2))
+            found = (float(excess.sum()), float(excess[-1]), k_both)
+            _remember(self._pairs, (i, key_i, j, key_j), found)
+        return found
+
+
+def _extend(positions: np.ndarray, steps: int) -> np.ndarray:
+    """The robot's positions for k < steps: it rests at its last one."""
+    if len(positions) >= steps:
+        return positions[:steps]
+    return np.vstack([positions, np.repeat(positions[-1:], steps - len(positions), axis=0)])
+
+
+def _remember(table: dict, key, value) -> None:
+    if len(table) >= _CACHE:
+        table.pop(next(iter(table)))  # oldest first
+    table[key] = value

@@ -1,0 +1,53 @@
+"""The coordinator's incremental complete-solution evaluation equals the from-scratch one."""
+import numpy as np
+import pytest
+
+from common.encoding import Curve
+from common.problem import ScenarioGeometry, evaluate_solution
+from common.scenario import load_scenario
+from common.solution import SolutionEvaluator
+
+
+def _random_solution(geometry: ScenarioGeometry, rng) -> list[Curve]:
+    curves = []
+    for enc in geometry.encodings:
+        x = rng.uniform(enc.lower, enc.upper)
+        x[: 2 * enc.n_free] *= rng.uniform(0.0, 0.5)   # some near the straight line, some not
+        curves.append(enc.curve(x, enc.straight_reference()))
+    return curves
+
+
+@pytest.mark.parametrize("name", ["scenario1-4", "scenario2"])
+def test_incremental_solution_matches_from_scratch(name):
+    geometry = ScenarioGeometry(load_scenario(name))
+    evaluator = SolutionEvaluator(geometry)
+    rng = np.random.default_rng(7)
+    curves = _random_solution(geometry, rng)
+    violated = 0
+    for trial in range(12):
+        # change one robot at a time, as the acceptance rule does, so the caches are exercised
+        robot = trial % len(curves)
+        curves[robot] = _random_solution(geometry, rng)[robot]
+        if trial % 4 == 3:  # and sometimes a robot slower than all others (a new latest arrival)
+            c = curves[robot]
+            curves[robot] = Curve(c.control_points, c.weights,
+                                  float(geometry.encodings[robot].lower[-1]))
+        scratch = evaluate_solution(geometry, curves)
+        terms = evaluator.evaluate(curves)
+        expected_v = np.array([float(e.violation[0]) for e in scratch])
+        expected_c = np.array([float(e.cost[0]) for e in scratch])
+        np.testing.assert_allclose(terms.costs, expected_c, rtol=1e-12)
+        np.testing.assert_allclose(terms.violations, expected_v, rtol=1e-9, atol=1e-12)
+        assert (np.array(terms.violations) == 0.0).tolist() == (expected_v == 0.0).tolist()
+        violated += terms.violation > 0
+    assert violated  # the comparison covered colliding solutions, not only zeros
+
+
+def test_head_on_pair_collides_and_violation_is_symmetric():
+    geometry = ScenarioGeometry(load_scenario("scenario1-2"))
+    # the two robots swap places along the same straight line: they must meet
+    curves = [e.straight_reference() for e in geometry.encodings]
+    terms = SolutionEvaluator(geometry).evaluate(curves)
+    assert terms.violations[0] > 0 and terms.violations[0] == terms.violations[1]
+    scratch = evaluate_solution(geometry, curves)
+    assert terms.violation == pytest.approx(sum(float(e.violation[0]) for e in scratch), rel=1e-9)
