@@ -25,6 +25,9 @@ class ObstacleField:
             self.ab = self.b - self.a
             self.ab2 = np.maximum((self.ab**2).sum(axis=1), 1e-300)
             self.edge_offsets = np.cumsum([0] + [len(s) for s in starts[:-1]])
+            self.inv_ab2 = 1.0 / self.ab2
+            with np.errstate(divide="ignore", invalid="ignore"):
+                self.abx_per_dy = self.ab[:, 0] / self.ab[:, 1]  # inf for horizontal edges
 
     def wall_distance(self, points: np.ndarray) -> np.ndarray:
         """Distance from each point to the nearest wall, negative outside the workspace."""
@@ -40,18 +43,20 @@ class ObstacleField:
         shape = points.shape[:-1]
         if not self.n_polygons:
             return np.full(shape, np.inf)
-        q = points.reshape(-1, 1, 2)                         # (M, 1, 2)
-        rel = q - self.a                                     # (M, E, 2)
-        t = np.clip((rel * self.ab).sum(-1) / self.ab2, 0.0, 1.0)
-        diff = rel - t[..., None] * self.ab
-        d2 = (diff**2).sum(-1)                               # (M, E)
+        qx = points[..., 0].reshape(-1, 1)                   # (M, 1)
+        qy = points[..., 1].reshape(-1, 1)
+        ax, ay = self.a[:, 0], self.a[:, 1]                  # (E,)
+        abx, aby = self.ab[:, 0], self.ab[:, 1]
+        rx, ry = qx - ax, qy - ay                            # (M, E)
+        t = np.clip((rx * abx + ry * aby) * self.inv_ab2, 0.0, 1.0)
+        dx, dy = rx - t * abx, ry - t * aby
+        d2 = dx * dx + dy * dy
         per_poly = np.sqrt(np.minimum.reduceat(d2, self.edge_offsets, axis=1))  # (M, K)
         # Even-odd rule: a horizontal ray from the point crosses an odd number of edges inside.
-        qx, qy = q[..., 0], q[..., 1]
-        ay, by = self.a[:, 1], self.b[:, 1]
+        by = self.b[:, 1]
         straddles = (ay > qy) != (by > qy)
         with np.errstate(divide="ignore", invalid="ignore"):
-            x_cross = self.a[:, 0] + (qy - ay) * self.ab[:, 0] / (by - ay)
+            x_cross = ax + (qy - ay) * self.abx_per_dy
         crossing = straddles & (qx < x_cross)
         inside = (np.add.reduceat(crossing.astype(np.int32), self.edge_offsets, axis=1) % 2) == 1
         signed = np.where(inside, -per_poly, per_poly)
