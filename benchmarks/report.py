@@ -115,10 +115,50 @@ def targets(results: dict) -> list[list[str]]:
                          "last doubling of N)",
                          f"fit N^{num(slope)}{last_txt} (wall per epoch: fit N^{num(wslope)})",
                          yes(ok)])
+    pq = (results.get("paper") or {}).get("summary") or {}
+    if pq:
+        runs = sum(v["runs"] for v in pq.values())
+        ok = sum(v["valid"] for v in pq.values())
+        bad = [f"{n} ({v['runs'] - v['valid']})" for n, v in pq.items() if v["valid"] < v["runs"]]
+        rows.append(["planning core: feasible plans that `mapp validate` accepts, every paper "
+                     "scenario, seeds 1-5, paper budget (in-process driver)",
+                     f"{ok}/{runs}" + (f"; not: {', '.join(bad)}" if bad else ""),
+                     yes(ok == runs)])
+        for name, v in pq.items():
+            if v.get("paper_length_cm") is None:
+                continue
+            mean = v["mean_length_cm"]
+            rows.append([f"{name}: mean sum of path lengths over seeds 1-5 no worse than the "
+                         f"paper's {v['paper_length_cm']:.2f} cm",
+                         f"{num(mean, 6)} cm" if mean is not None else "not all feasible",
+                         yes(mean is not None and mean <= v["paper_length_cm"])])
     return rows
 
 
 # ------------------------------------------------------------------------------- sections
+def _paper(results: dict) -> str:
+    q = results.get("paper")
+    if not q:
+        return "_not measured yet (`python -m benchmarks --only paper`)_"
+    rows = [[r["scenario"], r["seed"], yes(r["feasible"]).strip("*"),
+             yes(r["valid"]).strip("*"), r["epochs_to_feasible"] if r["epochs_to_feasible"]
+             is not None else "-", num(r["sum_length_cm"], 6), num(r["cost"], 6),
+             num(r["cpu_s"])] for r in q["rows"]]
+    lines = []
+    for name, v in q["summary"].items():
+        paper = (f" (paper {v['paper_length_cm']:.2f} cm)" if v.get("paper_length_cm")
+                 else "")
+        mean = f"{num(v['mean_length_cm'], 6)} cm" if v["mean_length_cm"] is not None else "-"
+        lines.append(f"- {name}: {v['feasible']}/{v['runs']} feasible, {v['valid']} validated; "
+                     f"mean sum of lengths {mean}{paper}")
+    return ("`" + q["command"] + "`, budget: " + q["budget"] + ". Lengths are sums over the "
+            "robots (cm); *epoch* is the first epoch whose complete solution was feasible; CPU "
+            "is the whole run's.\n\n" + table(
+                ["scenario", "seed", "feasible", "validated", "epoch", "sum length cm",
+                 "cost", "CPU s"], rows) + "\n\n" + "\n".join(lines))
+
+
+
 def _meta(results: dict) -> str:
     lines = []
     for suite in ("throughput", "e2e", "quality", "scaling", "profile"):
@@ -346,7 +386,7 @@ def render(results: dict, previous: str | None = None) -> str:
         "Profile findings between the profile markers; the rest is rewritten on every run. -->",
         "",
         "One command reproduces every number and figure here: `python -m benchmarks` "
-        "(options: `--repeats K`, `--only throughput|e2e|quality|scaling|profile`, `--quick`). "
+        "(options: `--repeats K`, `--only throughput|e2e|quality|scaling|profile|paper`, `--quick`). "
         "It measures on the machine it runs on; the machine is shared, so every figure is the "
         "median (min–max) of several runs where it says so. The full run takes about 20 "
         "minutes on two cores (N = 32 alone about 3). The profile suite needs pyinstrument, "
@@ -377,7 +417,11 @@ def render(results: dict, previous: str | None = None) -> str:
         "",
         _scaling(results),
         "",
-        "## 5. Profile",
+        "## 5. Planning quality at the paper's budget (planning-core acceptance)",
+        "",
+        _paper(results),
+        "",
+        "## 6. Profile",
         "",
         _profile_table(results),
         "",

@@ -13,7 +13,7 @@ import numpy as np
 
 from .runner import REPO, RunMeasure, mapp_command, run_measured
 
-SUITES = ("throughput", "e2e", "quality", "scaling", "profile")
+SUITES = ("throughput", "e2e", "quality", "scaling", "profile", "paper")
 PAPER_SCENARIOS = ("scenario1-2", "scenario1-4", "scenario1-8", "scenario2", "scenario3")
 SCALING_N = (2, 4, 8, 16, 32)
 
@@ -503,3 +503,62 @@ def profile(cfg: BenchConfig) -> dict:
         if r["exit"] not in (0, 3):
             cfg.note(f"profile {label}: exit {r['exit']}: " + r["stderr_tail"][-300:])
     return {"profiler": "pyinstrument, 1 ms sampling, main thread", "runs": runs}
+
+
+# ------------------------------------------------------------------------------- paper
+PAPER_LENGTHS_CM = {"scenario1-4": 1202.95, "scenario1-8": 2064.25}  # FACTS.md, to beat
+PAPER_SEEDS = (1, 2, 3, 4, 5)
+
+
+def _paper_case(cfg: BenchConfig, name: str, seed: int) -> dict:
+    """One in-process run at the paper's budget, then the dense validator on its plan."""
+    import subprocess
+
+    out = cfg.workdir / "runs" / f"paper-{name}-s{seed}"
+    shutil.rmtree(out, ignore_errors=True)
+    argv = [*mapp_command(), "run", name, "--transport", "inprocess", "--no-track",
+            "--no-figures", "--seed", str(seed), *_budget(cfg), "--out", str(out)]
+    m = run_measured(argv, out)
+    rep = m.report or {}
+    check = subprocess.run([*mapp_command(), "validate", str(out / "plan.json")],
+                           capture_output=True, text=True, timeout=600)
+    row = {"scenario": name, "seed": seed, "returncode": m.returncode,
+           "feasible": rep.get("feasible"), "valid": check.returncode == 0,
+           "epochs_to_feasible": rep.get("epochs_to_feasible"),
+           "sum_length_cm": 100.0 * rep["sum_length_m"] if rep.get("sum_length_m") else None,
+           "cost": rep.get("cost"), "violation": rep.get("violation"),
+           "cpu_s": m.cpu_s, "wall_s": m.wall_s,
+           "validate": (check.stdout + check.stderr).strip().splitlines()[-1:]}
+    cfg.note(f"paper {name} seed {seed}: feasible {row['feasible']}, valid {row['valid']}, "
+             f"epoch {row['epochs_to_feasible']}, length {row['sum_length_cm']}, "
+             f"cpu {m.cpu_s:.1f} s")
+    return row
+
+
+def paper(cfg: BenchConfig) -> dict:
+    """The planning-core acceptance runs: every paper scenario, seeds 1-5, the paper's budget
+    (20 epochs x 1000 evaluations, population 9 D), the in-process reference driver; each plan
+    is checked by `mapp validate`. Two runs at a time (each is one process on one core)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    names = ("scenario1-2",) if cfg.quick else PAPER_SCENARIOS
+    seeds = (1,) if cfg.quick else PAPER_SEEDS
+    cases = [(n, s) for n in names for s in seeds]
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        rows = list(pool.map(lambda c: _paper_case(cfg, *c), cases))
+    summary = {}
+    for name in names:
+        mine = [r for r in rows if r["scenario"] == name]
+        lengths = [r["sum_length_cm"] for r in mine if r["feasible"] and r["sum_length_cm"]]
+        summary[name] = {
+            "runs": len(mine),
+            "feasible": sum(bool(r["feasible"]) for r in mine),
+            "valid": sum(bool(r["feasible"]) and r["valid"] for r in mine),
+            "mean_length_cm": statistics.mean(lengths) if len(lengths) == len(mine) else None,
+            "paper_length_cm": PAPER_LENGTHS_CM.get(name),
+            "epochs_to_feasible": [r["epochs_to_feasible"] for r in mine],
+        }
+    return {"command": "mapp run NAME --transport inprocess --no-track --no-figures --seed N; "
+                       "mapp validate plan.json",
+            "budget": "quick" if cfg.quick else "paper (20 epochs x 1000 evaluations)",
+            "rows": rows, "summary": summary}

@@ -125,6 +125,13 @@ def _fake_results() -> dict:
                                "s": 16.2, "pct": 54.0}],
             "top_self": [{"function": "interp_rows (common/problem.py:2)", "s": 8.0,
                           "pct": 26.7}]}}},
+        "paper": {"command": "c", "budget": "paper", "rows": [
+            {"scenario": "scenario1-8", "seed": s, "feasible": True, "valid": s == 1,
+             "epochs_to_feasible": 2, "sum_length_cm": 2060.0 + s, "cost": 210.0,
+             "cpu_s": 9.0} for s in (1, 2)],
+            "summary": {"scenario1-8": {"runs": 2, "feasible": 2, "valid": 1,
+                                        "mean_length_cm": 2061.5, "paper_length_cm": 2064.25,
+                                        "epochs_to_feasible": [2, 2]}}},
         "scaling": {"command": "c", "repeats": 1, "slopes_fit_from_n": 4, "rows": rows,
                     "slopes": {"wall_per_epoch_s": 2.0, "cpu_per_epoch_s": 2.0,
                                "agent_cpu_per_epoch_s": 2.0, "evals_per_s": -1.0,
@@ -145,6 +152,10 @@ def test_markdown_generator_makes_the_tables_and_keeps_the_profile_section(tmp_p
     assert "parallel schedule >= 1.6x faster than ring" in text and "2.00x" in text
     assert "My findings: _temporal is 54 %." in text
     assert "| `RobotProblem._temporal (common/problem.py:1)` | 16.2 | 54.0 |" in text
+    # the planning-core acceptance: one of two plans not validated is a target not met
+    assert "| scenario1-8 | 2 | yes | no | 2 | 2062.00 |" in text
+    assert "| 1/2; not: scenario1-8 (1) | **no** |" in text
+    assert "no worse than the paper's 2064.25 cm | 2061.50 cm | **yes** |" in text
     assert text.count(report.PROFILE_BEGIN) == 1 and text.count(report.PROFILE_END) == 1
     # regenerating from its own output keeps the hand-written part once
     again = report.render(results, text)
@@ -161,7 +172,7 @@ def test_quick_benchmark_runs_every_suite(tmp_path):
                        "--workdir", str(tmp_path / "work")])
     assert code == 0
     results = json.loads(out.read_text())
-    for suite in ("throughput", "e2e", "quality", "scaling", "profile"):
+    for suite in ("throughput", "e2e", "quality", "scaling", "profile", "paper"):
         assert suite in results and results[suite]["meta"]["quick"]
     if not results["profile"].get("skipped"):   # pyinstrument is a dev tool, maybe absent
         for run in results["profile"]["runs"].values():
@@ -182,6 +193,9 @@ def test_quick_benchmark_runs_every_suite(tmp_path):
         assert run["traffic"]["messages_per_epoch"] > 0 and run["traffic"]["bytes_per_epoch"] > 0
         assert row["agent_max_mb"]["median"] and row["coordinator_mb"]["median"]
     assert len(results["quality"]["rows"]) == 2
+    (row,) = results["paper"]["rows"]
+    assert row["returncode"] in (0, 3) and row["sum_length_cm"] > 0
+    assert row["valid"] == bool(row["feasible"])   # the validator agrees with the planner
     text = docs.read_text()
     assert "## Targets" in text and "## 4. Scaling" in text
     assert (docs.parent / "figures" / "bench_scaling.png").exists()
