@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import signal
 import socket
 import sys
@@ -13,6 +12,7 @@ from collections import deque
 import zenoh
 
 from common import protocol as P
+from common.process import peak_rss_mb
 from common.zsession import Inbox, config_from_env_and_args, open_session
 
 
@@ -22,11 +22,6 @@ def log(text: str) -> None:
 
 def default_worker_id() -> str:
     return f"{socket.gethostname()}-{os.getpid()}-{os.urandom(3).hex()}".replace(".", "_")
-
-
-def peak_rss_mb() -> float:
-    """Peak resident memory of this process (Linux reports ru_maxrss in KiB)."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def raise_keyboard_interrupt(*_args) -> None:

@@ -192,6 +192,7 @@ def plan_and_track(result, scenario, track: TrackSettings | None, tracker_pool=N
 
 def run_inprocess(scenario, progress, started, track):
     from common.coevolution import Coevolution, InProcessPool, run_coevolution
+    from common.process import peak_rss_mb
     from .outputs import build_plan, build_report
     from .service import RunResult
     cpu0 = time.process_time()
@@ -201,6 +202,8 @@ def run_inprocess(scenario, progress, started, track):
                "evaluations": coevo.evaluations, "cpu_s": time.process_time() - cpu0}]
     report = build_report(coevo, plan, agents=agents, wall_s=time.perf_counter() - started,
                           transport="inprocess")
+    report["coordinator"] = {"pid": os.getpid(), "max_rss_mb": peak_rss_mb(),
+                             "cpu_s": time.process_time()}
     return plan_and_track(RunResult(coevo, plan, report), scenario, track, progress=progress)
 
 

@@ -21,9 +21,9 @@ from common import checkpoint
 from common import protocol as P
 from common.coevolution import Coevolution, run_coevolution
 from common.model import Scenario
+from common.process import peak_rss_mb
 from common.scenario import ScenarioError, load_scenario
 from common.zsession import config_from_env_and_args, open_session
-from agent_worker.worker import peak_rss_mb
 
 from .outputs import build_plan, build_report, write_outputs
 from .pool import PoolError, ZenohPool
@@ -55,11 +55,13 @@ def plan_over_zenoh(session: zenoh.Session, run_id: str, scenario: Scenario, *,
                     request_timeout: float = 600.0,
                     on_tick: Callable[[], None] | None = None,
                     on_lost: Callable | None = None, coevo: Coevolution | None = None,
-                    checkpoint_path: Path | None = None) -> RunResult:
-    """Discover agents, run Algorithm 1 over zenoh, return the plan and report (not yet written).
+                    checkpoint_path: Path | None = None,
+                    before_close: Callable[[RunResult], None] | None = None) -> RunResult:
+    """Discover agents, run Algorithm 1 over zenoh, return the plan and report.
 
     `coevo` resumes a checkpointed run; `checkpoint_path` is written (atomically) after every
-    epoch.
+    epoch. `before_close(result)` runs before the agents are told to stop: a deployment that
+    ends when the first worker exits (compose's --exit-code-from) then has the outputs already.
     """
     events: list[str] = []
     coevo = coevo or Coevolution(scenario)
@@ -81,22 +83,25 @@ def plan_over_zenoh(session: zenoh.Session, run_id: str, scenario: Scenario, *,
     try:
         pool.assign_all()
         run_coevolution(coevo, pool, on_epoch=on_epoch)
+        plan = build_plan(coevo)
+        report = build_report(coevo, plan, agents=pool.agent_entries(),
+                              wall_s=time.perf_counter() - started, transport="zenoh",
+                              dropped=pool.dropped, events=events)
+        stats = pool.transport_stats()
+        epochs = max(coevo.epoch + 1, 1)
+        report["messages"] = {**stats, "epochs_including_init": epochs,
+                              "messages_per_epoch": (stats["coordinator_messages_sent"]
+                                                     + stats["agent_messages_sent"]) / epochs,
+                              "bytes_per_epoch": (stats["coordinator_bytes_sent"]
+                                                  + stats["agent_bytes_sent"]) / epochs}
+        report["coordinator"] = {"pid": os.getpid(), "max_rss_mb": peak_rss_mb(),
+                                 "cpu_s": time.process_time()}
+        result = RunResult(coevo, plan, report, events)
+        if before_close is not None:
+            before_close(result)
     finally:
         pool.close()
-    plan = build_plan(coevo)
-    report = build_report(coevo, plan, agents=pool.agent_entries(),
-                          wall_s=time.perf_counter() - started, transport="zenoh",
-                          dropped=pool.dropped, events=events)
-    stats = pool.transport_stats()
-    epochs = max(coevo.epoch + 1, 1)
-    report["messages"] = {**stats, "epochs_including_init": epochs,
-                          "messages_per_epoch": (stats["coordinator_messages_sent"]
-                                                 + stats["agent_messages_sent"]) / epochs,
-                          "bytes_per_epoch": (stats["coordinator_bytes_sent"]
-                                              + stats["agent_bytes_sent"]) / epochs}
-    report["coordinator"] = {"pid": os.getpid(), "max_rss_mb": peak_rss_mb(),
-                             "cpu_s": time.process_time()}
-    return RunResult(coevo, plan, report, events)
+    return result
 
 
 def write_run(out: Path, result: RunResult, scenario: Scenario, *, figures: bool = True) -> None:
@@ -180,14 +185,15 @@ def main(argv: list[str] | None = None) -> int:
         with open_session(config) as session, coordinator_presence(session, args.run_id):
             result = plan_over_zenoh(session, args.run_id, scenario, progress=progress,
                                      started=started, agent_wait=args.agent_wait, coevo=coevo,
-                                     checkpoint_path=checkpoint_path)
+                                     checkpoint_path=checkpoint_path,
+                                     before_close=lambda r: write_run(
+                                         out, r, scenario, figures=not args.no_figures))
     except PoolError as exc:
         print(f"mapp-coordinator: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("mapp-coordinator: interrupted", file=sys.stderr)
         return 1
-    write_run(out, result, scenario, figures=not args.no_figures)
     progress.note(f"wrote {out}/plan.json ({'feasible' if result.coevo.feasible else 'infeasible'})")
     return 0
 

@@ -1,8 +1,9 @@
 # TLS with mutual authentication for deploy/docker-compose.yml (an override file):
 #   ./gen-certs.sh                      # once: deploy/certs/{ca,router,coordinator,agent,tracker}.*
 #   sudo chown 10001:10001 certs/coordinator.key certs/agent.key certs/tracker.key
-#   docker compose -f docker-compose.yml -f docker-compose.tls.yml up --build \
-#       --scale agent=4 --scale tracker=4 --exit-code-from coordinator
+#   export COMPOSE_FILE=docker-compose.yml:docker-compose.tls.yml
+#   docker compose up -d --scale agent=4 --scale tracker=4 router agent tracker
+#   docker compose up --exit-code-from coordinator coordinator
 # The router then listens on tls/0.0.0.0:7443 only and rejects any session without a
 # certificate signed by certs/ca.crt; every service gets its own key as a secret
 # (/run/secrets/client.key). ca.key is never mounted. Also usable with docker-stack.yml:

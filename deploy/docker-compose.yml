@@ -1,7 +1,9 @@
 # mapp with Docker Compose: a zenoh router, the coordinator, agents and trackers.
 #
 # One host, one run (from deploy/):
-#   docker compose up --build --scale agent=4 --scale tracker=4 --exit-code-from coordinator
+#   docker compose build
+#   docker compose up -d --scale agent=4 --scale tracker=4 router agent tracker
+#   docker compose up --exit-code-from coordinator coordinator   # its own up: see README.md
 # Compose per host (router mesh; see README.md): on the other hosts
 #   ZENOH_ROUTER_ARGS="-e tcp/HOST-A:7447" docker compose up --scale agent=4 router agent tracker
 # TLS / mutual TLS: add -f docker-compose.tls.yml (README.md).
@@ -56,7 +58,7 @@ services:
       - "${MAPP_ROUTER_BIND:-127.0.0.1}:${MAPP_ROUTER_PORT:-7447}:7447"
     restart: unless-stopped
 
-  # plans one run, writes /data/out/RUN/{plan.json,report.json,paths.png,convergence.png}
+  # plans one run, writes /data/out/RUN/{plan.json,report.json,checkpoint.json,paths.png,convergence.png}
   coordinator:
     <<: *mapp
     command: >-

@@ -155,3 +155,24 @@ def test_spare_agent_takes_over_a_frozen_one(router, tmp_path):
     ref = reference_plan("scenario1-2", 6, "ring", epochs=16, evaluations=1000)
     assert plan["robots"] == ref["robots"]
     assert not pid_alive(coord.pid)
+
+
+def test_outputs_are_written_before_the_agents_are_stopped(router, tmp_path):
+    """A deployment that ends when the first worker exits (compose's --exit-code-from) must
+    find the run's files complete: the coordinator writes them before stopping its agents."""
+    session, endpoint = router
+    run = "writes-first"
+    agents = [start("agent_worker.service", "--connect", endpoint, "--run-id", run)
+              for _ in range(2)]
+    coord = start("coordinator.service", "scenario1-2", "--connect", endpoint, "--run-id", run,
+                  "--out", str(tmp_path), "--epochs", "2", "--evaluations", "200")
+    outputs = [tmp_path / n for n in ("plan.json", "report.json", "paths.png", "convergence.png")]
+    try:
+        # the moment the first agent is gone, everything must already be on disk
+        assert wait_for(lambda: any(a.poll() is not None for a in agents), 120, step=0.02)
+        present = [p.name for p in outputs if p.exists()]
+        output, _ = coord.communicate(timeout=60)
+        assert coord.returncode == 0, output
+    finally:
+        stop_processes([*agents, coord])
+    assert present == [p.name for p in outputs]

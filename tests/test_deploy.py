@@ -106,9 +106,9 @@ def empty_env_file() -> str:
     return path
 
 
-def _resolve(compose: tuple[str, ...], name: str):
+def _resolve(compose: tuple[str, ...], name: str, env_file: str | None = None):
     """(config, None) or (None, error) for one set of compose files."""
-    files = ["--env-file", empty_env_file(),
+    files = ["--env-file", env_file or empty_env_file(),
              *[a for f in COMPOSE_SETS[name] for a in ("-f", str(DEPLOY / f))]]
     env = compose_env()
     if compose == ("docker", "compose"):
@@ -279,6 +279,60 @@ def test_compose_tls_secrets_match_the_zenoh_configs(name):
         assert tls_paths(client_file) <= set(provided), f"{name}/{svc}: missing TLS secrets"
         assert provided["/run/secrets/client.key"] == f"{svc}.key", "one identity per role"
         assert all(not s.startswith("router") for s in provided.values())
+
+
+def test_env_example_does_not_undo_the_tls_override():
+    """`cp .env.example .env` (README.md) must leave docker-compose.tls.yml's defaults working:
+    a router config set there would also replace router-tls.json5 and strand the TLS clients."""
+    compose = compose_command()
+    if compose is None:
+        pytest.skip("neither `docker compose` nor `docker-compose` is installed")
+    for name in ("compose", "compose+tls"):
+        data, error = _resolve(compose, name, env_file=str(DEPLOY / ".env.example"))
+        assert error is None, error
+        top = yaml_to_data(data, compose) if isinstance(data, str) else data
+        services = top["services"]
+        argv = as_argv(services["router"]["command"])
+        router_cfg = Path(argv[argv.index("-c") + 1]).name
+        tls = name in TLS_SETS
+        assert router_cfg.startswith("router-tls" if tls else "router."), \
+            f"{name} with .env.example: the router runs {router_cfg}"
+        for svc in OUR_SERVICES:
+            env = env_of(services[svc])
+            assert env["MAPP_ZENOH_CONNECT"].startswith("tls/" if tls else "tcp/")
+            assert Path(env["MAPP_ZENOH_CONFIG"]).name == ("client-tls.json5" if tls else "client.json5")
+
+
+def documented_commands() -> list[str]:
+    """The shell lines of README.md's ```sh blocks and of the compose files' header comments."""
+    lines = []
+    for block in re.findall(r"```sh\n(.*?)```", (DEPLOY / "README.md").read_text(), re.S):
+        lines += block.replace("\\\n", " ").splitlines()
+    for name in ("docker-compose.yml", "docker-compose.tls.yml", "docker-stack.yml"):
+        lines += [line.lstrip("#") for line in (DEPLOY / name).read_text().splitlines()
+                  if line.startswith("#")]
+    return [line.strip() for line in lines if "docker" in line]
+
+
+def test_documented_coordinator_runs_in_an_up_of_its_own():
+    """`--exit-code-from` implies `--abort-on-container-exit`: with the agents attached, their
+    exit at the end of the run stops the coordinator before it has exited by itself."""
+    checked = 0
+    for line in documented_commands():
+        words = shlex.split(line, comments=True)
+        if "--exit-code-from" not in words or "up" not in words:
+            continue
+        services, i = [], words.index("up") + 1
+        while i < len(words):
+            if words[i] in ("--scale", "--exit-code-from", "-t", "--timeout"):
+                i += 2
+                continue
+            if not words[i].startswith("-"):
+                services.append(words[i])
+            i += 1
+        assert services == ["coordinator"], f"attach only the coordinator: {line}"
+        checked += 1
+    assert checked, "README.md shows no `up --exit-code-from coordinator coordinator`"
 
 
 # --- (b) zenoh configuration files -------------------------------------------------------------
