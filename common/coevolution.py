@@ -22,6 +22,7 @@ from .encoding import Curve
 from .lshade import LshadeCop
 from .model import Scenario
 from .problem import RobotProblem, ScenarioGeometry
+from .seed_plan import seed_plan
 from .solution import SolutionEvaluator, SolutionTerms
 
 _ORDER_STREAM = 0x0DE5  # keeps the coordinator's random stream apart from the agents'
@@ -80,7 +81,7 @@ class AgentCore:
         return np.array([-chord[1], chord[0]])
 
     def explicit_memory(self, reference: Curve, rng: np.random.Generator, size: int,
-                        epoch: int = 1) -> np.ndarray:
+                        epoch: int = 1, planned: Curve | None = None) -> np.ndarray:
         """A population around and including the accepted best (Algorithm 1, line 20).
 
         Row 0 is the accepted best itself (zero displacement). The rest is split in two:
@@ -96,9 +97,10 @@ class AgentCore:
           an obstacle or another robot needs neighbouring points to move the same way; i.i.d.
           uniform displacements are mostly wiggles that hit the curvature bound.
 
-        At epoch 0 (no temporal constraints, evaluation only) the bends reach
-        `initial_spread` times the displacement bound, so that the straight line - which crosses
-        obstacles in scenario 3 - is not the only route the first shared curves can take.
+        At epoch 0 (evaluation only) the bends reach `initial_spread` times the displacement
+        bound, so that the straight line - which crosses obstacles in scenario 3 - is not the only
+        route the first shared curves can take. `planned` (epoch 0, this robot's curve in the
+        `common.seed_plan.SeedPlan`) replaces the last row.
         """
         cfg = self.scenario.planner
         enc = self.encoding
@@ -160,6 +162,11 @@ class AgentCore:
                 a = 1 + j * m
                 pop[a: a + m] = guided + (pop[a: a + m] - best) * 0.5
                 pop[a] = guided
+        if planned is not None:
+            pop[-1, : 2 * n] = (planned.control_points[enc.free_slice]
+                                - reference.control_points[enc.free_slice]).ravel()
+            pop[-1, 2 * n: 3 * n] = planned.weights[enc.free_slice]
+            pop[-1, -1] = planned.speed
         lo_b, hi_b = self._bounds(epoch)
         return np.clip(pop, lo_b, hi_b)
 
@@ -178,27 +185,45 @@ class AgentCore:
         cfg = self.scenario.planner
         rng = agent_rng(cfg.seed, self.robot, request.epoch)
         reference = request.reference.curve
-        # Nothing is shared before the first epoch: initialisation (lines 3-5) evaluates each
-        # robot on its own, so the first shared curves are short, not random detours.
-        others = {} if request.epoch == 0 else {
-            o.robot: o.curve for o in request.others if o.robot != self.robot}
+        planned = None
+        if request.epoch == 0:
+            # Nothing is shared before the first epoch: initialisation (lines 3-5) evaluates
+            # each robot on its own, so the first shared curves are short, not random detours -
+            # except against the others' curves in the seed plan that it resolved (see common.seed_plan;
+            # scenarios with obstacles only). Known to every agent from the scenario alone.
+            plan = seed_plan(self.geometry)
+            others = plan.resolved_others(self.robot) if plan else {}
+            planned = plan.curves[self.robot] if others else None
+        else:
+            others = {o.robot: o.curve for o in request.others if o.robot != self.robot}
         problem = RobotProblem(self.geometry, self.robot, reference, others)
         size = cfg.population
-        population = self.explicit_memory(reference, rng, size, request.epoch)
+        population = self.explicit_memory(reference, rng, size, request.epoch, planned)
         # Initialisation only evaluates its population; every epoch then runs the full budget.
         budget = size if request.epoch == 0 else max(cfg.evaluations, size)
         lower, upper = self._bounds(request.epoch)
         solver = LshadeCop(lower, upper, max_nfe=budget, rng=rng,
                            pop_init=size, initial_population=population)
+        # With obstacles, candidates are ranked by W h0 + h1 + h2 (W = clearance_weight): a
+        # robot must not buy separation from another by cutting into an obstacle. h2 is seen
+        # by both robots of a pair, so both keep working on it; h0 only by the one that took
+        # it. Scenario 3 ended with r3 squeezed against a polygon (h0 0.001-0.03, everyone else
+        # feasible) or r4 in the blocked gap between polygons 7 and 8. Without obstacles
+        # (walls only) W = 1: measured worse there (scenario1-8 mean +13 cm at W = 10).
+        weight = cfg.clearance_weight if self.scenario.obstacles else 1.0
         trace = []
         while not solver.done:
             x = solver.ask()
             ev = problem.evaluate(x)
-            solver.tell(ev.cost, ev.violation)
-            trace.append((float(solver.best_cost), float(solver.best_violation)))
+            ranked = ev.violation if weight == 1.0 else ev.violation + (weight - 1.0) * ev.clearance
+            solver.tell(ev.cost, ranked)
+            trace.append((float(solver.best_cost), float(solver.best_violation)))  # ranked
         curve = self.encoding.curve(solver.best_x, reference)
-        return EvolveResult(request.epoch, self.robot, curve, float(solver.best_cost),
-                            float(solver.best_violation), int(solver.nfe),
+        cost, violation = float(solver.best_cost), float(solver.best_violation)
+        if weight != 1.0:   # report the plain violation h0 + h1 + h2 of the best
+            best = problem.evaluate(np.asarray(solver.best_x)[None, :])
+            cost, violation = float(best.cost[0]), float(best.violation[0])
+        return EvolveResult(request.epoch, self.robot, curve, cost, violation, int(solver.nfe),
                             time.process_time() - started, tuple(trace))
 
 

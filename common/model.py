@@ -70,6 +70,7 @@ class PlannerConfig:
     initial_spread: float = 3.0      # epoch 0: detours reach this many displacement bounds
     reinit_restart: float = 0.3      # fraction of the detours bent around the base route, not the best
     restart_spread: float = 3.0      # epochs >= 1: displacement box is this many displacement bounds
+    clearance_weight: float = 10.0   # with obstacles: agents rank candidates by W*h0 + h1 + h2
 
     @property
     def dimension(self) -> int:

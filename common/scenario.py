@@ -251,6 +251,7 @@ _PLANNER_SPECS: dict[str, _Spec] = {
     "initial_spread": _POSITIVE,
     "reinit_restart": _Spec(_number, lambda v: 0 <= v <= 1, "must be in [0, 1]"),
     "restart_spread": _POSITIVE,
+    "clearance_weight": _Spec(_number, lambda v: v >= 1, "must be >= 1"),
 }
 
 

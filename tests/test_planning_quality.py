@@ -110,3 +110,69 @@ def test_a_candidates_violation_does_not_depend_on_its_batch():
     alone = np.array([problem.evaluate(x[i:i + 1]).temporal[0] for i in range(len(x))])
     np.testing.assert_allclose(batch, alone, rtol=1e-12, atol=1e-12)
     assert (alone > 0).any()
+
+
+def _seed_curve(geo, i, k=0, speed=0.1):
+    from common.encoding import Curve
+    enc = geo.encodings[i]
+    ref = enc.straight_reference()
+    free, weights = geo.guide(i)[k]
+    points, w = ref.control_points.copy(), ref.weights.copy()
+    points[enc.free_slice], w[enc.free_slice] = free, weights
+    return Curve(points, w, speed)
+
+
+def _terms(geo, i, curve, others):
+    problem = RobotProblem(geo, i, curve, others)
+    return problem.evaluate(problem.encoding.encode_at_reference(curve)[None, :])
+
+
+def test_scenario3_seed_plan_orders_the_single_file_corridor():
+    """r2 and r4 both need the corridor below polygon 8, single file, head-on (r4 starts
+    where r2 ends). Planned on their own they both take it at full speed; the seed plan gives
+    them routes and speeds that the exact evaluator finds conflict-free and obstacle-free."""
+    from common.seed_plan import seed_plan
+    sc = load_scenario("scenario3")
+    geo = ScenarioGeometry(sc)
+    fast = [_seed_curve(geo, i) for i in range(4)]
+    assert _terms(geo, 1, fast[1], {3: fast[3]}).temporal[0] > 0.0   # the conflict it solves
+    plan = seed_plan(geo)
+    assert plan.resolved[1, 3] and plan.resolved[3, 1]
+    r2, r4 = plan.curves[1], plan.curves[3]
+    for i, mine, theirs in ((1, r2, r4), (3, r4, r2)):
+        ev = _terms(geo, i, mine, {4 - i: theirs})
+        assert ev.violation[0] == 0.0, (i, ev.clearance, ev.curvature, ev.temporal)
+    assert seed_plan(ScenarioGeometry(load_scenario("scenario1-4"))) is None  # no obstacles
+
+
+def test_scenario3_initial_solution_keeps_r2_out_of_r4s_way():
+    """Initialisation (epoch 0) of scenario 3, seed 5: r2 and r4 are conflict-free from the
+    start (they were head-on in the corridor, and r4 then ended in the blocked gap)."""
+    sc = load_scenario("scenario3").with_planner(seed=5)
+    co, pool = Coevolution(sc), InProcessPool(sc)
+    co.absorb_initial(pool.evolve([co.request(i, 0, co.shared) for i in range(co.n)]))
+    r2, r4 = co.shared[1].curve, co.shared[3].curve
+    assert _terms(co.geometry, 1, r2, {3: r4}).temporal[0] == 0.0
+    assert _terms(co.geometry, 3, r4, {1: r2}).violation[0] == 0.0
+
+
+@pytest.mark.parametrize("weight", [1.0, 10.0])
+def test_agent_does_not_buy_separation_with_obstacle_intrusion(weight):
+    """r4 of scenario 3 against r2 coming head-on down the single-file corridor: with the
+    plain violation sum (clearance_weight 1) its best hides in the blocked gap between
+    polygons 7 and 8 (h0 ~0.5, h2 0), where r2 no longer sees the conflict; with h0 weighted
+    it stays (nearly) in free space and keeps the conflict in h2, which both robots see.
+    The reported violation is the plain sum either way."""
+    from common.coevolution import AgentCore, EvolveRequest, SharedCurve
+    sc = load_scenario("scenario3").with_planner(seed=5, clearance_weight=weight)
+    core = AgentCore(sc, 3)
+    curves = [_seed_curve(core.geometry, i) for i in range(4)]
+    request = EvolveRequest(1, 3, SharedCurve(3, 1, curves[3]),
+                            tuple(SharedCurve(j, 1, curves[j]) for j in range(3)))
+    result = core.run(request)
+    ev = _terms(core.geometry, 3, result.curve, {j: curves[j] for j in range(3)})
+    if weight == 1.0:
+        assert ev.clearance[0] > 0.3
+    else:
+        assert ev.clearance[0] < 0.1 and ev.temporal[0] > 0.0
+    assert result.violation == pytest.approx(float(ev.violation[0]), rel=1e-9, abs=1e-12)

@@ -1,0 +1,140 @@
+"""Initialisation's joint route-and-speed plan (epoch 0), computed from the scenario alone."""
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+
+from .encoding import Curve
+from .problem import RobotProblem, ScenarioGeometry
+
+_PLAN_SPEEDS = 6           # speeds per route seed, v_max down to v_min
+_PLAN_EXHAUSTIVE = 1 << 18  # most combinations searched exhaustively (else greedy + descent)
+
+
+@dataclass(frozen=True)
+class SeedPlan:
+    """A route seed and a speed per robot, chosen jointly, for initialisation (epoch 0).
+
+    Each robot's initial population used to be judged alone, so in scenario 3 r2 and r4 both
+    took the corridor below polygon 8 at full speed, head-on. It is single-file and the only
+    way in or out of r4's start (= r2's goal), so r4 must pass first and r2 be slow or late.
+    In seed 5 the first epoch then ran r4 first, against full-speed r2: its least violating
+    move was the blocked gap between polygons 7 and 8 (h0 ~0.4), and it stayed there, since
+    r2's own problem was feasible and no single robot's move lowered the total violation.
+
+    The plan picks, for every robot, one of its route seeds (ScenarioGeometry.guide) and one
+    of `_PLAN_SPEEDS` constant speeds, minimising first the number of conflicting robot pairs
+    plus statically infeasible robots, then the total cost. It is judged on the robots'
+    positions every time_step, like h2. A pair the plan resolves (both statically feasible,
+    no conflict) is what epoch 0 evaluates each of the two against; pairs it cannot resolve by
+    route and speed alone (r1/r3, who must pass each other side by side) are left to the
+    epochs, as before. Deterministic, from the scenario alone: every agent (either transport)
+    computes the same plan. About 0.4 s CPU on top of the route seeds for scenario 3.
+    """
+
+    curves: tuple[Curve, ...]
+    resolved: np.ndarray  # (N, N) bool: pair conflict-free in the plan, both statically feasible
+
+    def resolved_others(self, robot: int) -> dict[int, Curve]:
+        return {j: c for j, c in enumerate(self.curves) if j != robot and self.resolved[robot, j]}
+
+
+_SEED_PLANS: "weakref.WeakKeyDictionary[ScenarioGeometry, SeedPlan | None]" = \
+    weakref.WeakKeyDictionary()
+
+
+def seed_plan(geometry: ScenarioGeometry) -> SeedPlan | None:
+    """The scenario's SeedPlan (cached per geometry); None without route seeds or robot pairs."""
+    if geometry not in _SEED_PLANS:
+        _SEED_PLANS[geometry] = _make_seed_plan(geometry)
+    return _SEED_PLANS[geometry]
+
+
+def _make_seed_plan(geometry: ScenarioGeometry) -> SeedPlan | None:
+    scenario, cfg = geometry.scenario, geometry.config
+    n = len(scenario.robots)
+    if n < 2 or not scenario.obstacles:
+        return None
+    routes = [geometry.guide(i) for i in range(n)]
+    if not all(routes):
+        return None
+    options, costs, bad = [], [], []
+    for i, seeds in enumerate(routes):
+        enc, robot = geometry.encodings[i], scenario.robots[i]
+        ref, m = enc.straight_reference(), 2 * enc.n_free
+        speeds = np.linspace(robot.v_max, robot.v_min, _PLAN_SPEEDS)
+        x = np.repeat(enc.encode_at_reference(ref)[None, :], len(seeds) * len(speeds), axis=0)
+        for s, (free, weights) in enumerate(seeds):
+            rows = slice(s * len(speeds), (s + 1) * len(speeds))
+            x[rows, :m] = (free - ref.control_points[enc.free_slice]).ravel()
+            x[rows, m: m + enc.n_free] = weights
+            x[rows, -1] = speeds
+        ev = RobotProblem(geometry, i, ref, {}).evaluate(x)
+        options.append([enc.curve(row, ref) for row in x])
+        costs.append(ev.cost)
+        bad.append(ev.clearance + ev.curvature > 0.0)
+    trajectories = [[geometry.trajectory(i, c) for c in opts] for i, opts in enumerate(options)]
+    dt = cfg.time_step
+    horizon = max(t.travel_time for ts in trajectories for t in ts)
+    times = dt * np.arange(int(np.ceil(horizon / dt)) + 1)
+    where = [np.stack([t.position_at(times) for t in ts]) for ts in trajectories]  # (O, K, 2)
+    speed = [np.array([c.speed for c in opts]) for opts in options]
+    conflict = {}
+    for i in range(n):
+        for j in range(i + 1, n):
+            need = (scenario.robots[i].safety_radius + scenario.robots[j].safety_radius
+                    + cfg.separation_margin + 0.5 * dt * (speed[i][:, None] + speed[j][None, :]))
+            gap = where[i][:, None] - where[j][None, :]                     # (Oi, Oj, K, 2)
+            dist = np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2)
+            conflict[i, j] = (dist < need[..., None]).any(axis=-1)
+    sizes = [len(o) for o in options]
+    if int(np.prod(sizes, dtype=float)) <= _PLAN_EXHAUSTIVE:
+        count, total = np.zeros(sizes), np.zeros(sizes)
+        for i in range(n):
+            shape = [1] * n
+            shape[i] = sizes[i]
+            count = count + bad[i].reshape(shape)
+            total = total + costs[i].reshape(shape)
+        for (i, j), c in conflict.items():
+            shape = [1] * n
+            shape[i], shape[j] = sizes[i], sizes[j]
+            count = count + c.reshape(shape)
+        flat = np.where(count.ravel() == count.min(), total.ravel(), np.inf)
+        choice = [int(k) for k in np.unravel_index(int(np.argmin(flat)), sizes)]
+    else:  # too many: greedy placement in each rotation of the robot order, then descent
+        def clashes(i: int, choice: list[int | None]) -> np.ndarray:
+            count = bad[i].astype(float)
+            for j, k in enumerate(choice):
+                if j != i and k is not None:
+                    count = count + (conflict[i, j][:, k] if i < j else conflict[j, i][k, :])
+            return count
+
+        def pick(i: int, choice: list[int | None]) -> int:
+            count = clashes(i, choice)
+            return int(np.argmin(np.where(count == count.min(), costs[i], np.inf)))
+
+        found = None
+        for first in range(n):
+            choice: list[int | None] = [None] * n
+            for i in [(first + r) % n for r in range(n)]:
+                choice[i] = pick(i, choice)
+            for _ in range(20):
+                changed = False
+                for i in range(n):
+                    k = pick(i, choice)
+                    changed |= k != choice[i]
+                    choice[i] = k
+                if not changed:
+                    break
+            key = (sum(clashes(i, choice)[choice[i]] for i in range(n)),
+                   sum(costs[i][choice[i]] for i in range(n)))
+            if found is None or key < found[0]:
+                found = (key, list(choice))
+        choice = found[1]
+    resolved = np.zeros((n, n), bool)
+    for (i, j), c in conflict.items():
+        resolved[i, j] = resolved[j, i] = not (c[choice[i], choice[j]] or bad[i][choice[i]]
+                                               or bad[j][choice[j]])
+    return SeedPlan(tuple(options[i][k] for i, k in enumerate(choice)), resolved)
