@@ -388,8 +388,8 @@ def render(results: dict, previous: str | None = None) -> str:
         "One command reproduces every number and figure here: `python -m benchmarks` "
         "(options: `--repeats K`, `--only throughput|e2e|quality|scaling|profile|paper`, `--quick`). "
         "It measures on the machine it runs on; the machine is shared, so every figure is the "
-        "median (min–max) of several runs where it says so. The full run takes about 20 "
-        "minutes on two cores (N = 32 alone about 3). The profile suite needs pyinstrument, "
+        "median (min–max) of several runs where it says so. The full run takes about 12 "
+        "minutes on two cores (N = 32 alone about 1). The profile suite needs pyinstrument, "
         "a dev tool that is not a project dependency (`pip install pyinstrument`); without it "
         "that suite is skipped. Raw results: benchmarks/results.json.",
         "",

@@ -9,6 +9,8 @@ import numpy as np
 
 from .model import Point, Workspace
 
+_POINT_EDGE_BLOCK = 1 << 18  # point-edge pairs per slice in obstacle_distance
+
 
 class ObstacleField:
     def __init__(self, workspace: Workspace, obstacles: tuple[tuple[Point, ...], ...]):
@@ -43,8 +45,18 @@ class ObstacleField:
         shape = points.shape[:-1]
         if not self.n_polygons:
             return np.full(shape, np.inf)
-        qx = points[..., 0].reshape(-1, 1)                   # (M, 1)
-        qy = points[..., 1].reshape(-1, 1)
+        flat = points.reshape(-1, 2)
+        # Grids of tens of thousands of points: in slices, so the (M, E) temporaries stay
+        # a few MB instead of peaking at hundreds.
+        step = max(1, _POINT_EDGE_BLOCK // len(self.a))
+        return np.concatenate([self._signed(flat[i:i + step])
+                               for i in range(0, len(flat), step)] or [np.zeros(0)]
+                              ).reshape(shape)
+
+    def _signed(self, points: np.ndarray) -> np.ndarray:
+        """obstacle_distance of points (M, 2)."""
+        qx = points[:, 0:1]                                  # (M, 1)
+        qy = points[:, 1:2]
         ax, ay = self.a[:, 0], self.a[:, 1]                  # (E,)
         abx, aby = self.ab[:, 0], self.ab[:, 1]
         rx, ry = qx - ax, qy - ay                            # (M, E)
@@ -60,7 +72,7 @@ class ObstacleField:
         crossing = straddles & (qx < x_cross)
         inside = (np.add.reduceat(crossing.astype(np.int32), self.edge_offsets, axis=1) % 2) == 1
         signed = np.where(inside, -per_poly, per_poly)
-        return signed.min(axis=1).reshape(shape)
+        return signed.min(axis=1)
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance to the nearest wall or obstacle."""
