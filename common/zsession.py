@@ -33,6 +33,11 @@ def make_config(mode: str = "client", connect: list[str] | None = None,
     if not config_file or mode:
         config.insert_json5("mode", json.dumps(mode))
     config.insert_json5("scouting/multicast/enabled", "false")
+    if not config_file:
+        # open() of a router or peer otherwise waits scouting/delay (500 ms) for scouted peers;
+        # with multicast off and explicit endpoints there are none to wait for (a config file
+        # that enables gossip keeps its own delay).
+        config.insert_json5("scouting/delay", "0")
     lease_ms = lease_ms or int(os.environ.get("MAPP_ZENOH_LEASE_MS", "0")) or None
     if lease_ms:
         config.insert_json5("transport/link/tx/lease", str(int(lease_ms)))

@@ -118,7 +118,8 @@ def cmd_run(args) -> int:
         if args.transport == "inprocess":
             result = run_inprocess(scenario, progress, started, track)
         else:
-            result = run_embedded(scenario, progress, started, out, args.agent_wait, track)
+            result = run_embedded(scenario, progress, started, out, args.agent_wait, track,
+                                  on_ready=None if args.no_figures else preload_figures)
     except RuntimeError as exc:
         progress.note(f"mapp run: {exc}")
         return EXIT_ERROR
@@ -141,6 +142,16 @@ def cmd_run(args) -> int:
         progress.note(f"mapp run: not tracked: {result.refusal}")
         return EXIT_USAGE
     return EXIT_OK if feasible else EXIT_INFEASIBLE
+
+
+def preload_figures() -> None:
+    """Import matplotlib (about 0.5 s) in the background once the agents plan: the coordinator
+    mostly waits for them, and under the ring schedule a core is idle. (Not earlier: the agents'
+    start-up needs both cores.) The figures' own import then waits for this one to finish."""
+    import importlib
+    import threading
+    threading.Thread(target=importlib.import_module, args=("coordinator.figures",),
+                     name="preload-figures", daemon=True).start()
 
 
 @dataclass
@@ -207,7 +218,8 @@ def run_inprocess(scenario, progress, started, track):
     return plan_and_track(RunResult(coevo, plan, report), scenario, track, progress=progress)
 
 
-def run_embedded(scenario, progress, started, out: Path, agent_wait: float, track):
+def run_embedded(scenario, progress, started, out: Path, agent_wait: float, track,
+                 on_ready=None):
     """An embedded zenoh router on a free loopback port, one agent (and tracker) per robot."""
     from common.zsession import free_port, make_config, open_session
     from .local import AgentSupervisor
@@ -234,7 +246,7 @@ def run_embedded(scenario, progress, started, out: Path, agent_wait: float, trac
             result = plan_over_zenoh(session, run_id, scenario, progress=progress,
                                      started=started, agent_wait=agent_wait, on_tick=tick,
                                      on_lost=lambda agent: supervisors[0].kill(agent.pid),
-                                     checkpoint_path=out / "checkpoint.json")
+                                     checkpoint_path=out / "checkpoint.json", on_ready=on_ready)
             supervisors[0].stopping = True  # agents were told to stop: no restarts from here
             pool = TrackerPool(session, run_id, wait=agent_wait, on_tick=tick)
             result = plan_and_track(result, scenario, track, pool, progress=progress)

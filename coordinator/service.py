@@ -56,12 +56,14 @@ def plan_over_zenoh(session: zenoh.Session, run_id: str, scenario: Scenario, *,
                     on_tick: Callable[[], None] | None = None,
                     on_lost: Callable | None = None, coevo: Coevolution | None = None,
                     checkpoint_path: Path | None = None,
-                    before_close: Callable[[RunResult], None] | None = None) -> RunResult:
+                    before_close: Callable[[RunResult], None] | None = None,
+                    on_ready: Callable[[], None] | None = None) -> RunResult:
     """Discover agents, run Algorithm 1 over zenoh, return the plan and report.
 
     `coevo` resumes a checkpointed run; `checkpoint_path` is written (atomically) after every
     epoch. `before_close(result)` runs before the agents are told to stop: a deployment that
     ends when the first worker exits (compose's --exit-code-from) then has the outputs already.
+    `on_ready()` runs once every robot has a ready agent, as planning starts.
     """
     events: list[str] = []
     coevo = coevo or Coevolution(scenario)
@@ -82,6 +84,8 @@ def plan_over_zenoh(session: zenoh.Session, run_id: str, scenario: Scenario, *,
     pool.accepted.update({(s.robot, s.version): s.curve for s in coevo.shared if s.version})
     try:
         pool.assign_all()
+        if on_ready is not None:
+            on_ready()
         run_coevolution(coevo, pool, on_epoch=on_epoch)
         plan = build_plan(coevo)
         report = build_report(coevo, plan, agents=pool.agent_entries(),
