@@ -1,0 +1,170 @@
+"""Algorithm 1 as the coordinator runs it: ring order, acceptance rule (line 14), explicit memory,
+the parallel schedule's acceptance order, the history.
+
+The agents and the complete-solution evaluation are scripted here, so that each test states
+exactly which candidate improves what; the real evaluator has tests of its own (test_solution).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from common.coevolution import (AgentCore, Coevolution, EvolveResult, agent_rng, run_coevolution,
+                                run_epoch)
+from common.scenario import load_scenario
+from common.solution import SolutionTerms
+
+
+class ScriptedPool:
+    """Agents whose result for (epoch, robot) is a fresh curve object; records every request."""
+
+    def __init__(self, coevo: Coevolution):
+        self.coevo = coevo
+        self.requests = []
+        self.made: dict[int, tuple[int, int]] = {}   # id(curve) -> (epoch, robot)
+
+    def evolve(self, requests):
+        self.requests.extend(requests)
+        out = []
+        for r in requests:
+            curve = self.coevo.geometry.encodings[r.robot].straight_reference()
+            self.made[id(curve)] = (r.epoch, r.robot)
+            out.append(EvolveResult(r.epoch, r.robot, curve, 0.0, 0.0, 10, 0.0))
+        return out
+
+    def decided(self, result, accepted, version):
+        pass
+
+    def epoch_done(self, record):
+        pass
+
+
+def scripted(coevo: Coevolution, pool: ScriptedPool, score):
+    """coevo.evaluate from `score(tags) -> (cost, violation)`: tags[i] is (epoch, robot) of robot
+    i's shared curve, or None for its straight reference."""
+    def evaluate(shared):
+        tags = [pool.made.get(id(s.curve)) for s in shared]
+        cost, violation = score(tags)
+        n = len(tags)
+        return SolutionTerms([cost / n] * n, [violation / n] * n)
+    coevo.evaluate = evaluate
+
+
+def scenario(name="scenario1-4", **planner):
+    return load_scenario(name).with_planner(**planner)
+
+
+def test_ring_order_is_a_seeded_permutation_per_epoch():
+    orders = [Coevolution(scenario(seed=7)).order(e) for e in range(1, 6)]
+    assert all(sorted(o) == [0, 1, 2, 3] for o in orders)
+    assert len({tuple(o) for o in orders}) > 1                      # a new order every epoch
+    assert orders == [Coevolution(scenario(seed=7)).order(e) for e in range(1, 6)]
+    assert orders != [Coevolution(scenario(seed=8)).order(e) for e in range(1, 6)]
+
+
+def test_ring_agents_see_what_was_accepted_before_them_in_the_epoch():
+    coevo = Coevolution(scenario(schedule="ring", epochs=2))
+    pool = ScriptedPool(coevo)
+    scripted(coevo, pool, lambda tags: (100.0 - sum(t is not None for t in tags), 0.0))
+    run_coevolution(coevo, pool)
+    for epoch in (1, 2):
+        order = coevo.order(epoch)
+        requests = [r for r in pool.requests if r.epoch == epoch]
+        assert [r.robot for r in requests] == order                  # ring order
+        for k, request in enumerate(requests):
+            seen = {o.robot: o.version for o in request.others}
+            for earlier in order[:k]:    # accepted earlier this epoch: one version newer
+                assert seen[earlier] == epoch + 1
+            for later in order[k + 1:]:
+                assert seen[later] == epoch
+            assert request.reference.version == epoch                 # its own accepted best
+
+
+def test_acceptance_rule_feasible_needs_no_higher_cost_infeasible_no_higher_violation():
+    coevo = Coevolution(scenario(epochs=1))
+    pool = ScriptedPool(coevo)
+    table = {}
+    scripted(coevo, pool, lambda tags: table[tuple(tags)])
+    base = [(0, r) for r in range(4)]
+    table[tuple(base)] = (50.0, 2.0)                 # the initial solution: infeasible
+    coevo.absorb_initial(pool.evolve([coevo.request(r, 0, coevo.shared) for r in range(4)]))
+
+    def candidate(robot, cost, violation):
+        (result,) = pool.evolve([coevo.request(robot, 1, coevo.shared)])
+        tags = [pool.made[id(s.curve)] for s in coevo.shared]
+        tags[robot] = (1, robot)
+        table[tuple(tags)] = (cost, violation)
+        return coevo.consider(result)
+
+    assert not candidate(0, 10.0, 2.5)     # infeasible and more violating: rejected, whatever cost
+    assert candidate(1, 80.0, 2.0)         # equally violating: accepted even at a higher cost
+    assert coevo.shared[1].version == 2 and (coevo.cost, coevo.violation) == (80.0, 2.0)
+    assert candidate(2, 90.0, 0.0)         # feasible now
+    assert not candidate(3, 90.5, 0.0)     # feasible but dearer: rejected
+    assert candidate(0, 90.0, 0.0)         # feasible and not dearer: accepted
+    assert not candidate(1, 1.0, 0.1)      # cheaper but infeasible again: rejected
+    assert (coevo.cost, coevo.violation) == (90.0, 0.0)
+    assert [s.version for s in coevo.shared] == [2, 2, 2, 1]
+
+
+def test_parallel_considers_the_most_improving_candidate_first():
+    """Two candidates that each fix the solution alone but collide together: the better one is
+    accepted whatever the random order, the other turned down."""
+    coevo = Coevolution(scenario(schedule="parallel", epochs=1, seed=3))
+    pool = ScriptedPool(coevo)
+    best, weak = 0, 2
+    assert coevo.order(1).index(weak) < coevo.order(1).index(best)   # random order: weak first
+
+    def score(tags):
+        moved = {t[1] for t in tags if t is not None and t[0] == 1}
+        if {best, weak} <= moved:
+            return 30.0, 1.0                                          # the two collide
+        return 40.0 - 5.0 * (best in moved) - 2.0 * (weak in moved) - 0.1 * len(moved), 0.0
+
+    scripted(coevo, pool, score)
+    run_coevolution(coevo, pool)
+    record = coevo.history[1]
+    assert record.order[0] == best and sorted(record.order) == [0, 1, 2, 3]
+    assert best in record.accepted and weak not in record.accepted
+    assert coevo.feasible and coevo.cost == pytest.approx(35.0 - 0.1 * (len(record.accepted)))
+
+
+def test_history_has_every_epoch_and_the_first_feasible_one():
+    coevo = Coevolution(scenario(schedule="ring", epochs=4))
+    pool = ScriptedPool(coevo)
+    # each accepted candidate lowers the violation by one, from 6: feasible during epoch 2
+    scripted(coevo, pool, lambda tags: (1.0, float(max(0, 6 - sum(t[0] for t in tags)))))
+    run_coevolution(coevo, pool)
+    assert [h.epoch for h in coevo.history] == [0, 1, 2, 3, 4]
+    assert [h.violation for h in coevo.history] == [6.0, 2.0, 0.0, 0.0, 0.0]
+    assert coevo.epochs_to_feasible == 2
+    assert coevo.evaluations == 10 * len(pool.requests)
+
+
+def test_explicit_memory_keeps_the_best_and_stays_in_bounds():
+    sc = scenario(seed=2)
+    agent = AgentCore(sc, 1)
+    enc = agent.encoding
+    straight = agent.initial_reference().curve
+    shift = np.r_[np.full(2 * enc.n_free, 0.05), np.zeros(enc.n_free), 0.0]
+    best = enc.curve(enc.encode_at_reference(straight) + shift, straight)   # an accepted best
+    size = sc.planner.population
+    pop = agent.explicit_memory(best, agent_rng(2, 1, 5), size, epoch=5)
+    lo, hi = agent._bounds(5)
+    assert pop.shape == (size, len(enc.encode_at_reference(best)))
+    np.testing.assert_array_equal(pop[0], enc.encode_at_reference(best))  # around and including
+    assert np.all(pop >= lo) and np.all(pop <= hi)
+    assert len(np.unique(pop.round(12), axis=0)) == size
+    np.testing.assert_array_equal(pop, agent.explicit_memory(best, agent_rng(2, 1, 5), size,
+                                                             epoch=5))      # seeded
+
+
+def test_run_epoch_of_an_unknown_schedule_is_refused():
+    with pytest.raises(ValueError):
+        Coevolution(scenario(), schedule="random")
+    coevo = Coevolution(scenario(schedule="ring", epochs=1))
+    pool = ScriptedPool(coevo)
+    scripted(coevo, pool, lambda tags: (1.0, 0.0))
+    run_coevolution(coevo, pool)
+    record = run_epoch(coevo, pool, 2)
+    assert record.epoch == 2 and record.order == coevo.order(2)
