@@ -114,22 +114,28 @@ def cmd_run(args) -> int:
     track = None if args.no_track else TrackSettings(args.disturbance, args.disturbance_mode,
                                                      args.schedule_keeping, args.gif,
                                                      args.time_scale)
+
+    def finish(result) -> None:
+        result.report["wall_s"] = time.perf_counter() - started
+        write_run(out, result, scenario, figures=not args.no_figures)
+        if result.execution is not None and not args.no_figures:
+            from .tracking import write_execution_figure, write_execution_gif
+            write_execution_figure(result.execution, result.plan, scenario, out / "execution.png")
+            if args.gif:
+                write_execution_gif(result.execution, result.plan, scenario,
+                                    out / "execution.gif")
+
     try:
         if args.transport == "inprocess":
             result = run_inprocess(scenario, progress, started, track)
+            finish(result)
         else:
             result = run_embedded(scenario, progress, started, out, args.agent_wait, track,
-                                  on_ready=None if args.no_figures else preload_figures)
+                                  on_ready=None if args.no_figures else preload_figures,
+                                  finish=finish)
     except RuntimeError as exc:
         progress.note(f"mapp run: {exc}")
         return EXIT_ERROR
-    result.report["wall_s"] = time.perf_counter() - started
-    write_run(out, result, scenario, figures=not args.no_figures)
-    if result.execution is not None and not args.no_figures:
-        from .tracking import write_execution_figure, write_execution_gif
-        write_execution_figure(result.execution, result.plan, scenario, out / "execution.png")
-        if args.gif:
-            write_execution_gif(result.execution, result.plan, scenario, out / "execution.gif")
     feasible = result.coevo.feasible
     progress.note(f"{'feasible' if feasible else 'NO feasible plan'}: cost {result.coevo.cost:.3f}, "
                   f"violation {result.coevo.violation:.4g}, first feasible epoch "
@@ -219,8 +225,10 @@ def run_inprocess(scenario, progress, started, track):
 
 
 def run_embedded(scenario, progress, started, out: Path, agent_wait: float, track,
-                 on_ready=None):
-    """An embedded zenoh router on a free loopback port, one agent (and tracker) per robot."""
+                 on_ready=None, finish=None):
+    """An embedded zenoh router on a free loopback port, one agent (and tracker) per robot.
+
+    `finish(result)` (writing the outputs) runs while the workers, already told to stop, exit."""
     from common.zsession import free_port, make_config, open_session
     from .local import AgentSupervisor
     from .pool import PoolError
@@ -252,6 +260,10 @@ def run_embedded(scenario, progress, started, out: Path, agent_wait: float, trac
             result = plan_and_track(result, scenario, track, pool, progress=progress)
             if result.execution is not None:
                 result.report["dropped_messages"]["tracking"] = pool.dropped
+            for sup in supervisors:
+                sup.stopping = True
+            if finish is not None:
+                finish(result)
             return result
         except (PoolError, TrackingError) as exc:
             raise RuntimeError(str(exc)) from exc
