@@ -161,7 +161,8 @@ def _paper(results: dict) -> str:
 
 def _meta(results: dict) -> str:
     lines = []
-    for suite in ("throughput", "e2e", "quality", "scaling", "profile"):
+    from .suites import SUITES
+    for suite in SUITES:
         m = (results.get(suite) or {}).get("meta")
         if m:
             lines.append(f"| {suite} | {m.get('date', '')} | {m.get('repeats', '')} | "
