@@ -128,8 +128,12 @@ class Worker:
                 if self.coordinator_gone:
                     log(f"{self.role} {self.id}: coordinator gone, exiting")
                     return 0
-                if time.monotonic() - last_activity > self.idle_timeout:
-                    log(f"{self.role} {self.id}: no work for {self.idle_timeout:.0f} s, exiting")
+                # Once the run's coordinator is up, wait for it however long it plans (trackers
+                # hear nothing until the plan is made); it tells us to stop, or its token goes.
+                if (not self.coordinator_seen
+                        and time.monotonic() - last_activity > self.idle_timeout):
+                    log(f"{self.role} {self.id}: no coordinator and no work for "
+                        f"{self.idle_timeout:.0f} s, exiting")
                     return 0
                 continue
             last_activity = time.monotonic()
@@ -170,7 +174,8 @@ def worker_arguments(prog: str, description: str) -> argparse.ArgumentParser:
     p.add_argument("--config", help="zenoh config file (json5)")
     p.add_argument("--id", dest="worker_id", default=None, help="worker id (default host-pid-random)")
     p.add_argument("--idle-timeout", type=float, default=float(os.environ.get(
-        "MAPP_AGENT_IDLE_TIMEOUT", "300")))
+        "MAPP_AGENT_IDLE_TIMEOUT", "300")),
+                   help="seconds to wait for the run's coordinator before exiting (default 300)")
     return p
 
 

@@ -45,16 +45,21 @@ def load(path: Path, scenario: Scenario) -> Coevolution:
         data = json.loads(Path(path).read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise CheckpointError(f"{path}: cannot read checkpoint: {exc}") from exc
-    if data.get("format") != CHECKPOINT_FORMAT:
+    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path}: not a {CHECKPOINT_FORMAT} file")
-    if data["scenario"] != scenario.to_dict():
+    if data.get("scenario") != scenario.to_dict():
         raise CheckpointError(f"{path}: the checkpoint is of another scenario or settings")
-    coevo = Coevolution(scenario, data["schedule"])
-    coevo.shared = [SharedCurve(s["robot"], s["version"], Curve.from_wire(s))
-                    for s in data["shared"]]
-    coevo.epoch = data["epoch"]
-    coevo.cost = float("inf") if data["cost"] is None else data["cost"]
-    coevo.violation = float("inf") if data["violation"] is None else data["violation"]
-    coevo.evaluations = data["evaluations"]
-    coevo.history = [EpochRecord(**h) for h in data["history"]]
+    try:
+        coevo = Coevolution(scenario, data["schedule"])
+        coevo.shared = [SharedCurve(int(s["robot"]), int(s["version"]), Curve.from_wire(s))
+                        for s in data["shared"]]
+        if [s.robot for s in coevo.shared] != list(range(len(scenario.robots))):
+            raise ValueError("shared: expected one curve per robot, in order")
+        coevo.epoch = int(data["epoch"])
+        coevo.cost = float("inf") if data["cost"] is None else float(data["cost"])
+        coevo.violation = float("inf") if data["violation"] is None else float(data["violation"])
+        coevo.evaluations = int(data["evaluations"])
+        coevo.history = [EpochRecord(**h) for h in data["history"]]
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise CheckpointError(f"{path}: malformed checkpoint: {exc!r}") from exc
     return coevo

@@ -80,6 +80,19 @@ def make_plan(scenario: Scenario, curves: list[Curve], lengths: list[float], *, 
     }
 
 
+def _floats(value) -> np.ndarray:
+    return np.asarray(value, dtype=float)
+
+
+def _field(where: str, entry: dict, name: str, convert):
+    if name not in entry:
+        raise PlanError(f"{where}.{name}: missing")
+    try:
+        return convert(entry[name])
+    except (TypeError, ValueError) as exc:
+        raise PlanError(f"{where}.{name}: {exc}") from exc
+
+
 def read_plan(path: str | os.PathLike) -> dict:
     try:
         data = json.loads(Path(path).read_text())
@@ -91,19 +104,21 @@ def read_plan(path: str | os.PathLike) -> dict:
     if not isinstance(robots, list) or not robots:
         raise PlanError(f"{path}: robots: expected a non-empty list")
     for i, r in enumerate(robots):
-        try:
-            degree = int(r["degree"])
-            knots = np.asarray(r["knots"], dtype=float)
-            points = np.asarray(r["control_points"], dtype=float)
-            weights = np.asarray(r["weights"], dtype=float)
-            float(r["speed"])
-            str(r["id"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise PlanError(f"{path}: robots[{i}]: {exc!r}") from exc
+        where = f"{path}: robots[{i}]"
+        if not isinstance(r, dict):
+            raise PlanError(f"{where}: expected an object")
+        degree = _field(where, r, "degree", int)
+        knots = _field(where, r, "knots", _floats)
+        points = _field(where, r, "control_points", _floats)
+        weights = _field(where, r, "weights", _floats)
+        speed = _field(where, r, "speed", float)
+        _field(where, r, "id", str)
+        for optional in ("length", "travel_time"):
+            if r.get(optional) is not None and not np.isfinite(_field(where, r, optional, float)):
+                raise PlanError(f"{where}.{optional}: must be finite")
         n = len(weights)
         if (points.shape != (n, 2) or knots.shape != (n + degree + 1,) or degree < 1
                 or not np.all(np.isfinite(points)) or not np.all(np.isfinite(knots))
-                or not np.all(weights > 0) or np.any(np.diff(knots) < 0) or float(r["speed"]) <= 0):
-            raise PlanError(f"{path}: robots[{i}]: inconsistent degree/knots/control_points/"
-                            "weights/speed")
+                or not np.all(weights > 0) or np.any(np.diff(knots) < 0) or not speed > 0):
+            raise PlanError(f"{where}: inconsistent degree/knots/control_points/weights/speed")
     return data

@@ -120,6 +120,9 @@ def _check_robot(rep: ValidationReport, dc: DenseCurve, entry: dict, field_: Obs
 
 
 def _check_pairs(rep: ValidationReport, curves: list[DenseCurve]):
+    # A speed outside the robot's bounds is already a violation; a tiny one would also make the
+    # time grid below (spacing set by the fastest robot, length by the slowest) huge.
+    curves = [c for c in curves if c.robot.v_min - 1e-12 <= c.speed <= c.robot.v_max + 1e-12]
     if len(curves) < 2:
         return
     horizon = max(c.length / c.speed for c in curves)

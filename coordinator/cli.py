@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import time
 from dataclasses import dataclass
@@ -105,6 +106,11 @@ def cmd_run(args) -> int:
         print(f"mapp run: {exc}", file=sys.stderr)
         return EXIT_USAGE
     out = Path(args.out or Path("out") / scenario.name)
+    from .outputs import output_folder_problem
+    problem = output_folder_problem(out)
+    if problem:
+        print(f"mapp run: {problem}", file=sys.stderr)
+        return EXIT_USAGE
     from .progress import Progress
     progress = Progress(scenario.planner.epochs, len(scenario.robots))
     progress.note(f"mapp run {scenario.name}: {len(scenario.robots)} robots, seed "
@@ -135,6 +141,9 @@ def cmd_run(args) -> int:
                                   finish=finish)
     except RuntimeError as exc:
         progress.note(f"mapp run: {exc}")
+        return EXIT_ERROR
+    except OSError as exc:   # e.g. the disk filled up while writing
+        progress.note(f"mapp run: cannot write the outputs in {out}: {exc}")
         return EXIT_ERROR
     feasible = result.coevo.feasible
     progress.note(f"{'feasible' if feasible else 'NO feasible plan'}: cost {result.coevo.cost:.3f}, "
@@ -236,7 +245,9 @@ def run_embedded(scenario, progress, started, out: Path, agent_wait: float, trac
     from .tracking import TrackerPool, TrackingError
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
-    run_id = f"{scenario.name}-{os.getpid()}-{os.urandom(3).hex()}".replace(".", "_")[:64]
+    # Run ids are [A-Za-z0-9_-]{1,64} (they are key segments); scenario names may be anything.
+    name = re.sub(r"[^A-Za-z0-9_-]", "_", scenario.name)[:48]
+    run_id = f"{name}-{os.getpid()}-{os.urandom(3).hex()}"
     config = make_config("router", listen=[endpoint])
     n = len(scenario.robots)
     with open_session(config) as session, coordinator_presence(session, run_id):
@@ -250,16 +261,17 @@ def run_embedded(scenario, progress, started, out: Path, agent_wait: float, trac
             for sup in supervisors:
                 sup.check()
 
+        tracker_pool = None
         try:
             result = plan_over_zenoh(session, run_id, scenario, progress=progress,
                                      started=started, agent_wait=agent_wait, on_tick=tick,
                                      on_lost=lambda agent: supervisors[0].kill(agent.pid),
                                      checkpoint_path=out / "checkpoint.json", on_ready=on_ready)
             supervisors[0].stopping = True  # agents were told to stop: no restarts from here
-            pool = TrackerPool(session, run_id, wait=agent_wait, on_tick=tick)
-            result = plan_and_track(result, scenario, track, pool, progress=progress)
+            tracker_pool = TrackerPool(session, run_id, wait=agent_wait, on_tick=tick)
+            result = plan_and_track(result, scenario, track, tracker_pool, progress=progress)
             if result.execution is not None:
-                result.report["dropped_messages"]["tracking"] = pool.dropped
+                result.report["dropped_messages"]["tracking"] = tracker_pool.dropped
             for sup in supervisors:
                 sup.stopping = True
             if finish is not None:
@@ -268,8 +280,12 @@ def run_embedded(scenario, progress, started, out: Path, agent_wait: float, trac
         except (PoolError, TrackingError) as exc:
             raise RuntimeError(str(exc)) from exc
         finally:
-            for sup in supervisors:
-                sup.stop()
+            supervisors[0].stop()
+            # Trackers are told to stop by an execution; without one (no feasible plan, a refused
+            # disturbance, an error) they would wait out the grace period: end them now.
+            told = tracker_pool is not None and tracker_pool.told_stop
+            for sup in supervisors[1:]:
+                sup.stop(grace=5.0 if told else 0.0)
 
 
 if __name__ == "__main__":

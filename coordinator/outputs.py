@@ -1,6 +1,7 @@
 """plan.json and report.json (CONTRACT sections 2-3) from a finished co-evolution."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from common.coevolution import Coevolution
@@ -50,6 +51,17 @@ def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], wall_s: 
     if execution is not None:
         report["execution"] = execution
     return report
+
+
+def output_folder_problem(out: Path) -> str | None:
+    """Why outputs cannot go to `out` (checked before planning, so no run is lost), or None."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return f"--out {out}: cannot create the output folder ({exc.strerror or exc})"
+    if not os.access(out, os.W_OK | os.X_OK):
+        return f"--out {out}: the output folder is not writable"
+    return None
 
 
 def write_outputs(out: Path, plan: dict, report: dict) -> None:

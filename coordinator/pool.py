@@ -21,6 +21,9 @@ from common.model import Scenario
 from common.zsession import Inbox
 
 
+_HELD_MAX = 1000  # results kept across a reassignment (a run has at most one per robot pending)
+
+
 class PoolError(RuntimeError):
     """The run cannot go on: no agent for a robot in time, or an agent reported an error."""
 
@@ -70,6 +73,10 @@ class ZenohPool:
         self.robot_agent: dict[int, str] = {}
         self.accepted: dict[tuple[int, int], Curve] = {}
         self.candidates: dict[int, EvolveResult] = {}
+        # Results that arrive while a lost agent's robot is being reassigned: evolve() matches
+        # them against its pending requests afterwards (they used to be dropped, and the run then
+        # waited request_timeout for them).
+        self.held: list[dict] = []
         self.next_request = 0
         self.dropped: dict[str, int] = {}
         self.lost_agents: list[str] = []
@@ -209,6 +216,9 @@ class ZenohPool:
             if agent is not None:
                 agent.pid, agent.host, agent.ready = msg["pid"], msg["host"], True
             return
+        if msg["type"] == "result" and len(self.held) < _HELD_MAX:
+            self.held.append(msg)
+            return
         self._drop(f"unexpected {msg['type']}")
 
     # --- AgentPool ----------------------------------------------------------------------------
@@ -220,7 +230,8 @@ class ZenohPool:
         results: dict[int, EvolveResult] = {}
         order = list(pending)
         while pending:
-            for msg in self.pump(0.05):
+            held, self.held = self.held, []
+            for msg in held + self.pump(0.05):
                 if msg["type"] == "result" and msg["request"] in pending:
                     result = self._result(msg, pending[msg["request"]])
                     if result is not None:

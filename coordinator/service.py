@@ -25,7 +25,7 @@ from common.process import peak_rss_mb
 from common.scenario import ScenarioError, load_scenario
 from common.zsession import config_from_env_and_args, open_session
 
-from .outputs import build_plan, build_report, write_outputs
+from .outputs import build_plan, build_report, output_folder_problem, write_outputs
 from .pool import PoolError, ZenohPool
 from .progress import Progress
 
@@ -170,6 +170,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mapp-coordinator: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out or Path("out") / scenario.name)
+    problem = output_folder_problem(out)
+    if problem:
+        print(f"mapp-coordinator: {problem}", file=sys.stderr)
+        return 2
     try:
         config = config_from_env_and_args(args.connect, args.listen, args.config, args.mode)
     except Exception as exc:
@@ -194,6 +198,9 @@ def main(argv: list[str] | None = None) -> int:
                                          out, r, scenario, figures=not args.no_figures))
     except PoolError as exc:
         print(f"mapp-coordinator: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f"mapp-coordinator: cannot write the outputs in {out}: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("mapp-coordinator: interrupted", file=sys.stderr)

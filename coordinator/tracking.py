@@ -74,6 +74,7 @@ class TrackerPool:
         self.on_tick = on_tick or (lambda: None)
         self.inbox = Inbox()
         self.guard = P.ReplayGuard()
+        self.told_stop = False   # every tracker was sent "stop" (after an execution)
         self.seq = 0
         self.alive: list[str] = []
         self.poses_received = 0
@@ -120,6 +121,7 @@ class TrackerPool:
         finally:
             for tracker in self.alive:
                 self._send(P.tracker_inbox(self.run, tracker), "stop", reason="execution done")
+            self.told_stop = True
             for e in reversed(entities):
                 e.undeclare()
 

@@ -13,7 +13,7 @@
 #   SCENARIO                 built-in scenario name or a path in the container (scenario1-4)
 #   MAPP_COORDINATOR_ARGS    extra mapp-coordinator flags, e.g. "--seed 7 --schedule parallel"
 #   MAPP_AGENT_WAIT          seconds the coordinator waits for an agent per robot (120)
-#   MAPP_AGENT_IDLE_TIMEOUT  seconds an agent/tracker waits without work before exiting (300)
+#   MAPP_AGENT_IDLE_TIMEOUT  seconds an agent/tracker waits for a coordinator before exiting (300)
 #   MAPP_ZENOH_CONNECT       zenoh endpoint(s) of the processes, comma separated (tcp/router:7447)
 #   MAPP_ZENOH_CONFIG        zenoh config file of the processes (/etc/mapp/zenoh/client.json5)
 #   MAPP_ROUTER_CONFIG       zenoh config file of the router (/etc/zenoh/router.json5; also

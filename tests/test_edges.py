@@ -1,0 +1,111 @@
+"""What a user can hand the commands that is not a clean scenario or plan: odd scenario names,
+an output folder that cannot be written, hand-edited plans and checkpoints; and runs whose
+workers wait long or are not needed."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+from common import checkpoint
+from common.coevolution import Coevolution
+from common.scenario import builtin_path, load_scenario
+from common.validate import validate_plan
+from helpers import SMALL, mapp, read_json, reference_plan
+
+pytestmark = pytest.mark.timeout(240)
+
+
+def test_a_scenario_name_that_is_not_a_key_segment_still_runs_over_zenoh(tmp_path):
+    text = builtin_path("scenario1-2").read_text().replace('name = "scenario1-2"',
+                                                          'name = "lab hall (1)"')
+    path = tmp_path / "lab hall (1).toml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    proc = mapp("run", str(path), "--no-track", "--no-figures", "--out", str(out), *SMALL)
+    assert proc.returncode == 0, proc.stderr
+    assert read_json(out / "report.json")["scenario"] == "lab hall (1)"
+
+
+def test_an_output_folder_that_cannot_be_made_is_refused_before_planning(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    proc = mapp("run", "scenario1-2", "--no-track", "--out", str(blocker / "out"), *SMALL)
+    assert proc.returncode == 2
+    assert "cannot create the output folder" in proc.stderr and "Traceback" not in proc.stderr
+    assert "epoch" not in proc.stderr                       # refused before anything started
+
+
+def test_a_plan_with_a_non_numeric_travel_time_is_refused(tmp_path):
+    plan = reference_plan("scenario1-2", 1, "ring")
+    plan["robots"][0]["travel_time"] = "n/a"
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(plan))
+    proc = mapp("validate", str(path))
+    assert proc.returncode == 2
+    assert "travel_time" in proc.stderr + proc.stdout and "Traceback" not in proc.stderr
+
+
+def test_a_robot_outside_its_speed_bounds_is_reported_not_time_checked():
+    """A tiny speed is a violation; it must not also stretch the dense time grid of the pair
+    check (spacing set by the fastest robot, length by the slowest) to billions of instants."""
+    plan = reference_plan("scenario1-2", 1, "ring")
+    plan["robots"][0]["speed"] = 0.01          # v_min is 0.05
+    report = validate_plan(plan, load_scenario("scenario1-2"))
+    assert [v.kind for v in report.violations if v.kind == "speed"] == ["speed"]
+    assert report.min_separation == float("inf")   # the only pair left unchecked
+
+
+@pytest.mark.parametrize("content", ["[]", '{"format": "mapp-checkpoint/1"}', "{", "null"])
+def test_malformed_checkpoints_are_refused(tmp_path, content):
+    path = tmp_path / "checkpoint.json"
+    path.write_text(content)
+    with pytest.raises(checkpoint.CheckpointError):
+        checkpoint.load(path, load_scenario("scenario1-2"))
+
+
+def test_a_checkpoint_with_broken_fields_is_refused_by_resume(tmp_path):
+    scenario = load_scenario("scenario1-2")
+    data = checkpoint.to_dict(Coevolution(scenario))
+    data["shared"] = data["shared"][:1]        # one robot's curve missing
+    path = tmp_path / "checkpoint.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(checkpoint.CheckpointError):
+        checkpoint.load(path, scenario)
+    proc = subprocess.run([sys.executable, "-m", "coordinator.service", "scenario1-2", "--resume",
+                           "--checkpoint", str(path), "--run-id", "t", "--out",
+                           str(tmp_path / "o")], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "malformed checkpoint" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_trackers_not_needed_are_ended_at_once(tmp_path):
+    """A tracked run without a feasible plan tracks nothing: its trackers are ended, not left
+    to wait out the 5 s grace for a stop that never comes."""
+    out = tmp_path / "o"
+    started = time.monotonic()
+    proc = mapp("run", "scenario1-8", "--no-figures", "--out", str(out), "--epochs", "1",
+                "--evaluations", "20")
+    wall = time.monotonic() - started
+    assert proc.returncode == 3, proc.stderr
+    report = read_json(out / "report.json")
+    assert "execution" not in report
+    assert wall - report["wall_s"] < 3.5, (wall, report["wall_s"])
+
+
+def test_trackers_wait_for_a_planning_coordinator_past_their_idle_timeout(tmp_path):
+    """Trackers hear nothing while the plan is made; with the coordinator up they must not give
+    up after their idle timeout (they used to, and were restarted until the run failed)."""
+    out = tmp_path / "o"
+    env = {**os.environ, "MAPP_AGENT_IDLE_TIMEOUT": "1"}
+    proc = mapp("run", "scenario1-2", "--no-figures", "--out", str(out), "--epochs", "20",
+                "--evaluations", "600", env=env)
+    assert proc.returncode == 0, proc.stderr
+    report = read_json(out / "report.json")
+    assert report["wall_s"] > 2.0                             # planning outlasted the timeout
+    assert "execution" in report and report["execution"]["collisions"] == 0
+    assert "restarting" not in proc.stderr
