@@ -49,8 +49,12 @@ def _finite(value: Any) -> Any:
     return value
 
 
+def json_text(data: dict) -> str:
+    return json.dumps(_finite(data), indent=2) + "\n"
+
+
 def write_json(path: str | os.PathLike, data: dict) -> None:
-    atomic_write_text(path, json.dumps(_finite(data), indent=2) + "\n")
+    atomic_write_text(path, json_text(data))
 
 
 def robot_entry(robot_id: str, degree: int, curve: Curve, length: float) -> dict:

@@ -25,6 +25,7 @@ from common.process import peak_rss_mb
 from common.scenario import ScenarioError, load_scenario
 from common.zsession import config_from_env_and_args, open_session
 
+from .checkpoint_writer import CheckpointWriter
 from .outputs import build_plan, build_report, output_folder_problem, write_outputs
 from .pool import PoolError, ZenohPool
 from .progress import Progress
@@ -60,18 +61,19 @@ def plan_over_zenoh(session: zenoh.Session, run_id: str, scenario: Scenario, *,
                     on_ready: Callable[[], None] | None = None) -> RunResult:
     """Discover agents, run Algorithm 1 over zenoh, return the plan and report.
 
-    `coevo` resumes a checkpointed run; `checkpoint_path` is written (atomically) after every
-    epoch. `before_close(result)` runs before the agents are told to stop: a deployment that
+    `coevo` resumes a checkpointed run; `checkpoint_path` is written (atomically, by a
+    background thread) after every epoch. `before_close(result)` runs before the agents are told to stop: a deployment that
     ends when the first worker exits (compose's --exit-code-from) then has the outputs already.
     `on_ready()` runs once every robot has a ready agent, as planning starts.
     """
     events: list[str] = []
     coevo = coevo or Coevolution(scenario)
+    writer = CheckpointWriter(checkpoint_path) if checkpoint_path is not None else None
 
     def on_epoch(record) -> None:
         progress.epoch(record)
-        if checkpoint_path is not None:
-            checkpoint.save(checkpoint_path, coevo)
+        if writer is not None:
+            writer.save(coevo)
 
     def event(text: str) -> None:
         events.append(text)
@@ -105,6 +107,8 @@ def plan_over_zenoh(session: zenoh.Session, run_id: str, scenario: Scenario, *,
             before_close(result)
     finally:
         pool.close()
+        if writer is not None:
+            writer.close()   # the last checkpoint is on disk when this returns
     return result
 
 

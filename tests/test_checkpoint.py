@@ -1,0 +1,32 @@
+"""Checkpoints: the writer thread keeps the newest state and reports a failed write."""
+from __future__ import annotations
+
+import pytest
+
+from common import checkpoint
+from common.coevolution import Coevolution
+from common.scenario import load_scenario
+from coordinator.checkpoint_writer import CheckpointWriter
+
+
+def test_the_writer_leaves_the_newest_state_on_disk(tmp_path):
+    scenario = load_scenario("scenario1-2")
+    coevo = Coevolution(scenario)
+    path = tmp_path / "checkpoint.json"
+    writer = CheckpointWriter(path)
+    for epoch in range(30):
+        coevo.epoch = epoch
+        writer.save(coevo)
+    coevo.epoch = 99            # changed after the last save: must not leak into the file
+    writer.close()
+    assert checkpoint.load(path, scenario).epoch == 29
+    assert not list(tmp_path.glob(".checkpoint.json.*"))     # no temporary files left
+
+
+def test_a_failed_write_is_raised_by_close(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    writer = CheckpointWriter(blocker / "checkpoint.json")   # its folder cannot exist
+    writer.save(Coevolution(load_scenario("scenario1-2")))
+    with pytest.raises(OSError):
+        writer.close()
