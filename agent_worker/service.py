@@ -86,8 +86,11 @@ class AgentService(Worker):
         except P.BadMessage:
             self.dropped += 1
             return
-        versions = self.cache.setdefault(msg["robot"], {})
-        versions[msg["version"]] = curve
+        self._remember(msg["robot"], msg["version"], curve)
+
+    def _remember(self, robot: int, version: int, curve: Curve) -> None:
+        versions = self.cache.setdefault(robot, {})
+        versions[version] = curve
         for old in sorted(versions)[:-4]:  # a few versions back cover the parallel snapshot
             del versions[old]
 
@@ -101,6 +104,8 @@ class AgentService(Worker):
         except (TypeError, ValueError):
             self.dropped += 1
             return
+        if "inline" in msg:   # the curve accepted last, sent along (see ZenohPool._dispatch)
+            self._store_inline(msg["inline"])
         try:
             reference = self._resolve(self.core.robot, msg["reference"])
             others = tuple(SharedCurve(r, v, self._resolve(r, v)) for r, v in sorted(wanted.items())
@@ -117,6 +122,17 @@ class AgentService(Worker):
                             violation=result.violation, evaluations=result.evaluations,
                             cpu_s=result.cpu_s, trace=[list(t) for t in result.trace],
                             stats=self.process_stats())
+
+    def _store_inline(self, inline) -> None:
+        try:
+            robot, version = int(inline["robot"]), int(inline["version"])
+            if not 0 <= robot < len(self.robot_ids) or version < 1:
+                raise P.BadMessage("inline curve: robot or version out of range")
+            curve = P.curve_from_wire(inline["curve"], self.core.encoding.n_control)
+        except (P.BadMessage, KeyError, TypeError, ValueError):
+            self.dropped += 1        # the owner's publication or a fetch still provide it
+            return
+        self._remember(robot, version, curve)
 
     def _on_decision(self, msg: dict) -> None:
         curve = self.candidates.pop(msg["request"], None)

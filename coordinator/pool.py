@@ -77,6 +77,10 @@ class ZenohPool:
         # them against its pending requests afterwards (they used to be dropped, and the run then
         # waited request_timeout for them).
         self.held: list[dict] = []
+        # The curve accepted last, sent along with the next request that names it: under the
+        # ring that request goes out at once, and the owner's own publication of the curve
+        # would reach the next agent a hop later (measured: 1.75 ms per turn of waiting).
+        self.last_accepted: tuple[int, int, Curve] | None = None
         self.next_request = 0
         self.dropped: dict[str, int] = {}
         self.lost_agents: list[str] = []
@@ -258,9 +262,14 @@ class ZenohPool:
         if request.robot not in self.robot_agent:
             self._assign(request.robot)
         agent = self.robot_agent[request.robot]
+        extra = {}
+        if self.last_accepted is not None:
+            robot, version, curve = self.last_accepted
+            if any(o.robot == robot and o.version == version for o in request.others):
+                extra["inline"] = {"robot": robot, "version": version, "curve": curve.to_wire()}
         self._send(P.agent_inbox(self.run, agent), "evolve", request=rid, epoch=request.epoch,
                    robot=request.robot, reference=request.reference.version,
-                   others={str(o.robot): o.version for o in request.others})
+                   others={str(o.robot): o.version for o in request.others}, **extra)
         return Pending(request, agent, time.monotonic())
 
     def _result(self, msg: dict, pending: Pending) -> EvolveResult | None:
@@ -292,6 +301,7 @@ class ZenohPool:
         self.candidates.pop(rid, None)
         if accepted:
             self.accepted[(result.robot, version)] = result.curve
+            self.last_accepted = (result.robot, version, result.curve)
         agent = self.robot_agent.get(result.robot)
         if agent is not None and rid is not None:
             self._send(P.agent_inbox(self.run, agent), "decision", request=rid,

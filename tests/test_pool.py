@@ -26,11 +26,13 @@ class ScriptedAgents:
         self.seq: dict[str, int] = {}
         self.script = {}
         self.sent = []
+        self.messages = []
 
     def put(self, key, payload, **_kw):
         msg = msgpack.unpackb(payload, raw=False)
         to = P.last_segment(key, 2)
         self.sent.append((msg["type"], to))
+        self.messages.append(msg)
         for action in self.script.pop((msg["type"], to), []):
             action(msg)
 
@@ -87,3 +89,79 @@ def test_a_result_that_arrives_during_a_reassignment_is_kept():
     assert pool.robot_agent == {0: "c", 1: "b"} and pool.lost_agents == ["a"]
     assert pool.dropped == {}
     assert ("evolve", "c") in agents.sent
+
+
+def test_the_curve_accepted_last_goes_along_with_the_next_request():
+    scenario = load_scenario("scenario1-2")
+    coevo = Coevolution(scenario, "ring")
+    agents = ScriptedAgents()
+    pool = ZenohPool(agents, RUN, scenario, request_timeout=5.0, agent_wait=5.0)
+    pool.queryable = NoQueries()
+    agents.pool = pool
+    for name, robot in (("a", 0), ("b", 1)):
+        agents.liveliness(name, zenoh.SampleKind.PUT)
+        agents.on("assign", name, agents.ready(name, robot))
+    pool.assign_all()
+    agents.on("evolve", "a", agents.result("a", coevo, 0))
+    (result,) = pool.evolve([coevo.request(0, 1, coevo.shared)])
+    assert coevo.consider(result)
+    pool.decided(result, True, coevo.shared[0].version)
+    agents.on("evolve", "b", agents.result("b", coevo, 1))
+    pool.evolve([coevo.request(1, 1, coevo.shared)])
+    to_b = [m for m in agents.messages if m["type"] == "evolve" and m["robot"] == 1][-1]
+    assert to_b["others"] == {"0": coevo.shared[0].version}
+    assert to_b["inline"]["robot"] == 0 and to_b["inline"]["version"] == coevo.shared[0].version
+    assert to_b["inline"]["curve"] == result.curve.to_wire()
+    to_a = [m for m in agents.messages if m["type"] == "evolve" and m["robot"] == 0][-1]
+    assert "inline" not in to_a                      # nothing accepted before it
+
+
+class RecordingSession:
+    """What an agent sends; it never answers a query (a fetch would time out)."""
+
+    def __init__(self):
+        self.sent = []
+        self.queries = 0
+
+    def put(self, key, payload, **_kw):
+        self.sent.append(msgpack.unpackb(payload, raw=False))
+
+    def get(self, selector, timeout):
+        self.queries += 1
+        return []
+
+
+def assigned_agent(session):
+    from agent_worker.service import AgentService
+    scenario = load_scenario("scenario1-2").with_planner(evaluations=40, population_factor=1)
+    agent = AgentService(session, RUN, "a1", version_timeout=0.5)
+    agent._on_assign({"agent": "a1", "robot": 0, "scenario": scenario.to_dict()})
+    assert session.sent[-1]["type"] == "ready"
+    return agent, Coevolution(scenario)
+
+
+def evolve_message(coevo, inline):
+    curve = coevo.geometry.encodings[1].straight_reference()
+    msg = {"type": "evolve", "request": 7, "epoch": 3, "robot": 0, "reference": 0,
+           "others": {"1": 5}}
+    if inline:
+        msg["inline"] = {"robot": 1, "version": 5, "curve": curve.to_wire()}
+    return msg
+
+
+def test_an_agent_takes_the_curve_sent_along_with_its_request():
+    session = RecordingSession()
+    agent, coevo = assigned_agent(session)
+    agent._on_evolve(evolve_message(coevo, inline=True))
+    assert session.sent[-1]["type"] == "result" and session.sent[-1]["request"] == 7
+    assert session.queries == 0                     # no wait for a publication, no fetch
+
+
+def test_without_the_curve_an_agent_asks_and_then_reports_the_missing_version():
+    session = RecordingSession()
+    agent, coevo = assigned_agent(session)
+    msg = evolve_message(coevo, inline=True)
+    msg["inline"]["curve"]["weights"] = [-1.0]      # malformed: dropped, not trusted
+    agent._on_evolve(msg)
+    assert agent.dropped == 1 and session.queries == 1
+    assert session.sent[-1]["type"] == "error" and "no version 5" in session.sent[-1]["reason"]
