@@ -94,7 +94,7 @@ def test_trackers_not_needed_are_ended_at_once(tmp_path):
     assert proc.returncode == 3, proc.stderr
     report = read_json(out / "report.json")
     assert "execution" not in report
-    assert wall - report["wall_s"] < 3.5, (wall, report["wall_s"])
+    assert wall - report["wall_s"] < 4.5, (wall, report["wall_s"])   # the grace alone is 5 s
 
 
 def test_trackers_wait_for_a_planning_coordinator_past_their_idle_timeout(tmp_path):

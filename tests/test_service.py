@@ -61,10 +61,13 @@ def test_ctrl_c_stops_everything(tmp_path):
     assert wait_for(lambda: not [p for p in agents if pid_alive(p)], 15), "agents left behind"
 
 
-def test_killed_agent_is_restarted_and_plan_unchanged(tmp_path):
+@pytest.mark.parametrize("schedule", ["ring", "parallel"])
+def test_killed_agent_is_restarted_and_plan_unchanged(tmp_path, schedule):
+    """Under parallel the other agent's result usually arrives while the dead one's robot is
+    being reassigned: it must be kept, not dropped (the run then waited 600 s for it)."""
     out = tmp_path / "o"
     args = ["run", "scenario1-2", "--seed", "3", "--no-track", "--no-figures", "--out", str(out),
-            "--epochs", "40", "--evaluations", "1000"]
+            "--epochs", "40", "--evaluations", "1000", "--schedule", schedule]
     proc = start_mapp(*args)
     run_tag = f"-{proc.pid}-"
     agents = wait_for(lambda: len(processes_with(run_tag)) >= 2 and processes_with(run_tag), 60)
@@ -77,7 +80,8 @@ def test_killed_agent_is_restarted_and_plan_unchanged(tmp_path):
     output, _ = proc.communicate(timeout=180)
     assert proc.returncode == 0, output
     assert "restarting" in output
-    ref = reference_plan("scenario1-2", 3, "ring", epochs=40, evaluations=1000)
+    assert read_json(out / "report.json")["dropped_messages"] == {}
+    ref = reference_plan("scenario1-2", 3, schedule, epochs=40, evaluations=1000)
     assert read_json(out / "plan.json")["robots"] == ref["robots"]
 
 
