@@ -60,19 +60,24 @@ class ScriptedAgents:
         return reply
 
 
-def test_a_result_that_arrives_during_a_reassignment_is_kept():
+def scripted_pool(schedule: str):
+    """A pool over scenario1-2 whose robots went to the scripted agents a and b."""
     scenario = load_scenario("scenario1-2")
-    coevo = Coevolution(scenario, "parallel")
+    coevo = Coevolution(scenario, schedule)
     agents = ScriptedAgents()
     pool = ZenohPool(agents, RUN, scenario, request_timeout=5.0, agent_wait=5.0)
     pool.queryable = NoQueries()
     agents.pool = pool
-    for name in ("a", "b"):
+    for name, robot in (("a", 0), ("b", 1)):
         agents.liveliness(name, zenoh.SampleKind.PUT)
-    agents.on("assign", "a", agents.ready("a", 0))
-    agents.on("assign", "b", agents.ready("b", 1))
+        agents.on("assign", name, agents.ready(name, robot))
     pool.assign_all()
     assert pool.robot_agent == {0: "a", 1: "b"}
+    return coevo, agents, pool
+
+
+def test_a_result_that_arrives_during_a_reassignment_is_kept():
+    coevo, agents, pool = scripted_pool("parallel")
 
     # a dies as soon as it is asked and a spare c appears; b's result arrives while c is being
     # assigned a's robot, before c is ready
@@ -92,16 +97,7 @@ def test_a_result_that_arrives_during_a_reassignment_is_kept():
 
 
 def test_the_curve_accepted_last_goes_along_with_the_next_request():
-    scenario = load_scenario("scenario1-2")
-    coevo = Coevolution(scenario, "ring")
-    agents = ScriptedAgents()
-    pool = ZenohPool(agents, RUN, scenario, request_timeout=5.0, agent_wait=5.0)
-    pool.queryable = NoQueries()
-    agents.pool = pool
-    for name, robot in (("a", 0), ("b", 1)):
-        agents.liveliness(name, zenoh.SampleKind.PUT)
-        agents.on("assign", name, agents.ready(name, robot))
-    pool.assign_all()
+    coevo, agents, pool = scripted_pool("ring")
     agents.on("evolve", "a", agents.result("a", coevo, 0))
     (result,) = pool.evolve([coevo.request(0, 1, coevo.shared)])
     assert coevo.consider(result)
