@@ -109,3 +109,18 @@ def test_trackers_wait_for_a_planning_coordinator_past_their_idle_timeout(tmp_pa
     assert report["wall_s"] > 2.0                             # planning outlasted the timeout
     assert "execution" in report and report["execution"]["collisions"] == 0
     assert "restarting" not in proc.stderr
+
+
+def test_outputs_get_the_permissions_of_a_plain_file(tmp_path):
+    """Written atomically through a temporary file, but readable as any file the user writes
+    (mkstemp alone makes them 0600: a host user could not read a container's plan)."""
+    from common.plan import write_json
+    old = os.umask(0o022)
+    try:
+        write_json(tmp_path / "plan.json", {"a": 1})
+        os.umask(0o077)
+        write_json(tmp_path / "private.json", {"a": 1})
+    finally:
+        os.umask(old)
+    assert (tmp_path / "plan.json").stat().st_mode & 0o777 == 0o644
+    assert (tmp_path / "private.json").stat().st_mode & 0o777 == 0o600
