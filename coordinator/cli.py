@@ -162,11 +162,12 @@ def cmd_run(args) -> int:
 def preload_figures() -> None:
     """Import matplotlib (about 0.5 s) in the background once the agents plan: the coordinator
     mostly waits for them, and under the ring schedule a core is idle. (Not earlier: the agents'
-    start-up needs both cores.) The figures' own import then waits for this one to finish."""
+    start-up needs both cores.) The figures' own import then waits for this one to finish. Not a
+    daemon: a run that fails right after this exits once the import is done, not in the middle."""
     import importlib
     import threading
     threading.Thread(target=importlib.import_module, args=("coordinator.figures",),
-                     name="preload-figures", daemon=True).start()
+                     name="preload-figures").start()
 
 
 @dataclass
