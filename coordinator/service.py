@@ -124,11 +124,16 @@ def write_run(out: Path, result: RunResult, scenario: Scenario, *, figures: bool
 
 def add_planner_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="scenario file (.toml/.json) or built-in name")
-    p.add_argument("--seed", type=int)
+    p.add_argument("--seed", type=int, help="seed of every random choice (default: the "
+                   "scenario's, else 1)")
     p.add_argument("--out", help="output folder (default out/SCENARIO)")
-    p.add_argument("--schedule", choices=["ring", "parallel"])
-    p.add_argument("--epochs", type=int)
-    p.add_argument("--evaluations", type=int)
+    p.add_argument("--schedule", choices=["ring", "parallel"],
+                   help="ring (the paper's, default): one robot after the other in a random "
+                        "order per epoch; parallel: all at once, candidates then considered "
+                        "best first")
+    p.add_argument("--epochs", type=int, help="epochs after initialisation (paper: 20)")
+    p.add_argument("--evaluations", type=int,
+                   help="fitness evaluations per robot and epoch (paper: 1000)")
     p.add_argument("--no-figures", action="store_true", help="skip paths.png/convergence.png")
 
 
