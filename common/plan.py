@@ -102,6 +102,20 @@ def _floats(value) -> np.ndarray:
     return np.asarray(value, dtype=float)
 
 
+def _degree(value) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value):
+        raise ValueError(f"must be an integer, got {value!r}")
+    if value < 2:
+        raise ValueError("must be >= 2 (a degree-1 curve has corners, with no curvature bound)")
+    return int(value)
+
+
+def _identifier(value) -> str:
+    if not isinstance(value, str) or not value:
+        raise ValueError(f"must be a non-empty string, got {value!r}")
+    return value
+
+
 def _field(where: str, entry: dict, name: str, convert):
     if name not in entry:
         raise PlanError(f"{where}.{name}: missing")
@@ -121,22 +135,30 @@ def read_plan(path: str | os.PathLike) -> dict:
     robots = data.get("robots")
     if not isinstance(robots, list) or not robots:
         raise PlanError(f"{path}: robots: expected a non-empty list")
+    if "scenario" in data and not isinstance(data["scenario"], dict):
+        raise PlanError(f"{path}: scenario: expected the scenario as planned (a table)")
+    ids = []
     for i, r in enumerate(robots):
         where = f"{path}: robots[{i}]"
         if not isinstance(r, dict):
             raise PlanError(f"{where}: expected an object")
-        degree = _field(where, r, "degree", int)
+        degree = _field(where, r, "degree", _degree)
         knots = _field(where, r, "knots", _floats)
         points = _field(where, r, "control_points", _floats)
         weights = _field(where, r, "weights", _floats)
         speed = _field(where, r, "speed", float)
-        _field(where, r, "id", str)
+        ids.append(_field(where, r, "id", _identifier))
         for optional in ("length", "travel_time"):
             if r.get(optional) is not None and not np.isfinite(_field(where, r, optional, float)):
                 raise PlanError(f"{where}.{optional}: must be finite")
         n = len(weights)
-        if (points.shape != (n, 2) or knots.shape != (n + degree + 1,) or degree < 1
-                or not np.all(np.isfinite(points)) or not np.all(np.isfinite(knots))
-                or not np.all(weights > 0) or np.any(np.diff(knots) < 0) or not speed > 0):
+        if (weights.ndim != 1 or points.shape != (n, 2) or knots.shape != (n + degree + 1,)
+                or degree >= n or not np.all(np.isfinite(points))
+                or not np.all(np.isfinite(knots)) or not np.all(np.isfinite(weights))
+                or not np.all(weights > 0) or np.any(np.diff(knots) < 0)
+                or not knots[n] > knots[degree] or not (speed > 0 and np.isfinite(speed))):
             raise PlanError(f"{where}: inconsistent degree/knots/control_points/weights/speed")
+    duplicates = sorted({i for i in ids if ids.count(i) > 1})
+    if duplicates:
+        raise PlanError(f"{path}: robots: duplicate id {', '.join(duplicates)}")
     return data

@@ -104,7 +104,7 @@ def _read_document(path: Path, file: str) -> dict[str, Any]:
     except OSError as exc:
         raise ScenarioError(file, "<file>", f"cannot read file: {exc.strerror or exc}") from None
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")   # a byte-order mark, as some editors write, is fine
     except UnicodeDecodeError as exc:
         raise ScenarioError(file, "<file>", f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     try:
@@ -226,17 +226,23 @@ def _at_least(n: int) -> _Spec:
     return _Spec(_integer, lambda v: v >= n, f"must be >= {n}")
 
 
+def _between(lo: int, hi: int, why: str = "") -> _Spec:
+    return _Spec(_integer, lambda v: lo <= v <= hi, f"must be in [{lo}, {hi}]{why}")
+
+
 # Every robot field that may come from [robot_defaults]; all are strictly positive.
 _ROBOT_SPECS: dict[str, _Spec] = {name: _POSITIVE for name in ROBOT_DEFAULT_FIELDS}
 
 _PLANNER_SPECS: dict[str, _Spec] = {
-    "degree": _at_least(1),
-    "free_points": _at_least(1),
-    "samples": _at_least(10),
+    # Degree 1 is a polyline: its corners have no curvature to bound. The upper bounds keep a
+    # typo from ending in an out-of-memory kill instead of a refusal.
+    "degree": _between(2, 10, " (2: the lowest with a curvature)"),
+    "free_points": _between(1, 64),
+    "samples": _between(10, 20000),
     "time_step": _POSITIVE,
-    "epochs": _at_least(1),
-    "evaluations": _at_least(1),
-    "population_factor": _at_least(1),
+    "epochs": _between(1, 100000),
+    "evaluations": _between(1, 10**8),
+    "population_factor": _between(1, 1000),
     "seed": _at_least(0),
     "alpha1": _NON_NEGATIVE,
     "alpha2": _NON_NEGATIVE,

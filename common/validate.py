@@ -24,7 +24,7 @@ TIME_STEP_MOTION = 1e-3  # m: the relative motion of two robots between checked 
 
 @dataclass(frozen=True)
 class Violation:
-    kind: str       # pose, heading, speed, clearance, curvature, timing, separation
+    kind: str       # curve, pose, heading, reversal, speed, clearance, curvature, timing, separation
     robots: tuple[str, ...]
     message: str
 
@@ -65,6 +65,9 @@ class DenseCurve:
 def dense_curve(robot: Robot, entry: dict, n: int = DENSE_SAMPLES) -> DenseCurve:
     degree = int(entry["degree"])
     knots = np.asarray(entry["knots"], dtype=float)
+    # The same curve on knots scaled to [0, 1] (a plan's own are already): knots of 1e-300
+    # would make the parametric derivatives overflow.
+    knots = (knots - knots[0]) / (knots[-1] - knots[0])
     lo, hi = valid_domain(knots, degree)
     params = np.linspace(lo, hi, n)
     basis = NurbsBasis(len(knots) - degree - 1, degree, params, knots=knots)
@@ -81,21 +84,37 @@ def _angle_error(direction: np.ndarray, heading: float) -> float:
     return float(abs((ang + np.pi) % (2 * np.pi) - np.pi))
 
 
-def _check_robot(rep: ValidationReport, dc: DenseCurve, entry: dict, field_: ObstacleField):
+def _check_robot(rep: ValidationReport, dc: DenseCurve, entry: dict,
+                 field_: ObstacleField) -> bool:
+    """Record the robot's own violations; False if its curve is unusable for the pair check."""
     r, rid = dc.robot, dc.robot.id
     add = lambda kind, msg: rep.violations.append(Violation(kind, (rid,), f"{rid}: {msg}"))
     pts = dc.points
+    speed = dc.samples.speed[0]
+    if not (np.all(np.isfinite(pts)) and np.all(np.isfinite(speed))):
+        add("curve", "the curve has non-finite points (weights or knots out of range)")
+        return False
+    moving = np.flatnonzero(speed > 1e-3 * speed.mean())
+    if moving.size < 2 or dc.length <= 1e-9:
+        add("curve", "the curve does not move: every control point is the same")
+        return False
     for name, pose, p in (("start", r.start, pts[0]), ("goal", r.goal, pts[-1])):
         err = float(np.hypot(p[0] - pose[0], p[1] - pose[1]))
         if err > POSITION_TOL:
             add("pose", f"curve {name} {p.round(4).tolist()} is {err:.3g} m from the {name} pose")
-    speed = dc.samples.speed[0]
-    moving = np.flatnonzero(speed > 1e-3 * speed.mean())
     d1 = dc.samples.d1[0]
     for name, idx, heading in (("start", moving[0], r.start[2]), ("goal", moving[-1], r.goal[2])):
         err = _angle_error(d1[idx], heading)
         if err > HEADING_TOL:
             add("heading", f"{name} heading off by {np.degrees(err):.3g} deg")
+    # A cusp (the path doubling back) has zero parametric speed at a point, where curvature is
+    # undefined and the stationary mask above hides it: but the tangent flips across it.
+    tangent = d1[moving] / speed[moving, None]
+    flips = np.flatnonzero(np.sum(tangent[1:] * tangent[:-1], axis=1) < 0.0)
+    if flips.size:
+        p = pts[moving[flips[0]]]
+        add("reversal", f"the path doubles back near ({p[0]:.3f}, {p[1]:.3f}): a robot cannot "
+                        "drive it forward at constant speed")
     if not (r.v_min - 1e-12 <= dc.speed <= r.v_max + 1e-12):
         add("speed", f"speed {dc.speed:.4g} m/s outside [{r.v_min}, {r.v_max}]")
     gap = np.diff(dc.arc)
@@ -103,13 +122,13 @@ def _check_robot(rep: ValidationReport, dc: DenseCurve, entry: dict, field_: Obs
     certified = field_.clearance(pts) - half_gap
     k = int(np.argmin(certified))
     rep.min_clearance[rid] = float(certified[k])
-    if certified[k] < r.safety_radius - DISTANCE_TOL:
+    if not certified[k] >= r.safety_radius - DISTANCE_TOL:    # NaN fails too
         add("clearance", f"clearance {certified[k]:.4f} m < rho {r.safety_radius} m near "
                          f"({pts[k, 0]:.3f}, {pts[k, 1]:.3f})")
     ratio = dc.samples.curvature()[0] * dc.speed / r.omega_max
     k = int(np.argmax(ratio))
     rep.max_curvature_ratio[rid] = float(ratio[k])
-    if ratio[k] > 1.0 + 1e-9:
+    if not ratio[k] <= 1.0 + 1e-9:                             # NaN fails too
         add("curvature", f"curvature {ratio[k] * r.omega_max / dc.speed:.4g} 1/m > "
                          f"omega_max/v = {r.omega_max / dc.speed:.4g} 1/m near "
                          f"({pts[k, 0]:.3f}, {pts[k, 1]:.3f})")
@@ -117,6 +136,7 @@ def _check_robot(rep: ValidationReport, dc: DenseCurve, entry: dict, field_: Obs
     actual = dc.length / dc.speed
     if claimed is not None and abs(float(claimed) - actual) > 1e-3 * actual + 1e-6:
         add("timing", f"travel_time {float(claimed):.4f} s but length/speed = {actual:.4f} s")
+    return True
 
 
 def _check_pairs(rep: ValidationReport, curves: list[DenseCurve]):
@@ -160,7 +180,7 @@ def validate_plan(plan: dict, scenario: Scenario) -> ValidationReport:
     for robot in scenario.robots:
         if robot.id in entries:
             dc = dense_curve(robot, entries[robot.id])
-            _check_robot(rep, dc, entries[robot.id], field_)
-            curves.append(dc)
+            if _check_robot(rep, dc, entries[robot.id], field_):
+                curves.append(dc)
     _check_pairs(rep, curves)
     return rep

@@ -76,8 +76,10 @@ def cmd_validate(args) -> int:
         plan = read_plan(args.plan)
         if args.scenario:
             scenario = load_scenario(args.scenario)
+        elif "scenario" not in plan:
+            raise PlanError(f"{args.plan}: scenario: missing (give the scenario with --scenario)")
         else:
-            scenario = scenario_from_dict(plan.get("scenario"), file=f"{args.plan} (scenario)")
+            scenario = scenario_from_dict(plan["scenario"], file=f"{args.plan} (scenario)")
     except (PlanError, ScenarioError) as exc:
         print(f"mapp validate: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -105,8 +107,8 @@ def cmd_run(args) -> int:
     except ScenarioError as exc:
         print(f"mapp run: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    out = Path(args.out or Path("out") / scenario.name)
-    from .outputs import output_folder_problem
+    from .outputs import default_output_folder, output_folder_problem
+    out = Path(args.out) if args.out else default_output_folder(scenario.name)
     problem = output_folder_problem(out)
     if problem:
         print(f"mapp run: {problem}", file=sys.stderr)
@@ -145,7 +147,11 @@ def cmd_run(args) -> int:
     except OSError as exc:   # e.g. the disk filled up while writing
         progress.note(f"mapp run: cannot write the outputs in {out}: {exc}")
         return EXIT_ERROR
-    feasible = result.coevo.feasible
+    feasible = result.plan["feasible"]
+    check = result.plan.get("dense_check") or {}
+    if check.get("violations"):
+        progress.note(f"mapp run: the planner's solution fails the dense check: "
+                      f"{check['violations'][0]}")
     progress.note(f"{'feasible' if feasible else 'NO feasible plan'}: cost {result.coevo.cost:.3f}, "
                   f"violation {result.coevo.violation:.4g}, first feasible epoch "
                   f"{result.coevo.epochs_to_feasible}; wrote {out}/plan.json, report.json"
@@ -183,16 +189,18 @@ def tracking_line(execution: dict) -> str:
     worst = max(r["max_tube_deviation_m"] - r["tube_radius_m"] for r in execution["robots"])
     late = max(abs((r["arrival_time_s"] or float("inf")) - r["planned_time_s"])
                for r in execution["robots"])
+    separation = execution["min_separation_m"]   # None with a single robot
+    separation = "n/a" if separation is None else f"{separation:.3f} m"
     return (f"tracked with Du = {execution['disturbance_m_s']:.4f} m/s "
             f"({execution['disturbance_mode']}): min separation "
-            f"{execution['min_separation_m']:.3f} m, collisions {execution['collisions']}, "
+            f"{separation}, collisions {execution['collisions']}, "
             f"worst tube excess {1000 * worst:+.1f} mm, worst arrival error {late:.2f} s")
 
 
 def plan_and_track(result, scenario, track: TrackSettings | None, tracker_pool=None,
                    progress=None):
     """Tracking stage: refuse an unsafe disturbance, else execute (processes or in-process)."""
-    if track is None or not result.coevo.feasible:
+    if track is None or not result.plan["feasible"]:
         return result
     from .tracking import MarginError, track_inprocess, track_options
     try:

@@ -2,19 +2,30 @@
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 from common.coevolution import Coevolution
 from common.plan import REPORT_FORMAT, make_plan, write_json
 from common.problem import evaluate_solution
+from common.validate import validate_plan
 
 
 def build_plan(coevo: Coevolution) -> dict:
+    """The plan of the accepted complete solution. A solution the planner found feasible is
+    also put through the dense check of `mapp validate` (about 0.06 s for 8 robots): the
+    planner's check is sampled, and a plan the dense check rejects (a path that doubles back
+    where its parametric speed vanishes, say) is not reported feasible."""
     curves = [s.curve for s in coevo.shared]
     evals = evaluate_solution(coevo.geometry, curves)
-    return make_plan(coevo.scenario, curves, [float(e.length[0]) for e in evals],
+    plan = make_plan(coevo.scenario, curves, [float(e.length[0]) for e in evals],
                      seed=coevo.scenario.planner.seed, feasible=coevo.feasible,
                      cost=coevo.cost, violation=coevo.violation)
+    if coevo.feasible:
+        violations = [v.message for v in validate_plan(plan, coevo.scenario).violations]
+        plan["dense_check"] = {"passed": not violations, "violations": violations}
+        plan["feasible"] = not violations
+    return plan
 
 
 def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], wall_s: float,
@@ -27,7 +38,7 @@ def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], wall_s: 
         "seed": coevo.scenario.planner.seed,
         "schedule": coevo.schedule,
         "transport": transport,
-        "feasible": coevo.feasible,
+        "feasible": plan["feasible"],
         "cost": coevo.cost,
         "violation": coevo.violation,
         "epochs": coevo.epoch,
@@ -45,12 +56,19 @@ def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], wall_s: 
              "robot_violations": h.robot_violations}
             for h in coevo.history
         ],
+        "dense_check": plan.get("dense_check"),
         "dropped_messages": dropped or {},
         "events": events or [],
     }
     if execution is not None:
         report["execution"] = execution
     return report
+
+
+def default_output_folder(scenario_name: str) -> Path:
+    """out/NAME, with NAME made a plain folder name ("../x" or "/tmp/x" must not escape out/)."""
+    name = re.sub(r"[^A-Za-z0-9_.-]", "_", scenario_name).strip(".") or "scenario"
+    return Path("out") / name
 
 
 def output_folder_problem(out: Path) -> str | None:

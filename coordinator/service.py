@@ -26,7 +26,8 @@ from common.scenario import ScenarioError, load_scenario
 from common.zsession import config_from_env_and_args, open_session
 
 from .checkpoint_writer import CheckpointWriter
-from .outputs import build_plan, build_report, output_folder_problem, write_outputs
+from .outputs import (build_plan, build_report, default_output_folder, output_folder_problem,
+                      write_outputs)
 from .pool import PoolError, ZenohPool
 from .progress import Progress
 
@@ -178,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     except ScenarioError as exc:
         print(f"mapp-coordinator: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out or Path("out") / scenario.name)
+    out = Path(args.out) if args.out else default_output_folder(scenario.name)
     problem = output_folder_problem(out)
     if problem:
         print(f"mapp-coordinator: {problem}", file=sys.stderr)
@@ -214,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("mapp-coordinator: interrupted", file=sys.stderr)
         return 1
-    progress.note(f"wrote {out}/plan.json ({'feasible' if result.coevo.feasible else 'infeasible'})")
+    progress.note(f"wrote {out}/plan.json ({'feasible' if result.plan['feasible'] else 'infeasible'})")
     return 0
 
 

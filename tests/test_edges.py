@@ -124,3 +124,108 @@ def test_outputs_get_the_permissions_of_a_plain_file(tmp_path):
         os.umask(old)
     assert (tmp_path / "plan.json").stat().st_mode & 0o777 == 0o644
     assert (tmp_path / "private.json").stat().st_mode & 0o777 == 0o600
+
+
+def scenario_file(tmp_path, name, edit):
+    """A copy of scenario1-2 with `edit(text) -> text` applied."""
+    path = tmp_path / f"{name}.toml"
+    path.write_text(edit(builtin_path("scenario1-2").read_text()))
+    return path
+
+
+def test_a_single_robot_run_is_tracked_and_reported(tmp_path):
+    text = builtin_path("scenario1-2").read_text()
+    one = text[:text.index("[[robots]]", text.index("[[robots]]") + 1)]   # r1 only
+    path = tmp_path / "one.toml"
+    path.write_text(one)
+    proc = mapp("run", str(path), "--transport", "inprocess", "--no-figures", "--out",
+                str(tmp_path / "o"), *SMALL)
+    assert proc.returncode == 0, proc.stderr
+    assert "min separation n/a" in proc.stderr
+    assert read_json(tmp_path / "o" / "report.json")["execution"]["collisions"] == 0
+
+
+def test_degree_1_is_refused():
+    from common.scenario import ScenarioError, scenario_from_dict
+    data = load_scenario("scenario1-2").to_dict()
+    data["planner"]["degree"] = 1
+    with pytest.raises(ScenarioError, match="degree"):
+        scenario_from_dict(data, file="x.json")
+
+
+@pytest.mark.parametrize("name, folder", [("../up", "_up"), ("/tmp/abs", "_tmp_abs"),
+                                          ("lab hall", "lab_hall"), ("..", "scenario")])
+def test_the_default_output_folder_stays_inside_out(name, folder):
+    from pathlib import Path
+
+    from coordinator.outputs import default_output_folder
+    assert default_output_folder(name) == Path("out") / folder
+
+
+@pytest.mark.parametrize("change", [
+    lambda r: r.update(id=[1]),
+    lambda r: r.update(degree=3.7),
+    lambda r: r.update(degree=True),
+    lambda r: r.update(degree=len(r["weights"])),
+    lambda r: r.update(weights=[float("inf")] * len(r["weights"])),
+])
+def test_hand_edited_plans_are_refused_not_crashed_on(tmp_path, change):
+    plan = reference_plan("scenario1-2", 1, "ring")
+    change(plan["robots"][0])
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(plan))
+    proc = mapp("validate", str(path))
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "robots[0]" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_duplicate_robot_ids_in_a_plan_are_refused(tmp_path):
+    plan = reference_plan("scenario1-2", 1, "ring")
+    plan["robots"][1]["id"] = plan["robots"][0]["id"]
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(plan))
+    proc = mapp("validate", str(path))
+    assert proc.returncode == 2 and "duplicate id" in proc.stderr
+
+
+def test_a_curve_that_never_moves_is_a_violation():
+    plan = reference_plan("scenario1-2", 1, "ring")
+    robot = plan["robots"][0]
+    robot["control_points"] = [[-1.3, -0.7]] * len(robot["control_points"])
+    report = validate_plan(plan, load_scenario("scenario1-2"))
+    assert "curve" in [v.kind for v in report.violations]
+
+
+def test_scaled_knots_give_the_same_verdict():
+    """The same curve on knots scaled by 1e-300: derivatives would overflow to NaN, and NaN
+    compared as 'within bounds'."""
+    plan = reference_plan("scenario1-2", 1, "ring")
+    before = validate_plan(plan, load_scenario("scenario1-2"))
+    for robot in plan["robots"]:
+        robot["knots"] = [k * 1e-300 for k in robot["knots"]]
+    after = validate_plan(plan, load_scenario("scenario1-2"))
+    assert after.feasible == before.feasible
+    assert after.max_curvature_ratio == pytest.approx(before.max_curvature_ratio, abs=1e-6)
+
+
+def test_a_path_that_doubles_back_is_not_reported_feasible(tmp_path):
+    """A goal on the start: the planner's sampled curvature misses the cusp where the path turns
+    back (its parametric speed vanishes there); the dense check catches it, and the run says so."""
+    path = scenario_file(tmp_path, "same", lambda t: t.replace(
+        "goal = [1.3, 0.7, 0.4939413689195812]", "goal = [-1.3, -0.7, 0.4939413689195812]"))
+    out = tmp_path / "o"
+    proc = mapp("run", str(path), "--transport", "inprocess", "--no-track", "--no-figures",
+                "--out", str(out), "--epochs", "1", "--evaluations", "100")
+    assert proc.returncode == 3, proc.stderr
+    assert "doubles back" in proc.stderr
+    plan = read_json(out / "plan.json")
+    assert plan["feasible"] is False and plan["dense_check"]["violations"]
+    assert read_json(out / "report.json")["feasible"] is False
+    check = mapp("validate", str(out / "plan.json"))
+    assert check.returncode == 1 and "[reversal]" in check.stdout
+
+
+def test_a_byte_order_mark_is_accepted(tmp_path):
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + builtin_path("scenario1-2").read_bytes())
+    assert load_scenario(str(path)).robot_ids == ("r1", "r2")
