@@ -6,7 +6,6 @@ import os
 import re
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 from common.plan import PlanError, read_plan
@@ -22,23 +21,12 @@ class Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .service import add_planner_arguments
+    from .service import add_planner_arguments, add_tracking_arguments
     p = Parser(prog="mapp", description="Co-evolutionary multi-robot path planning over zenoh.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
     run = sub.add_parser("run", help="plan (and track) a scenario on this machine")
     add_planner_arguments(run)
-    run.add_argument("--no-track", action="store_true", help="plan only, do not run trackers")
-    run.add_argument("--disturbance", type=float, default=None, metavar="DU",
-                     help="bound of the trackers' velocity disturbance, m/s "
-                          "(default: the largest the safety margin allows)")
-    run.add_argument("--disturbance-mode", choices=["random", "worst"], default="random",
-                     help="random bounded disturbance, or worst case pushing away from the path")
-    run.add_argument("--schedule-keeping", action="store_true",
-                     help="trackers adjust speed within [v_min, v_max] to stay on schedule")
-    run.add_argument("--gif", action="store_true", help="also write execution.gif")
-    run.add_argument("--time-scale", type=float, default=0.0,
-                     help="trackers' clock: 0 lockstep as fast as possible (deterministic, "
-                          "default), 1 real time, 10 ten times faster than real time")
+    add_tracking_arguments(run)
     run.add_argument("--transport", choices=["zenoh", "inprocess"], default="zenoh",
                      help="zenoh: agent processes (default); inprocess: the reference driver")
     run.add_argument("--agent-wait", type=float, default=60.0)
@@ -97,13 +85,11 @@ def cmd_validate(args) -> int:
 
 def cmd_run(args) -> int:
     from .service import load_planned_scenario, write_run
+    from .tracking import track_settings, tracking_line
     started = time.perf_counter()
     try:
         scenario = load_planned_scenario(args)
-        if args.disturbance is not None and not args.disturbance >= 0:
-            raise ScenarioError("<command line>", "--disturbance", "must be >= 0")
-        if not args.time_scale >= 0:
-            raise ScenarioError("<command line>", "--time-scale", "must be >= 0")
+        track = track_settings(args)
     except ScenarioError as exc:
         print(f"mapp run: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -119,9 +105,6 @@ def cmd_run(args) -> int:
                   f"{scenario.planner.seed}, schedule {scenario.planner.schedule}, "
                   f"{scenario.planner.epochs} epochs x {scenario.planner.evaluations} evaluations, "
                   f"transport {args.transport}")
-    track = None if args.no_track else TrackSettings(args.disturbance, args.disturbance_mode,
-                                                     args.schedule_keeping, args.gif,
-                                                     args.time_scale)
 
     def finish(result) -> None:
         result.report["wall_s"] = time.perf_counter() - started
@@ -176,56 +159,8 @@ def preload_figures() -> None:
                      name="preload-figures").start()
 
 
-@dataclass
-class TrackSettings:
-    disturbance: float | None
-    mode: str
-    schedule_keeping: bool
-    gif: bool
-    time_scale: float = 0.0
-
-
-def tracking_line(execution: dict) -> str:
-    worst = max(r["max_tube_deviation_m"] - r["tube_radius_m"] for r in execution["robots"])
-    late = max(abs((r["arrival_time_s"] or float("inf")) - r["planned_time_s"])
-               for r in execution["robots"])
-    separation = execution["min_separation_m"]   # None with a single robot
-    separation = "n/a" if separation is None else f"{separation:.3f} m"
-    return (f"tracked with Du = {execution['disturbance_m_s']:.4f} m/s "
-            f"({execution['disturbance_mode']}): min separation "
-            f"{separation}, collisions {execution['collisions']}, "
-            f"worst tube excess {1000 * worst:+.1f} mm, worst arrival error {late:.2f} s")
-
-
-def plan_and_track(result, scenario, track: TrackSettings | None, tracker_pool=None,
-                   progress=None):
-    """Tracking stage: refuse an unsafe disturbance, else execute (processes or in-process)."""
-    if track is None or not result.plan["feasible"]:
-        return result
-    from .tracking import MarginError, track_inprocess, track_options
-    try:
-        options = track_options(result.plan, scenario, track.disturbance, mode=track.mode,
-                                schedule_keeping=track.schedule_keeping,
-                                time_scale=track.time_scale)
-    except MarginError as exc:
-        result.refusal = str(exc)
-        result.report["execution"] = {"refused": str(exc)}
-        return result
-    if progress is not None:
-        progress.note(f"tracking {len(scenario.robots)} robots: Du = {options.disturbance:.4f} m/s "
-                      f"({options.mode}), {options.t_max:.0f} s of motion"
-                      + (" in lockstep" if options.time_scale <= 0 else
-                         f" at {options.time_scale:g}x real time"))
-    if tracker_pool is None:
-        summary, execution = track_inprocess(result.plan, scenario, options)
-    else:
-        summary, execution = tracker_pool.execute(result.plan, scenario, options)
-    result.report["execution"] = summary
-    result.execution = execution
-    return result
-
-
 def run_inprocess(scenario, progress, started, track):
+    from .tracking import plan_and_track
     from common.coevolution import Coevolution, InProcessPool, run_coevolution
     from common.process import peak_rss_mb
     from .outputs import build_plan, build_report
@@ -251,7 +186,7 @@ def run_embedded(scenario, progress, started, out: Path, agent_wait: float, trac
     from .local import AgentSupervisor
     from .pool import PoolError
     from .service import coordinator_presence, plan_over_zenoh
-    from .tracking import TrackerPool, TrackingError
+    from .tracking import TrackerPool, TrackingError, plan_and_track
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     # Run ids are [A-Za-z0-9_-]{1,64} (they are key segments); scenario names may be anything.

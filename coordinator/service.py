@@ -29,6 +29,7 @@ from .checkpoint_writer import CheckpointWriter
 from .outputs import (build_plan, build_report, default_output_folder, output_folder_problem,
                       write_outputs)
 from .pool import PoolError, ZenohPool
+from .tracking import TrackingError
 from .progress import Progress
 
 
@@ -138,6 +139,22 @@ def add_planner_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip paths.png/convergence.png")
 
 
+def add_tracking_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--no-track", action="store_true",
+                   help="plan only, do not dispatch the plan to trackers")
+    p.add_argument("--disturbance", type=float, default=None, metavar="DU",
+                   help="bound of the trackers' velocity disturbance, m/s "
+                        "(default: the largest the safety margin allows)")
+    p.add_argument("--disturbance-mode", choices=["random", "worst"], default="random",
+                   help="random bounded disturbance, or worst case pushing away from the path")
+    p.add_argument("--schedule-keeping", action="store_true",
+                   help="trackers adjust speed within [v_min, v_max] to stay on schedule")
+    p.add_argument("--gif", action="store_true", help="also write execution.gif")
+    p.add_argument("--time-scale", type=float, default=0.0,
+                   help="trackers' clock: 0 lockstep as fast as possible (deterministic, "
+                        "default), 1 real time, 10 ten times faster than real time")
+
+
 def load_planned_scenario(args: argparse.Namespace) -> Scenario:
     """The scenario with command-line planner flags applied (validated like the file)."""
     scenario = load_scenario(args.scenario)
@@ -154,6 +171,7 @@ def load_planned_scenario(args: argparse.Namespace) -> Scenario:
 def parse_args(argv):
     p = argparse.ArgumentParser(prog="mapp-coordinator", description=__doc__.splitlines()[0])
     add_planner_arguments(p)
+    add_tracking_arguments(p)
     p.add_argument("--run-id", default=os.environ.get("MAPP_RUN_ID", "default"))
     p.add_argument("--connect", action="append", help="zenoh endpoint, e.g. tcp/router:7447")
     p.add_argument("--listen", action="append", help="zenoh endpoint to listen on")
@@ -174,8 +192,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mapp-coordinator: --run-id: {args.run_id!r} must match [A-Za-z0-9_-]{{1,64}}",
               file=sys.stderr)
         return 2
+    from .tracking import track_settings
     try:
         scenario = load_planned_scenario(args)
+        track = track_settings(args)
     except ScenarioError as exc:
         print(f"mapp-coordinator: {exc}", file=sys.stderr)
         return 2
@@ -206,7 +226,11 @@ def main(argv: list[str] | None = None) -> int:
                                      checkpoint_path=checkpoint_path,
                                      before_close=lambda r: write_run(
                                          out, r, scenario, figures=not args.no_figures))
-    except PoolError as exc:
+            if track is not None:
+                result = track_over_zenoh(session, args.run_id, result, scenario, track, out,
+                                          progress=progress, wait=args.agent_wait,
+                                          figures=not args.no_figures)
+    except (PoolError, TrackingError) as exc:
         print(f"mapp-coordinator: {exc}", file=sys.stderr)
         return 1
     except OSError as exc:
@@ -216,7 +240,33 @@ def main(argv: list[str] | None = None) -> int:
         print("mapp-coordinator: interrupted", file=sys.stderr)
         return 1
     progress.note(f"wrote {out}/plan.json ({'feasible' if result.plan['feasible'] else 'infeasible'})")
+    if result.refusal:
+        progress.note(f"mapp-coordinator: not tracked: {result.refusal}")
+        return 2
     return 0
+
+
+def track_over_zenoh(session: zenoh.Session, run_id: str, result: RunResult, scenario: Scenario,
+                     track, out: Path, *, progress: Progress, wait: float,
+                     figures: bool) -> RunResult:
+    """The tracking stage of a cluster run: the plan goes to the run's mapp-tracker processes;
+    the report (written once already, before the agents stopped) is written again with the
+    execution. A plan that is not feasible is not tracked."""
+    from .tracking import (TrackerPool, plan_and_track, tracking_line, write_execution_figure,
+                           write_execution_gif)
+    pool = TrackerPool(session, run_id, wait=wait)
+    result = plan_and_track(result, scenario, track, pool, progress=progress)
+    if result.execution is None and not result.refusal:
+        return result
+    if result.execution is not None:
+        result.report["dropped_messages"]["tracking"] = pool.dropped
+        progress.note(tracking_line(result.report["execution"]))
+    write_run(out, result, scenario, figures=figures)
+    if result.execution is not None and figures:
+        write_execution_figure(result.execution, result.plan, scenario, out / "execution.png")
+        if track.gif:
+            write_execution_gif(result.execution, result.plan, scenario, out / "execution.gif")
+    return result
 
 
 if __name__ == "__main__":

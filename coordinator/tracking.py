@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -11,6 +12,7 @@ import zenoh
 from common import protocol as P
 from common.execution import TrackOptions, margin_problems, merge_records, safe_disturbance
 from common.model import Scenario
+from common.scenario import ScenarioError
 from common.zsession import Inbox
 
 
@@ -234,3 +236,65 @@ def write_execution_gif(execution, plan: dict, scenario: Scenario, path: Path,
     anim.save(tmp, writer=PillowWriter(fps=12))
     plt.close(fig)
     tmp.replace(path)
+
+
+# --- the tracking stage of a run (mapp run and mapp-coordinator) -------------------------------
+
+@dataclass
+class TrackSettings:
+    disturbance: float | None
+    mode: str
+    schedule_keeping: bool
+    gif: bool
+    time_scale: float = 0.0
+
+
+def track_settings(args) -> TrackSettings | None:
+    """The tracking flags (add_tracking_arguments), checked; None with --no-track."""
+    if args.disturbance is not None and not args.disturbance >= 0:
+        raise ScenarioError("<command line>", "--disturbance", "must be >= 0")
+    if not args.time_scale >= 0:
+        raise ScenarioError("<command line>", "--time-scale", "must be >= 0")
+    if args.no_track:
+        return None
+    return TrackSettings(args.disturbance, args.disturbance_mode, args.schedule_keeping,
+                         args.gif, args.time_scale)
+
+
+def tracking_line(execution: dict) -> str:
+    worst = max(r["max_tube_deviation_m"] - r["tube_radius_m"] for r in execution["robots"])
+    late = max(abs((r["arrival_time_s"] or float("inf")) - r["planned_time_s"])
+               for r in execution["robots"])
+    separation = execution["min_separation_m"]   # None with a single robot
+    separation = "n/a" if separation is None else f"{separation:.3f} m"
+    return (f"tracked with Du = {execution['disturbance_m_s']:.4f} m/s "
+            f"({execution['disturbance_mode']}): min separation "
+            f"{separation}, collisions {execution['collisions']}, "
+            f"worst tube excess {1000 * worst:+.1f} mm, worst arrival error {late:.2f} s")
+
+
+def plan_and_track(result, scenario, track: TrackSettings | None, tracker_pool=None,
+                   progress=None):
+    """Tracking stage: refuse an unsafe disturbance, else execute (processes or in-process)."""
+    if track is None or not result.plan["feasible"]:
+        return result
+    try:
+        options = track_options(result.plan, scenario, track.disturbance, mode=track.mode,
+                                schedule_keeping=track.schedule_keeping,
+                                time_scale=track.time_scale)
+    except MarginError as exc:
+        result.refusal = str(exc)
+        result.report["execution"] = {"refused": str(exc)}
+        return result
+    if progress is not None:
+        progress.note(f"tracking {len(scenario.robots)} robots: Du = {options.disturbance:.4f} m/s "
+                      f"({options.mode}), {options.t_max:.0f} s of motion"
+                      + (" in lockstep" if options.time_scale <= 0 else
+                         f" at {options.time_scale:g}x real time"))
+    if tracker_pool is None:
+        summary, execution = track_inprocess(result.plan, scenario, options)
+    else:
+        summary, execution = tracker_pool.execute(result.plan, scenario, options)
+    result.report["execution"] = summary
+    result.execution = execution
+    return result

@@ -58,7 +58,8 @@ services:
       - "${MAPP_ROUTER_BIND:-127.0.0.1}:${MAPP_ROUTER_PORT:-7447}:7447"
     restart: unless-stopped
 
-  # plans one run, writes /data/out/RUN/{plan.json,report.json,checkpoint.json,paths.png,convergence.png}
+  # plans one run and has the trackers execute it (unless --no-track), writes
+  # /data/out/RUN/{plan.json,report.json,checkpoint.json,paths.png,convergence.png,execution.png}
   coordinator:
     <<: *mapp
     command: >-

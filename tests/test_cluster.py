@@ -46,7 +46,7 @@ def test_bad_messages_are_dropped_and_counted_and_plan_unchanged(router, tmp_pat
     procs = [start("agent_worker.service", "--connect", endpoint, "--run-id", run)
              for _ in range(2)]
     coord = start("coordinator.service", "scenario1-2", "--connect", endpoint, "--run-id", run,
-                  "--out", str(tmp_path), "--no-figures", "--seed", "4", "--epochs", "30",
+                  "--out", str(tmp_path), "--no-figures", "--no-track", "--seed", "4", "--epochs", "30",
                   "--evaluations", "1000")
     procs.append(coord)
     try:
@@ -94,7 +94,7 @@ def test_coordinator_resumes_from_checkpoint_with_the_same_plan(router, tmp_path
     session, endpoint = router
     run = "resumed"
     common = ["scenario1-2", "--connect", endpoint, "--run-id", run, "--out", str(tmp_path),
-              "--no-figures", "--seed", "5", "--epochs", "10", "--evaluations", "800"]
+              "--no-figures", "--no-track", "--seed", "5", "--epochs", "10", "--evaluations", "800"]
     procs = [start("agent_worker.service", "--connect", endpoint, "--run-id", run)
              for _ in range(2)]
     coord = start("coordinator.service", *common)
@@ -134,7 +134,8 @@ def test_spare_agent_takes_over_a_frozen_one(router, tmp_path):
     procs = [start("agent_worker.service", "--connect", endpoint, "--run-id", run, env=env)
              for _ in range(3)]  # one spare
     coord = start("coordinator.service", "scenario1-2", "--connect", endpoint, "--run-id", run,
-                  "--out", str(tmp_path), "--no-figures", "--seed", "6", "--epochs", "16",
+                  "--out", str(tmp_path), "--no-figures", "--no-track", "--seed", "6",
+                  "--epochs", "16",
                   "--evaluations", "1000", env=env)
     try:
         ckpt = tmp_path / "checkpoint.json"
@@ -165,7 +166,7 @@ def test_outputs_are_written_before_the_agents_are_stopped(router, tmp_path):
     agents = [start("agent_worker.service", "--connect", endpoint, "--run-id", run)
               for _ in range(2)]
     coord = start("coordinator.service", "scenario1-2", "--connect", endpoint, "--run-id", run,
-                  "--out", str(tmp_path), "--epochs", "2", "--evaluations", "200")
+                  "--out", str(tmp_path), "--no-track", "--epochs", "2", "--evaluations", "200")
     outputs = [tmp_path / n for n in ("plan.json", "report.json", "paths.png", "convergence.png")]
     try:
         # the moment the first agent is gone, everything must already be on disk
@@ -176,3 +177,28 @@ def test_outputs_are_written_before_the_agents_are_stopped(router, tmp_path):
     finally:
         stop_processes([*agents, coord])
     assert present == [p.name for p in outputs]
+
+
+def test_a_cluster_coordinator_dispatches_the_plan_to_trackers(router, tmp_path):
+    """mapp-coordinator plays the same role as mapp run: after planning, the run's mapp-tracker
+    processes execute the plan, and the report (written again) holds the execution."""
+    session, endpoint = router
+    run = "tracked"
+    workers = [start(module, "--connect", endpoint, "--run-id", run)
+               for module in ("agent_worker.service", "agent_worker.tracker_service") * 2]
+    coord = start("coordinator.service", "scenario1-2", "--connect", endpoint, "--run-id", run,
+                  "--out", str(tmp_path), "--no-figures", "--seed", "2", "--epochs", "3",
+                  "--evaluations", "300")
+    try:
+        output, _ = coord.communicate(timeout=180)
+        assert coord.returncode == 0, output
+        assert "tracked with Du" in output
+        assert wait_for(lambda: all(w.poll() is not None for w in workers), 30)
+    finally:
+        stop_processes([*workers, coord])
+    report = read_json(tmp_path / "report.json")
+    execution = report["execution"]
+    assert execution["collisions"] == 0 and len(execution["robots"]) == 2
+    assert all(r["arrival_time_s"] is not None for r in execution["robots"])
+    assert read_json(tmp_path / "plan.json")["robots"] == reference_plan(
+        "scenario1-2", 2, "ring", epochs=3, evaluations=300)["robots"]

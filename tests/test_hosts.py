@@ -81,7 +81,7 @@ def test_run_across_four_hosts_matches_loopback(hosts, tmp_path):
             procs.append(in_ns(hosts[role], "-m", "agent_worker.service", "--connect", endpoint,
                                "--run-id", "hosts"))
         coord = in_ns(hosts["coord"], "-m", "coordinator.service", "scenario1-2", "--connect",
-                      endpoint, "--run-id", "hosts", "--out", str(tmp_path), "--no-figures",
+                      endpoint, "--run-id", "hosts", "--out", str(tmp_path), "--no-figures", "--no-track",
                       "--seed", "7", "--epochs", "4", "--evaluations", "400")
         procs.append(coord)
         output, _ = coord.communicate(timeout=180)
