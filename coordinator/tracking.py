@@ -129,7 +129,9 @@ class TrackerPool:
 
     def _collect(self, mtype: str, senders, deadline: float, what: str) -> dict[str, dict]:
         """One `mtype` message from every tracker in `senders` before `deadline`; an error
-        message from any of them ends the execution."""
+        message from any of them ends the execution, and so does a tracker that is lost (its
+        liveliness token gone: the process died, or froze past the zenoh lease) before it
+        answered - its robot's motion cannot be completed by another."""
         got: dict[str, dict] = {}
         while len(got) < len(senders):
             if time.monotonic() > deadline:
@@ -139,6 +141,9 @@ class TrackerPool:
                     raise TrackingError(msg["reason"])
                 if msg["type"] == mtype and msg["sender"] in senders:
                     got.setdefault(msg["sender"], msg)
+            lost = [t for t in senders if t not in got and t not in self.alive]
+            if lost:
+                raise TrackingError(f"tracker {lost[0]} was lost before it {what}")
         return got
 
     def _execute(self, plan, scenario, options):

@@ -153,3 +153,33 @@ def test_scaled_real_time_gives_the_lockstep_execution(tmp_path):
     plan = read_json(out / "plan.json")
     summary, _ = track_inprocess(plan, scenario, track_options(plan, scenario, None))
     assert summary["min_separation_m"] == ex["min_separation_m"]
+
+
+def test_a_tracker_killed_during_the_execution_ends_it_at_once(tmp_path):
+    """Its robot's motion cannot be finished by another tracker: the run stops with a clear
+    error when the tracker's liveliness token goes, instead of waiting out the execution's
+    time budget (60 s + the motion's length)."""
+    import os
+    import signal
+    import time
+
+    from helpers import processes_with, start_mapp, wait_for
+    proc = start_mapp("run", "scenario1-2", "--no-figures", "--out", str(tmp_path / "o"),
+                      "--time-scale", "1", *SMALL)
+    run_tag = f"-{proc.pid}-"
+    trackers = wait_for(lambda: sorted(set(processes_with(run_tag))
+                                       & set(processes_with("tracker_service"))), 60)
+    assert trackers
+    lines = []
+    while not any(line.startswith("tracking 2 robots") for line in lines):
+        line = proc.stdout.readline()
+        assert line, "the run ended before tracking: " + "".join(lines)
+        lines.append(line)
+    time.sleep(1.0)                              # the motion is under way (real-time clock)
+    killed_at = time.monotonic()
+    os.kill(trackers[0], signal.SIGKILL)
+    output, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 1, output
+    assert "lost" in output
+    assert time.monotonic() - killed_at < 30     # the budget alone is over 60 s
+    assert not [p for p in processes_with(run_tag) if pid_alive(p)]
