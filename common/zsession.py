@@ -21,17 +21,18 @@ def free_port(host: str = "127.0.0.1") -> int:
         return s.getsockname()[1]
 
 
-def make_config(mode: str = "client", connect: list[str] | None = None,
+def make_config(mode: str | None = "client", connect: list[str] | None = None,
                 listen: list[str] | None = None, config_file: str | None = None,
                 connect_timeout_s: float = 10.0, lease_ms: int | None = None) -> zenoh.Config:
-    """A zenoh config: the file if given (then endpoints given here override it).
+    """A zenoh config: the file if given (then endpoints given here override it, and `mode` if
+    not None; without a file, None means client).
 
     `lease_ms` (or MAPP_ZENOH_LEASE_MS) is how long a silent peer stays alive: a frozen
     process loses its liveliness tokens after it (zenoh's default is 10 s).
     """
     config = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
     if not config_file or mode:
-        config.insert_json5("mode", json.dumps(mode))
+        config.insert_json5("mode", json.dumps(mode or "client"))
     config.insert_json5("scouting/multicast/enabled", "false")
     if not config_file:
         # open() of a router or peer otherwise waits scouting/delay (500 ms) for scouted peers;
@@ -50,8 +51,9 @@ def make_config(mode: str = "client", connect: list[str] | None = None,
 
 
 def config_from_env_and_args(connect: list[str] | None, listen: list[str] | None,
-                             config_file: str | None, mode: str = "client") -> zenoh.Config:
-    """Command-line endpoints win over MAPP_ZENOH_CONNECT / MAPP_ZENOH_LISTEN / MAPP_ZENOH_CONFIG."""
+                             config_file: str | None, mode: str | None = None) -> zenoh.Config:
+    """Command-line endpoints win over MAPP_ZENOH_CONNECT / MAPP_ZENOH_LISTEN / MAPP_ZENOH_CONFIG;
+    the mode is `mode`, else the config file's, else client."""
     env_connect = [e for e in os.environ.get("MAPP_ZENOH_CONNECT", "").split(",") if e]
     env_listen = [e for e in os.environ.get("MAPP_ZENOH_LISTEN", "").split(",") if e]
     return make_config(mode, connect or env_connect or None, listen or env_listen or None,

@@ -176,7 +176,8 @@ def parse_args(argv):
     p.add_argument("--connect", action="append", help="zenoh endpoint, e.g. tcp/router:7447")
     p.add_argument("--listen", action="append", help="zenoh endpoint to listen on")
     p.add_argument("--config", help="zenoh config file (json5)")
-    p.add_argument("--mode", default="client", choices=["client", "peer", "router"])
+    p.add_argument("--mode", default=None, choices=["client", "peer", "router"],
+                   help="zenoh mode (default: the config file's, else client)")
     p.add_argument("--agent-wait", type=float, default=120.0,
                    help="seconds to wait for an agent per robot")
     p.add_argument("--checkpoint", help="checkpoint file (default OUT/checkpoint.json)")

@@ -20,3 +20,13 @@ def test_a_config_file_keeps_its_own_scouting_delay(tmp_path):
     config = make_config(None, config_file=str(path))
     assert json.loads(config.get_json("scouting/delay")) == 250
     assert json.loads(config.get_json("scouting/multicast/enabled")) is False
+
+
+def test_a_config_files_mode_is_kept_unless_one_is_asked_for(tmp_path):
+    from common.zsession import config_from_env_and_args
+    path = tmp_path / "peer.json5"
+    path.write_text('{ mode: "peer" }')
+    assert json.loads(config_from_env_and_args(None, None, str(path)).get_json("mode")) == "peer"
+    forced = config_from_env_and_args(None, None, str(path), mode="router")
+    assert json.loads(forced.get_json("mode")) == "router"
+    assert json.loads(config_from_env_and_args(None, None, None).get_json("mode")) == "client"
