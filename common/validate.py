@@ -84,6 +84,10 @@ def _angle_error(direction: np.ndarray, heading: float) -> float:
     return float(abs((ang + np.pi) % (2 * np.pi) - np.pi))
 
 
+def _speed_in_bounds(dc: DenseCurve) -> bool:
+    return dc.robot.v_min - 1e-12 <= dc.speed <= dc.robot.v_max + 1e-12
+
+
 def _check_robot(rep: ValidationReport, dc: DenseCurve, entry: dict,
                  field_: ObstacleField) -> bool:
     """Record the robot's own violations; False if its curve is unusable for the pair check."""
@@ -115,7 +119,7 @@ def _check_robot(rep: ValidationReport, dc: DenseCurve, entry: dict,
         p = pts[moving[flips[0]]]
         add("reversal", f"the path doubles back near ({p[0]:.3f}, {p[1]:.3f}): a robot cannot "
                         "drive it forward at constant speed")
-    if not (r.v_min - 1e-12 <= dc.speed <= r.v_max + 1e-12):
+    if not _speed_in_bounds(dc):
         add("speed", f"speed {dc.speed:.4g} m/s outside [{r.v_min}, {r.v_max}]")
     gap = np.diff(dc.arc)
     half_gap = 0.5 * np.maximum(np.r_[0.0, gap], np.r_[gap, 0.0])
@@ -142,7 +146,7 @@ def _check_robot(rep: ValidationReport, dc: DenseCurve, entry: dict,
 def _check_pairs(rep: ValidationReport, curves: list[DenseCurve]):
     # A speed outside the robot's bounds is already a violation; a tiny one would also make the
     # time grid below (spacing set by the fastest robot, length by the slowest) huge.
-    curves = [c for c in curves if c.robot.v_min - 1e-12 <= c.speed <= c.robot.v_max + 1e-12]
+    curves = [c for c in curves if _speed_in_bounds(c)]
     if len(curves) < 2:
         return
     horizon = max(c.length / c.speed for c in curves)

@@ -108,13 +108,7 @@ def cmd_run(args) -> int:
 
     def finish(result) -> None:
         result.report["wall_s"] = time.perf_counter() - started
-        write_run(out, result, scenario, figures=not args.no_figures)
-        if result.execution is not None and not args.no_figures:
-            from .tracking import write_execution_figure, write_execution_gif
-            write_execution_figure(result.execution, result.plan, scenario, out / "execution.png")
-            if args.gif:
-                write_execution_gif(result.execution, result.plan, scenario,
-                                    out / "execution.gif")
+        write_run(out, result, scenario, figures=not args.no_figures, gif=args.gif)
 
     try:
         if args.transport == "inprocess":
@@ -214,8 +208,6 @@ def run_embedded(scenario, progress, started, out: Path, agent_wait: float, trac
             supervisors[0].stopping = True  # agents were told to stop: no restarts from here
             tracker_pool = TrackerPool(session, run_id, wait=agent_wait, on_tick=tick)
             result = plan_and_track(result, scenario, track, tracker_pool, progress=progress)
-            if result.execution is not None:
-                result.report["dropped_messages"]["tracking"] = tracker_pool.dropped
             for sup in supervisors:
                 sup.stopping = True
             if finish is not None:

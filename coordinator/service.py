@@ -21,6 +21,7 @@ from common import checkpoint
 from common import protocol as P
 from common.coevolution import Coevolution, run_coevolution
 from common.model import Scenario
+from common.plan import write_json
 from common.process import peak_rss_mb
 from common.scenario import ScenarioError, load_scenario
 from common.zsession import config_from_env_and_args, open_session
@@ -114,7 +115,8 @@ def plan_over_zenoh(session: zenoh.Session, run_id: str, scenario: Scenario, *,
     return result
 
 
-def write_run(out: Path, result: RunResult, scenario: Scenario, *, figures: bool = True) -> None:
+def write_run(out: Path, result: RunResult, scenario: Scenario, *, figures: bool = True,
+              gif: bool = False) -> None:
     write_outputs(out, result.plan, result.report)
     if figures:
         from .figures import plot_convergence, plot_paths
@@ -122,6 +124,18 @@ def write_run(out: Path, result: RunResult, scenario: Scenario, *, figures: bool
         plot_convergence(result.report["history"], out / "convergence.png",
                          title=f"{scenario.name}: convergence (seed {scenario.planner.seed}, "
                                f"{result.coevo.schedule})")
+        write_execution_figures(out, result, scenario, gif=gif)
+
+
+def write_execution_figures(out: Path, result: RunResult, scenario: Scenario, *,
+                            gif: bool) -> None:
+    """execution.png (and execution.gif) of a tracked run; nothing without an execution."""
+    if result.execution is None:
+        return
+    from .tracking import write_execution_figure, write_execution_gif
+    write_execution_figure(result.execution, result.plan, scenario, out / "execution.png")
+    if gif:
+        write_execution_gif(result.execution, result.plan, scenario, out / "execution.gif")
 
 
 def add_planner_arguments(p: argparse.ArgumentParser) -> None:
@@ -251,22 +265,18 @@ def track_over_zenoh(session: zenoh.Session, run_id: str, result: RunResult, sce
                      track, out: Path, *, progress: Progress, wait: float,
                      figures: bool) -> RunResult:
     """The tracking stage of a cluster run: the plan goes to the run's mapp-tracker processes;
-    the report (written once already, before the agents stopped) is written again with the
-    execution. A plan that is not feasible is not tracked."""
-    from .tracking import (TrackerPool, plan_and_track, tracking_line, write_execution_figure,
-                           write_execution_gif)
-    pool = TrackerPool(session, run_id, wait=wait)
-    result = plan_and_track(result, scenario, track, pool, progress=progress)
+    the report (written once already, before the agents stopped, with the plan and its
+    figures) is written again with the execution. A plan that is not feasible is not tracked."""
+    from .tracking import TrackerPool, plan_and_track, tracking_line
+    result = plan_and_track(result, scenario, track, TrackerPool(session, run_id, wait=wait),
+                            progress=progress)
     if result.execution is None and not result.refusal:
         return result
     if result.execution is not None:
-        result.report["dropped_messages"]["tracking"] = pool.dropped
         progress.note(tracking_line(result.report["execution"]))
-    write_run(out, result, scenario, figures=figures)
-    if result.execution is not None and figures:
-        write_execution_figure(result.execution, result.plan, scenario, out / "execution.png")
-        if track.gif:
-            write_execution_gif(result.execution, result.plan, scenario, out / "execution.gif")
+    write_json(out / "report.json", result.report)
+    if figures:
+        write_execution_figures(out, result, scenario, gif=track.gif)
     return result
 
 

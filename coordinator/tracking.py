@@ -300,6 +300,7 @@ def plan_and_track(result, scenario, track: TrackSettings | None, tracker_pool=N
         summary, execution = track_inprocess(result.plan, scenario, options)
     else:
         summary, execution = tracker_pool.execute(result.plan, scenario, options)
+        result.report["dropped_messages"]["tracking"] = tracker_pool.dropped
     result.report["execution"] = summary
     result.execution = execution
     return result
