@@ -1,7 +1,8 @@
 """Checkpoints of the coordinator's state after every epoch, for `mapp-coordinator --resume`.
 
 Agents hold nothing that matters (explicit memory), so the accepted curves, their versions,
-the running totals and the history are the whole state of a run.
+the running totals and the history are the whole state of a run. `to_dict` is what is saved
+(by coordinator.checkpoint_writer, off the critical path), `load` reads it back.
 """
 from __future__ import annotations
 
@@ -11,7 +12,6 @@ from pathlib import Path
 from .coevolution import Coevolution, EpochRecord, SharedCurve
 from .encoding import Curve
 from .model import Scenario
-from .plan import write_json
 
 CHECKPOINT_FORMAT = "mapp-checkpoint/1"
 
@@ -33,10 +33,6 @@ def to_dict(coevo: Coevolution) -> dict:
                    for s in coevo.shared],
         "history": [vars(h) for h in coevo.history],
     }
-
-
-def save(path: Path, coevo: Coevolution) -> None:
-    write_json(path, to_dict(coevo))
 
 
 def load(path: Path, scenario: Scenario) -> Coevolution:
