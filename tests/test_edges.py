@@ -20,11 +20,16 @@ from helpers import SMALL, mapp, read_json, reference_plan
 pytestmark = pytest.mark.timeout(240)
 
 
+def scenario_file(tmp_path, name, edit):
+    """A copy of scenario1-2 with `edit(text) -> text` applied."""
+    path = tmp_path / f"{name}.toml"
+    path.write_text(edit(builtin_path("scenario1-2").read_text()))
+    return path
+
+
 def test_a_scenario_name_that_is_not_a_key_segment_still_runs_over_zenoh(tmp_path):
-    text = builtin_path("scenario1-2").read_text().replace('name = "scenario1-2"',
-                                                          'name = "lab hall (1)"')
-    path = tmp_path / "lab hall (1).toml"
-    path.write_text(text)
+    path = scenario_file(tmp_path, "lab hall (1)", lambda t: t.replace(
+        'name = "scenario1-2"', 'name = "lab hall (1)"'))
     out = tmp_path / "out"
     proc = mapp("run", str(path), "--no-track", "--no-figures", "--out", str(out), *SMALL)
     assert proc.returncode == 0, proc.stderr
@@ -126,18 +131,9 @@ def test_outputs_get_the_permissions_of_a_plain_file(tmp_path):
     assert (tmp_path / "private.json").stat().st_mode & 0o777 == 0o600
 
 
-def scenario_file(tmp_path, name, edit):
-    """A copy of scenario1-2 with `edit(text) -> text` applied."""
-    path = tmp_path / f"{name}.toml"
-    path.write_text(edit(builtin_path("scenario1-2").read_text()))
-    return path
-
-
 def test_a_single_robot_run_is_tracked_and_reported(tmp_path):
-    text = builtin_path("scenario1-2").read_text()
-    one = text[:text.index("[[robots]]", text.index("[[robots]]") + 1)]   # r1 only
-    path = tmp_path / "one.toml"
-    path.write_text(one)
+    path = scenario_file(tmp_path, "one", lambda t: t[:t.index("[[robots]]",
+                                                                t.index("[[robots]]") + 1)])
     proc = mapp("run", str(path), "--transport", "inprocess", "--no-figures", "--out",
                 str(tmp_path / "o"), *SMALL)
     assert proc.returncode == 0, proc.stderr
