@@ -159,6 +159,38 @@ def _paper(results: dict) -> str:
 
 
 
+def _spread(results: dict) -> str:
+    sp = results.get("spread")
+    if not sp:
+        return "_not measured yet (`python -m benchmarks --only spread`)_"
+    rows, lines = [], []
+    for name, v in sp["summary"].items():
+        if "mean_length_cm" not in v:
+            rows.append([name, f"{v['feasible']}/{v['runs']}"] + ["-"] * 7)
+            continue
+        paper = v.get("paper_length_cm")
+        rows.append([name, f"{v['feasible']}/{v['runs']}",
+                     f"{num(v['mean_length_cm'], 6)} ± {num(v['se_length_cm'], 2)}",
+                     num(v["sd_length_cm"], 3), num(v["se_block_cm"], 3),
+                     f"{num(v['min_length_cm'], 6)}–{num(v['max_length_cm'], 6)}",
+                     " / ".join(num(b, 6) for b in v["block_means_cm"]),
+                     num(paper, 6) if paper else "-",
+                     f"{v['at_or_below_paper']}/{v['feasible']}" if paper else "-"])
+        if paper:
+            lines.append(f"- {name}: the mean over {v['feasible']} seeds is "
+                         f"{v['mean_length_cm'] - paper:+.1f} cm from the paper's value; one "
+                         f"5-seed mean has a standard error of {v['se_block_cm']:.1f} cm.")
+    return ("`" + sp["command"] + "`, budget: " + sp["budget"] + ", schedule " + sp["schedule"]
+            + ". The planning-core targets compare the mean of seeds 1-5 with one run of the "
+            "paper's; this shows how far such a mean moves with the seeds alone. Lengths are "
+            "sums over the robots (cm); mean ± its standard error; *SE of a 5-seed mean* = "
+            "SD / sqrt(5); *blocks* are the means of seeds 1-5, 6-10, 11-15, 16-20.\n\n"
+            + table(["scenario", "feasible", "mean cm", "SD cm", "SE of a 5-seed mean cm",
+                     "min–max cm", "block means cm", "paper cm", "seeds at or below paper"],
+                    rows)
+            + "\n\n" + "\n".join(lines) + "\n\n![spread](figures/bench_spread.png)")
+
+
 def _meta(results: dict) -> str:
     lines = []
     from .suites import SUITES
@@ -387,9 +419,10 @@ def render(results: dict, previous: str | None = None) -> str:
         "Profile findings between the profile markers; the rest is rewritten on every run. -->",
         "",
         "One command reproduces every number and figure here: `python -m benchmarks` "
-        "(options: `--repeats K`, `--only throughput|e2e|quality|scaling|profile|paper`, `--quick`). "
+        "(options: `--repeats K`, `--only throughput|e2e|quality|scaling|profile|paper|spread`, "
+        "`--quick`). "
         "It measures on the machine it runs on; the machine is shared, so every figure is the "
-        "median (min–max) of several runs where it says so. The full run takes about 12 "
+        "median (min–max) of several runs where it says so. The full run takes about 15 "
         "minutes on two cores (N = 32 alone about 1). The profile suite needs pyinstrument, "
         "a dev tool that is not a project dependency (`pip install pyinstrument`); without it "
         "that suite is skipped. Raw results: benchmarks/results.json.",
@@ -429,6 +462,10 @@ def render(results: dict, previous: str | None = None) -> str:
         PROFILE_BEGIN,
         preserved_profile(previous).rstrip("\n"),
         PROFILE_END,
+        "",
+        "## 7. Seed-to-seed spread of the summed path length",
+        "",
+        _spread(results),
         "",
     ]
     return "\n".join(parts)
@@ -505,6 +542,35 @@ def figures(results: dict, folder: Path) -> list[Path]:
         fig.suptitle("Scaling (parallel schedule, zenoh, generated scenarios)")
         fig.tight_layout()
         path = folder / "bench_scaling.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    sp = results.get("spread")
+    if sp and any("mean_length_cm" in v for v in sp["summary"].values()):
+        names = [n for n, v in sp["summary"].items() if "mean_length_cm" in v]
+        fig, axes = plt.subplots(1, len(names), figsize=(6.5 * len(names), 4), squeeze=False)
+        for ax, name in zip(axes[0], names):
+            v = sp["summary"][name]
+            mine = [r for r in sp["rows"] if r["scenario"] == name and r["feasible"]]
+            seeds = [r["seed"] for r in mine]
+            ax.plot(seeds, [r["sum_length_cm"] for r in mine], "o", color="tab:blue",
+                    label="one run (seed)")
+            for k, b in enumerate(v["block_means_cm"]):
+                ax.hlines(b, 5 * k + 0.6, 5 * k + 5.4, colors="tab:green", lw=2,
+                          label="mean of 5 seeds" if k == 0 else None)
+            ax.axhline(v["mean_length_cm"], color="black", lw=1,
+                       label=f"mean of {v['feasible']} seeds")
+            if v.get("paper_length_cm"):
+                ax.axhline(v["paper_length_cm"], color="red", ls="--", lw=1.2,
+                           label=f"paper ({v['paper_length_cm']:.2f} cm)")
+            ax.set_xticks(seeds)
+            ax.set_xlabel("seed")
+            ax.set_ylabel("sum of path lengths (cm)")
+            ax.set_title(f"{name}: summed length per seed (ring, paper budget)")
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=8)
+        fig.tight_layout()
+        path = folder / "bench_spread.png"
         fig.savefig(path, dpi=110)
         plt.close(fig)
         written.append(path)

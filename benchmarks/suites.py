@@ -1,4 +1,5 @@
-"""The benchmark suites: throughput, e2e, quality, scaling, profile; each returns a JSON dict."""
+"""The benchmark suites: throughput, e2e, quality, scaling, profile, paper, spread; each returns
+a JSON dict."""
 from __future__ import annotations
 
 import math
@@ -13,7 +14,7 @@ import numpy as np
 
 from .runner import REPO, RunMeasure, mapp_command, run_measured
 
-SUITES = ("throughput", "e2e", "quality", "scaling", "profile", "paper")
+SUITES = ("throughput", "e2e", "quality", "scaling", "profile", "paper", "spread")
 PAPER_SCENARIOS = ("scenario1-2", "scenario1-4", "scenario1-8", "scenario2", "scenario3")
 SCALING_N = (2, 4, 8, 16, 32)
 
@@ -562,3 +563,62 @@ def paper(cfg: BenchConfig) -> dict:
                        "mapp validate plan.json",
             "budget": "quick" if cfg.quick else "paper (20 epochs x 1000 evaluations)",
             "rows": rows, "summary": summary}
+
+
+# ------------------------------------------------------------------------------- spread
+SPREAD_SCENARIOS = ("scenario1-4", "scenario1-8")
+SPREAD_SEEDS = tuple(range(1, 21))
+SPREAD_BLOCK = 5   # the acceptance target averages this many seeds
+
+
+def _spread_case(cfg: BenchConfig, name: str, seed: int) -> dict:
+    out = cfg.workdir / "runs" / f"spread-{name}-s{seed}"
+    shutil.rmtree(out, ignore_errors=True)
+    argv = [*mapp_command(), "run", name, "--transport", "inprocess", "--no-track",
+            "--no-figures", "--seed", str(seed), *_budget(cfg), "--out", str(out)]
+    m = run_measured(argv, out)
+    rep = m.report or {}
+    row = {"scenario": name, "seed": seed, "returncode": m.returncode,
+           "feasible": rep.get("feasible"), "cost": rep.get("cost"),
+           "sum_length_cm": 100.0 * rep["sum_length_m"] if rep.get("sum_length_m") else None,
+           "speeds": [r["speed"] for r in rep.get("robots", [])], "cpu_s": m.cpu_s}
+    cfg.note(f"spread {name} seed {seed}: length {row['sum_length_cm']}, cost {row['cost']}")
+    return row
+
+
+def spread(cfg: BenchConfig) -> dict:
+    """How much the summed path length varies from seed to seed at the paper's budget (ring,
+    in-process driver), against the size of the paper-length targets' margins: 20 seeds per
+    scenario, and the means of the four blocks of 5 seeds (the targets average seeds 1-5)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    names = ("scenario1-2",) if cfg.quick else SPREAD_SCENARIOS
+    seeds = (1, 2) if cfg.quick else SPREAD_SEEDS
+    cases = [(n, s) for n in names for s in seeds]
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        rows = list(pool.map(lambda c: _spread_case(cfg, *c), cases))
+    summary = {}
+    for name in names:
+        lengths = [r["sum_length_cm"] for r in rows if r["scenario"] == name and r["feasible"]]
+        costs = [r["cost"] for r in rows if r["scenario"] == name and r["feasible"]]
+        if len(lengths) < 2:
+            summary[name] = {"runs": len(seeds), "feasible": len(lengths)}
+            continue
+        sd = statistics.stdev(lengths)
+        paper = PAPER_LENGTHS_CM.get(name)
+        summary[name] = {
+            "runs": len(seeds), "feasible": len(lengths),
+            "mean_length_cm": statistics.mean(lengths), "sd_length_cm": sd,
+            "se_length_cm": sd / math.sqrt(len(lengths)),
+            "se_block_cm": sd / math.sqrt(SPREAD_BLOCK),
+            "median_length_cm": statistics.median(lengths),
+            "min_length_cm": min(lengths), "max_length_cm": max(lengths),
+            "mean_cost": statistics.mean(costs),
+            "block_means_cm": [statistics.mean(lengths[k: k + SPREAD_BLOCK])
+                               for k in range(0, len(lengths) - SPREAD_BLOCK + 1, SPREAD_BLOCK)],
+            "paper_length_cm": paper,
+            "at_or_below_paper": (sum(v <= paper for v in lengths) if paper else None),
+        }
+    return {"command": "mapp run NAME --transport inprocess --no-track --no-figures --seed N",
+            "budget": "quick" if cfg.quick else "paper (20 epochs x 1000 evaluations)",
+            "schedule": "ring", "rows": rows, "summary": summary}

@@ -172,8 +172,14 @@ def test_quick_benchmark_runs_every_suite(tmp_path):
                        "--workdir", str(tmp_path / "work")])
     assert code == 0
     results = json.loads(out.read_text())
-    for suite in ("throughput", "e2e", "quality", "scaling", "profile", "paper"):
+    for suite in ("throughput", "e2e", "quality", "scaling", "profile", "paper", "spread"):
         assert suite in results and results[suite]["meta"]["quick"]
+    spread = results["spread"]
+    assert [r["seed"] for r in spread["rows"]] == [1, 2]
+    assert all(r["returncode"] in (0, 3) for r in spread["rows"])
+    if spread["summary"]["scenario1-2"]["feasible"] == 2:
+        s12 = spread["summary"]["scenario1-2"]
+        assert s12["min_length_cm"] <= s12["mean_length_cm"] <= s12["max_length_cm"]
     if not results["profile"].get("skipped"):   # pyinstrument is a dev tool, maybe absent
         for run in results["profile"]["runs"].values():
             assert run["exit"] == 0 and run["top_inclusive"]
