@@ -556,8 +556,9 @@ def figures(results: dict, folder: Path) -> list[Path]:
             ax.plot(seeds, [r["sum_length_cm"] for r in mine], "o", color="tab:blue",
                     label="one run (seed)")
             for k, b in enumerate(v["block_means_cm"]):
-                ax.hlines(b, 5 * k + 0.6, 5 * k + 5.4, colors="tab:green", lw=2,
-                          label="mean of 5 seeds" if k == 0 else None)
+                if b is not None:
+                    ax.hlines(b, 5 * k + 0.6, 5 * k + 5.4, colors="tab:green", lw=2,
+                              label="mean of 5 seeds" if k == 0 else None)
             ax.axhline(v["mean_length_cm"], color="black", lw=1,
                        label=f"mean of {v['feasible']} seeds")
             if v.get("paper_length_cm"):

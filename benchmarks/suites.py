@@ -511,22 +511,41 @@ PAPER_LENGTHS_CM = {"scenario1-4": 1202.95, "scenario1-8": 2064.25}  # FACTS.md,
 PAPER_SEEDS = (1, 2, 3, 4, 5)
 
 
-def _paper_case(cfg: BenchConfig, name: str, seed: int) -> dict:
-    """One in-process run at the paper's budget, then the dense validator on its plan."""
-    import subprocess
-
-    out = cfg.workdir / "runs" / f"paper-{name}-s{seed}"
+def _inprocess_run(cfg: BenchConfig, suite: str, name: str, seed: int
+                   ) -> tuple[RunMeasure, dict, Path]:
+    """`mapp run NAME --transport inprocess --no-track` at the paper's budget (quick: tiny):
+    its measure, its report ({} if none) and its output folder."""
+    out = cfg.workdir / "runs" / f"{suite}-{name}-s{seed}"
     shutil.rmtree(out, ignore_errors=True)
     argv = [*mapp_command(), "run", name, "--transport", "inprocess", "--no-track",
             "--no-figures", "--seed", str(seed), *_budget(cfg), "--out", str(out)]
     m = run_measured(argv, out)
-    rep = m.report or {}
+    return m, m.report or {}, out
+
+
+def _two_at_a_time(case, cases: list) -> list:
+    """case(*c) for every c in cases, two at a time (each run is one process on one core)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        return list(pool.map(lambda c: case(*c), cases))
+
+
+def _sum_length_cm(report: dict) -> float | None:
+    return 100.0 * report["sum_length_m"] if report.get("sum_length_m") else None
+
+
+def _paper_case(cfg: BenchConfig, name: str, seed: int) -> dict:
+    """One in-process run at the paper's budget, then the dense validator on its plan."""
+    import subprocess
+
+    m, rep, out = _inprocess_run(cfg, "paper", name, seed)
     check = subprocess.run([*mapp_command(), "validate", str(out / "plan.json")],
                            capture_output=True, text=True, timeout=600)
     row = {"scenario": name, "seed": seed, "returncode": m.returncode,
            "feasible": rep.get("feasible"), "valid": check.returncode == 0,
            "epochs_to_feasible": rep.get("epochs_to_feasible"),
-           "sum_length_cm": 100.0 * rep["sum_length_m"] if rep.get("sum_length_m") else None,
+           "sum_length_cm": _sum_length_cm(rep),
            "cost": rep.get("cost"), "violation": rep.get("violation"),
            "cpu_s": m.cpu_s, "wall_s": m.wall_s,
            "validate": (check.stdout + check.stderr).strip().splitlines()[-1:]}
@@ -540,13 +559,10 @@ def paper(cfg: BenchConfig) -> dict:
     """The planning-core acceptance runs: every paper scenario, seeds 1-5, the paper's budget
     (20 epochs x 1000 evaluations, population 9 D), the in-process reference driver; each plan
     is checked by `mapp validate`. Two runs at a time (each is one process on one core)."""
-    from concurrent.futures import ThreadPoolExecutor
-
     names = ("scenario1-2",) if cfg.quick else PAPER_SCENARIOS
     seeds = (1,) if cfg.quick else PAPER_SEEDS
-    cases = [(n, s) for n in names for s in seeds]
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        rows = list(pool.map(lambda c: _paper_case(cfg, *c), cases))
+    rows = _two_at_a_time(lambda n, s: _paper_case(cfg, n, s),
+                          [(n, s) for n in names for s in seeds])
     summary = {}
     for name in names:
         mine = [r for r in rows if r["scenario"] == name]
@@ -572,15 +588,10 @@ SPREAD_BLOCK = 5   # the acceptance target averages this many seeds
 
 
 def _spread_case(cfg: BenchConfig, name: str, seed: int) -> dict:
-    out = cfg.workdir / "runs" / f"spread-{name}-s{seed}"
-    shutil.rmtree(out, ignore_errors=True)
-    argv = [*mapp_command(), "run", name, "--transport", "inprocess", "--no-track",
-            "--no-figures", "--seed", str(seed), *_budget(cfg), "--out", str(out)]
-    m = run_measured(argv, out)
-    rep = m.report or {}
+    m, rep, _ = _inprocess_run(cfg, "spread", name, seed)
     row = {"scenario": name, "seed": seed, "returncode": m.returncode,
            "feasible": rep.get("feasible"), "cost": rep.get("cost"),
-           "sum_length_cm": 100.0 * rep["sum_length_m"] if rep.get("sum_length_m") else None,
+           "sum_length_cm": _sum_length_cm(rep),
            "speeds": [r["speed"] for r in rep.get("robots", [])], "cpu_s": m.cpu_s}
     cfg.note(f"spread {name} seed {seed}: length {row['sum_length_cm']}, cost {row['cost']}")
     return row
@@ -590,17 +601,15 @@ def spread(cfg: BenchConfig) -> dict:
     """How much the summed path length varies from seed to seed at the paper's budget (ring,
     in-process driver), against the size of the paper-length targets' margins: 20 seeds per
     scenario, and the means of the four blocks of 5 seeds (the targets average seeds 1-5)."""
-    from concurrent.futures import ThreadPoolExecutor
-
     names = ("scenario1-2",) if cfg.quick else SPREAD_SCENARIOS
     seeds = (1, 2) if cfg.quick else SPREAD_SEEDS
-    cases = [(n, s) for n in names for s in seeds]
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        rows = list(pool.map(lambda c: _spread_case(cfg, *c), cases))
+    rows = _two_at_a_time(lambda n, s: _spread_case(cfg, n, s),
+                          [(n, s) for n in names for s in seeds])
     summary = {}
     for name in names:
-        lengths = [r["sum_length_cm"] for r in rows if r["scenario"] == name and r["feasible"]]
-        costs = [r["cost"] for r in rows if r["scenario"] == name and r["feasible"]]
+        feasible = [r for r in rows if r["scenario"] == name and r["feasible"]]
+        lengths = [r["sum_length_cm"] for r in feasible]
+        costs = [r["cost"] for r in feasible]
         if len(lengths) < 2:
             summary[name] = {"runs": len(seeds), "feasible": len(lengths)}
             continue
@@ -614,8 +623,12 @@ def spread(cfg: BenchConfig) -> dict:
             "median_length_cm": statistics.median(lengths),
             "min_length_cm": min(lengths), "max_length_cm": max(lengths),
             "mean_cost": statistics.mean(costs),
-            "block_means_cm": [statistics.mean(lengths[k: k + SPREAD_BLOCK])
-                               for k in range(0, len(lengths) - SPREAD_BLOCK + 1, SPREAD_BLOCK)],
+            # block k: the feasible runs of seeds[kB : (k+1)B] (None if none was feasible)
+            "block_means_cm": [
+                statistics.mean(block) if block else None
+                for k in range(0, len(seeds) - SPREAD_BLOCK + 1, SPREAD_BLOCK)
+                for block in [[r["sum_length_cm"] for r in feasible
+                               if r["seed"] in seeds[k: k + SPREAD_BLOCK]]]],
             "paper_length_cm": paper,
             "at_or_below_paper": (sum(v <= paper for v in lengths) if paper else None),
         }
