@@ -170,6 +170,27 @@ class AgentCore:
         lo_b, hi_b = self._bounds(epoch)
         return np.clip(pop, lo_b, hi_b)
 
+    def epsilon_fraction(self, epoch: int) -> float:
+        """The epsilon level of `epoch`, as a fraction of the accepted curve's violation.
+
+        Under Deb's rules alone, the first robot of epoch 1 removes its whole conflict with
+        every robot it meets, and the others never move for it: in a head-on pair one robot
+        takes the whole dodge (or slows down for good) while the other goes straight. With an
+        epsilon level (Takahama and Sakai's epsilon-constrained method) a candidate whose
+        violation is within epsilon ranks as feasible, so the subpopulation keeps the cheapest
+        move that removes only part of the conflict, and the rest is left to the other robot
+        of the pair. The level falls linearly from `epsilon_level` at epoch 1 to 0 after
+        `epsilon_epochs`, which is cut to fewer than half of the run's epochs so that a short
+        run still ends with more epochs of Deb's rules, which make the plan feasible. The
+        acceptance rule (line 14) is unchanged: a move within epsilon still lowers the total
+        violation.
+        """
+        cfg = self.scenario.planner
+        last = min(cfg.epsilon_epochs, (cfg.epochs - 1) // 2)
+        if not 1 <= epoch <= last:
+            return 0.0
+        return cfg.epsilon_level * (1.0 - (epoch - 1) / last)
+
     def _bounds(self, epoch: int) -> tuple[np.ndarray, np.ndarray]:
         """Decision bounds of a run; the displacements' are widened at epoch 0 (see above)."""
         lo, hi = self.encoding.lower.copy(), self.encoding.upper.copy()
@@ -211,16 +232,22 @@ class AgentCore:
         # feasible) or r4 in the blocked gap between polygons 7 and 8. Without obstacles
         # (walls only) W = 1: measured worse there (scenario1-8 mean +13 cm at W = 10).
         weight = cfg.clearance_weight if self.scenario.obstacles else 1.0
+        fraction = self.epsilon_fraction(request.epoch)
+        epsilon = None
         trace = []
         while not solver.done:
             x = solver.ask()
             ev = problem.evaluate(x)
             ranked = ev.violation if weight == 1.0 else ev.violation + (weight - 1.0) * ev.clearance
+            if epsilon is None:   # row 0 of the first batch is the accepted curve itself
+                epsilon = fraction * float(ranked[0])
+            if epsilon > 0.0:
+                ranked = np.where(ranked <= epsilon, 0.0, ranked)
             solver.tell(ev.cost, ranked)
             trace.append((float(solver.best_cost), float(solver.best_violation)))  # ranked
         curve = self.encoding.curve(solver.best_x, reference)
         cost, violation = float(solver.best_cost), float(solver.best_violation)
-        if weight != 1.0:   # report the plain violation h0 + h1 + h2 of the best
+        if weight != 1.0 or epsilon:   # report the plain violation h0 + h1 + h2 of the best
             best = problem.evaluate(np.asarray(solver.best_x)[None, :])
             cost, violation = float(best.cost[0]), float(best.violation[0])
         return EvolveResult(request.epoch, self.robot, curve, cost, violation, int(solver.nfe),

@@ -71,6 +71,8 @@ class PlannerConfig:
     reinit_restart: float = 0.3      # fraction of the detours bent around the base route, not the best
     restart_spread: float = 3.0      # epochs >= 1: displacement box is this many displacement bounds
     clearance_weight: float = 10.0   # with obstacles: agents rank candidates by W*h0 + h1 + h2
+    epsilon_level: float = 0.5       # epoch 1: a violation within this fraction of the accepted
+    epsilon_epochs: int = 2          # curve's ranks as feasible; the fraction falls to 0 after these
 
     @property
     def dimension(self) -> int:

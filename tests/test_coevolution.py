@@ -1,16 +1,20 @@
 """Algorithm 1 as the coordinator runs it: ring order, acceptance rule (line 14), explicit memory,
-the parallel schedule's acceptance order, the history.
+the parallel schedule's acceptance order, the history, the agents' epsilon level.
 
 The agents and the complete-solution evaluation are scripted here, so that each test states
 exactly which candidate improves what; the real evaluator has tests of its own (test_solution).
+The epsilon-level tests run real agents on a head-on pair.
 """
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
 
-from common.coevolution import (AgentCore, Coevolution, EvolveResult, agent_rng, run_coevolution,
-                                run_epoch)
+from common.coevolution import (AgentCore, Coevolution, EvolveRequest, EvolveResult,
+                                InProcessPool, agent_rng, run_coevolution, run_epoch)
+from common.problem import RobotProblem
 from common.scenario import load_scenario
 from common.solution import SolutionTerms
 
@@ -168,3 +172,52 @@ def test_run_epoch_of_an_unknown_schedule_is_refused():
     run_coevolution(coevo, pool)
     record = run_epoch(coevo, pool, 2)
     assert record.epoch == 2 and record.order == coevo.order(2)
+
+
+def head_on(**planner):
+    """Robots 5 and 6 of scenario 1: they swap ends along y = 0, nose to nose."""
+    base = load_scenario("scenario1-8")
+    pair = dataclasses.replace(base, name="head-on", robots=(base.robots[4], base.robots[5]))
+    return pair.with_planner(**planner)
+
+
+def test_epsilon_level_falls_linearly_to_deb_rules():
+    agent = AgentCore(scenario(epsilon_level=0.6, epsilon_epochs=3), 0)
+    assert [agent.epsilon_fraction(e) for e in range(6)] == pytest.approx([0, 0.6, 0.4, 0.2, 0, 0])
+    assert AgentCore(scenario(epsilon_epochs=0), 0).epsilon_fraction(1) == 0.0
+    # a short run keeps more than half of its epochs for Deb's rules alone
+    short = [AgentCore(scenario(epsilon_level=0.6, epsilon_epochs=3, epochs=n), 0) for n in (2, 3, 5)]
+    assert [a.epsilon_fraction(e) for a in short for e in range(1, 4)] == pytest.approx(
+        [0, 0, 0] + [0.6, 0, 0] + [0.6, 0.3, 0])
+
+
+def test_within_epsilon_a_robot_leaves_part_of_a_conflict_and_moves_less():
+    """Epoch 1, robot 0 against robot 1 on its straight line: Deb's rules alone remove the whole
+    conflict; with an epsilon level the robot keeps a cheaper move that leaves at most that
+    fraction of the violation, for robot 1 to remove its share."""
+    results = {}
+    for level in (0.0, 0.5):
+        agents = [AgentCore(head_on(seed=1, epsilon_level=level), i) for i in range(2)]
+        refs = [a.initial_reference() for a in agents]
+        results[level] = agents[0].run(EvolveRequest(1, 0, refs[0], (refs[1],)))
+    problem = RobotProblem(agents[0].geometry, 0, refs[0].curve, {1: refs[1].curve})
+    straight = problem.evaluate(problem.encoding.encode_at_reference(refs[0].curve)[None, :])
+    conflict = float(straight.violation[0])
+    assert conflict > 0.5
+    assert results[0.0].violation == 0.0
+    assert 0.0 < results[0.5].violation <= 0.5 * conflict     # the reported, plain violation
+    assert results[0.5].cost < results[0.0].cost
+
+
+@pytest.mark.parametrize("level, shared", [(0.0, False), (0.5, True)])
+def test_a_head_on_pair_shares_the_dodge_with_an_epsilon_level(level, shared):
+    """Without the epsilon level one robot drives straight and the other takes the whole dodge;
+    with it both give way, and the two paths together are shorter."""
+    sc = head_on(seed=1, epochs=3, epsilon_level=level)
+    coevo = run_coevolution(Coevolution(sc), InProcessPool(sc))
+    assert coevo.feasible
+    geo = coevo.geometry
+    straight = [geo.trajectory(i, geo.encodings[i].straight_reference()).length for i in range(2)]
+    extra = [geo.trajectory(i, s.curve).length - straight[i] for i, s in enumerate(coevo.shared)]
+    assert (min(extra) > 0.002) == shared                    # both detour by more than 2 mm
+    assert (sum(extra) < 0.03) == shared                     # and 3 cm is enough for both
