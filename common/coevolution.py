@@ -20,12 +20,15 @@ import numpy as np
 
 from .encoding import Curve
 from .lshade import LshadeCop
-from .model import Scenario
-from .problem import RobotProblem, ScenarioGeometry
+from .model import PlannerConfig, Scenario
+from .problem import Evaluation, RobotProblem, ScenarioGeometry
 from .seed_plan import seed_plan
 from .solution import SolutionEvaluator, SolutionTerms
 
 _ORDER_STREAM = 0x0DE5  # keeps the coordinator's random stream apart from the agents'
+# Violation per second of cost over the epsilon epochs' cap: any excess outranks any conflict
+# (a robot's violation is at most a few tens), and a smaller excess still ranks better.
+_CAP_PENALTY = 100.0
 
 
 @dataclass(frozen=True)
@@ -184,6 +187,21 @@ class AgentCore:
         run still ends with more epochs of Deb's rules, which make the plan feasible. The
         acceptance rule (line 14) is unchanged: a move within epsilon still lowers the total
         violation.
+
+        Within epsilon is judged per conflict (`epsilon_pairwise`, see `EpsilonLevel.rank`):
+        a candidate must keep at most the fraction of its conflict with each other robot, so
+        no conflict is left whole to the other robot of the pair. In sum, scenario1-4 often
+        ended with one robot of a head-on pair straight and the other on a long detour.
+
+        In the same epochs a step may add at most `epsilon_cost_cap` seconds to the robot's
+        cost: a dearer candidate ranks as violating by _CAP_PENALTY per second over. Without
+        the cap the first candidates within epsilon that a run meets are mostly wide detours
+        that clear every conflict at once, and since they outrank everything else the run
+        converges on them: in scenario1-8 (seed 4, epoch 2) robot 1 took a +14 s detour in
+        1000 evaluations where 5000-20000 found one of +0.5 s within the same epsilon, and such
+        detours were never undone. With the cap the robot takes the cheapest step that
+        reduces its conflict and leaves the rest to the others and to the epochs of Deb's
+        rules, which carry no cap.
         """
         cfg = self.scenario.planner
         last = min(cfg.epsilon_epochs, (cfg.epochs - 1) // 2)
@@ -233,25 +251,63 @@ class AgentCore:
         # (walls only) W = 1: measured worse there (scenario1-8 mean +13 cm at W = 10).
         weight = cfg.clearance_weight if self.scenario.obstacles else 1.0
         fraction = self.epsilon_fraction(request.epoch)
-        epsilon = None
+        level = None
         trace = []
         while not solver.done:
             x = solver.ask()
             ev = problem.evaluate(x)
             ranked = ev.violation if weight == 1.0 else ev.violation + (weight - 1.0) * ev.clearance
-            if epsilon is None:   # row 0 of the first batch is the accepted curve itself
-                epsilon = fraction * float(ranked[0])
-            if epsilon > 0.0:
-                ranked = np.where(ranked <= epsilon, 0.0, ranked)
+            if fraction > 0.0:
+                if level is None:   # row 0 of the first batch is the accepted curve itself
+                    level = EpsilonLevel.of_accepted(fraction, ev, ranked, cfg)
+                ranked = level.rank(ev, ranked)
             solver.tell(ev.cost, ranked)
             trace.append((float(solver.best_cost), float(solver.best_violation)))  # ranked
         curve = self.encoding.curve(solver.best_x, reference)
         cost, violation = float(solver.best_cost), float(solver.best_violation)
-        if weight != 1.0 or epsilon:   # report the plain violation h0 + h1 + h2 of the best
+        if weight != 1.0 or fraction > 0.0:   # report the plain violation h0 + h1 + h2 of the best
             best = problem.evaluate(np.asarray(solver.best_x)[None, :])
             cost, violation = float(best.cost[0]), float(best.violation[0])
         return EvolveResult(request.epoch, self.robot, curve, cost, violation, int(solver.nfe),
                             time.process_time() - started, tuple(trace))
+
+
+@dataclass(frozen=True)
+class EpsilonLevel:
+    """How an agent ranks its candidates in an epoch with an epsilon level (see
+    `AgentCore.epsilon_fraction`): fractions of the accepted curve's terms, and a cost cap."""
+
+    total: float         # fraction x the accepted curve's ranked violation
+    own: float           # fraction x its own terms (W h0 + h1)
+    pairs: np.ndarray    # fraction x its h2 against each other robot
+    cap: float           # the accepted curve's cost + epsilon_cost_cap
+    pairwise: bool
+
+    @classmethod
+    def of_accepted(cls, fraction: float, ev: Evaluation, ranked: np.ndarray,
+                    cfg: PlannerConfig) -> "EpsilonLevel":
+        """From the first batch, whose row 0 is the accepted curve."""
+        return cls(fraction * float(ranked[0]), fraction * float(ranked[0] - ev.temporal[0]),
+                   fraction * ev.pairs[0], float(ev.cost[0]) + cfg.epsilon_cost_cap,
+                   cfg.epsilon_pairwise)
+
+    def rank(self, ev: Evaluation, ranked: np.ndarray) -> np.ndarray:
+        """The violations to rank by: a candidate over the cap ranks as violating by
+        _CAP_PENALTY per second over, one within epsilon as feasible.
+
+        Pairwise, a candidate is within epsilon only if it keeps at most the fraction of the
+        accepted curve's conflict with *each* other robot (and of its own terms), so that every
+        conflict is shared out; in sum, one conflict can be traded for another.
+        """
+        own = ranked - ev.temporal
+        ranked = ranked + _CAP_PENALTY * np.maximum(0.0, ev.cost - self.cap)
+        if self.total <= 0.0:
+            return ranked
+        within = ranked <= self.total
+        if self.pairwise:
+            # (a hair of slack: the fraction of a term and the term of a candidate are rounded apart)
+            within &= (own <= self.own + 1e-12) & np.all(ev.pairs <= self.pairs + 1e-12, axis=1)
+        return np.where(within, 0.0, ranked)
 
 
 class AgentPool(Protocol):

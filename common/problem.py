@@ -289,6 +289,7 @@ class Evaluation:
     temporal: np.ndarray   # (P,) h2
     length: np.ndarray     # (P,)
     travel_time: np.ndarray  # (P,)
+    pairs: np.ndarray        # (P, J) h2 against each other robot (J in robot order)
 
 
 class RobotProblem:
@@ -331,8 +332,9 @@ class RobotProblem:
         kappa_max = (1.0 - cfg.curvature_margin) * robot.omega_max / speed
         h1 = self._curvature(cs, points, weights, kappa_max)
 
-        h2 = self._temporal(cs.points, arc, speed, travel_time)
-        return Evaluation(cost, h0 + h1 + h2, h0, h1, h2, length, travel_time)
+        pairs = self._temporal(cs.points, arc, speed, travel_time)
+        h2 = pairs.sum(axis=1)
+        return Evaluation(cost, h0 + h1 + h2, h0, h1, h2, length, travel_time, pairs)
 
     def _curvature(self, cs: CurveSamples, points, weights, kappa_max) -> np.ndarray:
         """h1 at the samples, plus the excess of curvature peaks that fall between samples.
@@ -384,8 +386,9 @@ class RobotProblem:
         fine-grid sum.
         """
         pop = points.shape[0]
+        nj = len(self.others)
         if not self.others:
-            return np.zeros(pop)
+            return np.zeros((pop, 0))
         cfg = self.geometry.config
         dt = cfg.time_step
         steps = int(np.ceil(max(travel_time.max(), self._others_horizon) / dt)) + 1
@@ -416,7 +419,7 @@ class RobotProblem:
         p, j, u = np.nonzero(_unsafe(dist_t[..., :-1], dist_t[..., 1:], reach[..., None],
                                      dt * np.diff(coarse[top]), needed[..., None]))
         if p.size == 0:
-            return np.zeros(pop)
+            return np.zeros((pop, nj))
         c = top[u][:, None] + np.arange(_TOP)                                        # (Q, _TOP)
         inside = c < top[u + 1][:, None]
         c = c[inside]
@@ -427,7 +430,7 @@ class RobotProblem:
         near = _unsafe(d0, d1, reach[p, j], dt * (coarse[c + 1] - coarse[c]), needed[p, j])
         p, j, c = p[near], j[near], c[near]                                          # unsafe windows
         if p.size == 0:
-            return np.zeros(pop)
+            return np.zeros((pop, nj))
         # Window c holds instants coarse[c] .. coarse[c+1] - 1; the last one also steps - 1.
         # Each candidate is checked only until both it and the others rest, whatever the rest
         # of its batch needs: its h2 must not depend on which batch it came in.
@@ -441,7 +444,7 @@ class RobotProblem:
         x, y = along.pairs(p, np.minimum(speed[p] * (dt * k), length[p]))
         excess = np.maximum(0.0, needed[p, j] - _distance(self._others_x[j, k],
                                                           self._others_y[j, k], x, y))
-        return np.bincount(p, weights=excess, minlength=pop)
+        return np.bincount(p * nj + j, weights=excess, minlength=pop * nj).reshape(pop, nj)
 
     def _extend_others(self, steps: int) -> None:
         """self._others_x / _others_y (J, >= steps): the other robots' positions at

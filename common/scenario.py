@@ -260,6 +260,7 @@ _PLANNER_SPECS: dict[str, _Spec] = {
     "clearance_weight": _Spec(_number, lambda v: v >= 1, "must be >= 1"),
     "epsilon_level": _Spec(_number, lambda v: 0 <= v < 1, "must be in [0, 1)"),
     "epsilon_epochs": _at_least(0),
+    "epsilon_cost_cap": _POSITIVE,
 }
 
 

@@ -12,9 +12,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from common.coevolution import (AgentCore, Coevolution, EvolveRequest, EvolveResult,
+from common.coevolution import (AgentCore, Coevolution, EpsilonLevel, EvolveRequest, EvolveResult,
                                 InProcessPool, agent_rng, run_coevolution, run_epoch)
-from common.problem import RobotProblem
+from common.model import PlannerConfig
+from common.problem import Evaluation, RobotProblem
 from common.scenario import load_scenario
 from common.solution import SolutionTerms
 
@@ -207,6 +208,61 @@ def test_within_epsilon_a_robot_leaves_part_of_a_conflict_and_moves_less():
     assert results[0.0].violation == 0.0
     assert 0.0 < results[0.5].violation <= 0.5 * conflict     # the reported, plain violation
     assert results[0.5].cost < results[0.0].cost
+
+
+@pytest.mark.parametrize("pairwise", [False, True])
+def test_a_pairwise_epsilon_level_shares_out_every_conflict(pairwise):
+    """Epoch 1, robot 1 of scenario 1 against robots 3 (head-on) and 6 (crossing), level 0.5:
+    in sum it may keep more than half of one conflict by clearing more of the other; pairwise
+    it keeps at most half of each."""
+    base = load_scenario("scenario1-8")
+    trio = dataclasses.replace(base, name="trio", robots=tuple(base.robots[i] for i in (0, 2, 5)))
+    sc = trio.with_planner(seed=1, epsilon_pairwise=pairwise)
+    agents = [AgentCore(sc, i) for i in range(3)]
+    refs = [a.initial_reference() for a in agents]
+    result = agents[0].run(EvolveRequest(1, 0, refs[0], tuple(refs[1:])))
+
+    def conflicts(curve):
+        problem = RobotProblem(agents[0].geometry, 0, curve, {1: refs[1].curve, 2: refs[2].curve})
+        return problem.evaluate(problem.encoding.encode_at_reference(curve)[None, :]).pairs[0]
+
+    before, after = conflicts(refs[0].curve), conflicts(result.curve)
+    assert np.all(before > 2.0)
+    assert np.all(after <= 0.5 * before) == pairwise
+    assert after.sum() <= 0.5 * before.sum()
+
+
+def test_an_epsilon_level_ranks_by_each_conflict_and_caps_the_cost():
+    ev = Evaluation(cost=np.array([10.0, 10.5, 10.5, 13.0, 12.5]), violation=np.zeros(5),
+                    clearance=np.zeros(5), curvature=np.zeros(5), temporal=np.zeros(5),
+                    length=np.zeros(5), travel_time=np.zeros(5),
+                    pairs=np.array([[2.0, 2.0], [1.0, 0.9], [0.2, 1.5], [0.0, 0.0], [0.9, 0.9]]))
+    ev = dataclasses.replace(ev, temporal=ev.pairs.sum(axis=1), violation=ev.pairs.sum(axis=1))
+    cfg = PlannerConfig(epsilon_cost_cap=2.0)
+    for pairwise, expected in ((True, [4.0, 0.0, 1.7, 100.0, 51.8]),
+                               (False, [4.0, 0.0, 0.0, 100.0, 51.8])):
+        level = EpsilonLevel.of_accepted(0.5, ev, ev.violation, dataclasses.replace(cfg, epsilon_pairwise=pairwise))
+        assert level.rank(ev, ev.violation) == pytest.approx(expected)
+
+
+def test_in_an_epsilon_epoch_a_step_adds_at_most_the_cost_cap():
+    """Epoch 1, robot 0 against robot 1 on its straight line: with a cap of 0.01 s the robot
+    only edges away from the conflict, where without one it pays more to leave less of it. In
+    an epoch of Deb's rules the cap does not apply and the robot clears the conflict."""
+    def step(cap: float, epoch: int):
+        agents = [AgentCore(head_on(seed=1, epsilon_cost_cap=cap), i) for i in range(2)]
+        refs = [a.initial_reference() for a in agents]
+        return agents[0].run(EvolveRequest(epoch, 0, refs[0], (refs[1],))), agents, refs
+
+    tight, agents, refs = step(0.01, 1)
+    loose, _, _ = step(100.0, 1)
+    problem = RobotProblem(agents[0].geometry, 0, refs[0].curve, {1: refs[1].curve})
+    straight = problem.evaluate(problem.encoding.encode_at_reference(refs[0].curve)[None, :])
+    cost, conflict = float(straight.cost[0]), float(straight.violation[0])
+    assert cost < tight.cost <= cost + 0.01 < loose.cost
+    assert 0.0 < loose.violation < tight.violation < conflict
+    deb, _, _ = step(0.01, 3)
+    assert deb.violation == 0.0 and deb.cost > cost + 0.01
 
 
 @pytest.mark.parametrize("level, shared", [(0.0, False), (0.5, True)])

@@ -353,6 +353,8 @@ REFUSALS = [
     ("displacement-zero", _set(["planner", "displacement_bound"], 0.0), "planner.displacement_bound"),
     ("weights-crossed", _set(["planner", "weight_min"], 6.0), "planner.weight_min"),
     ("curvature-margin-1", _set(["planner", "curvature_margin"], 1.0), "planner.curvature_margin"),
+    ("epsilon-level-1", _set(["planner", "epsilon_level"], 1.0), "planner.epsilon_level"),
+    ("epsilon-cost-cap-0", _set(["planner", "epsilon_cost_cap"], 0.0), "planner.epsilon_cost_cap"),
     ("planner-not-table", _set(["planner"], [1]), "planner"),
 ]
 
