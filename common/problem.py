@@ -376,7 +376,7 @@ class RobotProblem:
         return h1
 
     def _temporal(self, points, arc, speed, travel_time) -> np.ndarray:
-        """h2: separation rho_i + rho_j from every other robot at every instant until both rest.
+        """h2 per other robot, (P, J): separation rho_i + rho_j at every instant until both rest.
 
         Instants are a fixed grid t_k = k * dt, so the others' positions (fixed during a run)
         are computed once. A coarse pass every _COARSE instants first proves most windows
