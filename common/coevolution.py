@@ -26,8 +26,8 @@ from .seed_plan import seed_plan
 from .solution import SolutionEvaluator, SolutionTerms
 
 _ORDER_STREAM = 0x0DE5  # keeps the coordinator's random stream apart from the agents'
-# Violation per second of cost over the epsilon epochs' cap: any excess outranks any conflict
-# (a robot's violation is at most a few tens), and a smaller excess still ranks better.
+# Violation added per second of cost over the epsilon epochs' cap: half a second over outranks
+# any conflict (a robot's violation is at most a few tens), and a smaller excess ranks better.
 _CAP_PENALTY = 100.0
 
 
@@ -194,8 +194,8 @@ class AgentCore:
         ended with one robot of a head-on pair straight and the other on a long detour.
 
         In the same epochs a step may add at most `epsilon_cost_cap` seconds to the robot's
-        cost: a dearer candidate ranks as violating by _CAP_PENALTY per second over. Without
-        the cap the first candidates within epsilon that a run meets are mostly wide detours
+        cost: a dearer candidate gets _CAP_PENALTY per second over added to its violation.
+        Without the cap the first candidates within epsilon that a run meets are mostly wide detours
         that clear every conflict at once, and since they outrank everything else the run
         converges on them: in scenario1-8 (seed 4, epoch 2) robot 1 took a +14 s detour in
         1000 evaluations where 5000-20000 found one of +0.5 s within the same epsilon, and such
@@ -292,8 +292,13 @@ class EpsilonLevel:
                    cfg.epsilon_pairwise)
 
     def rank(self, ev: Evaluation, ranked: np.ndarray) -> np.ndarray:
-        """The violations to rank by: a candidate over the cap ranks as violating by
-        _CAP_PENALTY per second over, one within epsilon as feasible.
+        """The violations to rank by: a candidate over the cap gets _CAP_PENALTY per second
+        over added to its violation, and one within epsilon ranks as feasible.
+
+        The epsilon test sees violation plus penalty, so the cap is soft by a hair: a
+        candidate (epsilon - violation) / _CAP_PENALTY seconds or less over it (a few
+        hundredths of a second at most) can still be within epsilon. The measurements of
+        docs/quality.md, session 6, are of this rule.
 
         Pairwise, a candidate is within epsilon only if it keeps at most the fraction of the
         accepted curve's conflict with *each* other robot (and of its own terms), so that every
@@ -305,7 +310,7 @@ class EpsilonLevel:
             return ranked
         within = ranked <= self.total
         if self.pairwise:
-            # (a hair of slack: the fraction of a term and the term of a candidate are rounded apart)
+            # (a hair of slack: a term's fraction and a candidate's term are rounded apart)
             within &= (own <= self.own + 1e-12) & np.all(ev.pairs <= self.pairs + 1e-12, axis=1)
         return np.where(within, 0.0, ranked)
 

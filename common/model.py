@@ -74,7 +74,8 @@ class PlannerConfig:
     epsilon_level: float = 0.5       # epoch 1: a violation within this fraction of the accepted
     epsilon_epochs: int = 2          # curve's ranks as feasible; the fraction falls to 0 after these
     epsilon_pairwise: bool = True    # within epsilon means: against each other robot, not in sum
-    epsilon_cost_cap: float = 2.0    # in those epochs a step may add at most this much cost (s)
+    epsilon_cost_cap: float = 2.0    # in those epochs a step may add at most this much cost (s);
+    #                                  epsilon_level 0 turns both off
 
     @property
     def dimension(self) -> int:

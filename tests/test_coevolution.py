@@ -233,15 +233,19 @@ def test_a_pairwise_epsilon_level_shares_out_every_conflict(pairwise):
 
 
 def test_an_epsilon_level_ranks_by_each_conflict_and_caps_the_cost():
-    ev = Evaluation(cost=np.array([10.0, 10.5, 10.5, 13.0, 12.5]), violation=np.zeros(5),
-                    clearance=np.zeros(5), curvature=np.zeros(5), temporal=np.zeros(5),
-                    length=np.zeros(5), travel_time=np.zeros(5),
-                    pairs=np.array([[2.0, 2.0], [1.0, 0.9], [0.2, 1.5], [0.0, 0.0], [0.9, 0.9]]))
-    ev = dataclasses.replace(ev, temporal=ev.pairs.sum(axis=1), violation=ev.pairs.sum(axis=1))
+    """Row 0 is the accepted curve (conflicts 2 and 2, level 0.5, cap 12 s); row 5 trades
+    conflict for curvature, which the accepted curve had none of."""
+    pairs = np.array([[2.0, 2.0], [1.0, 0.9], [0.2, 1.5], [0.0, 0.0], [0.9, 0.9], [0.5, 0.5]])
+    curvature = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.9])
+    h2 = pairs.sum(axis=1)
+    ev = Evaluation(cost=np.array([10.0, 10.5, 10.5, 13.0, 12.5, 10.2]), violation=h2 + curvature,
+                    clearance=np.zeros(6), curvature=curvature, temporal=h2,
+                    length=np.zeros(6), travel_time=np.zeros(6), pairs=pairs)
     cfg = PlannerConfig(epsilon_cost_cap=2.0)
-    for pairwise, expected in ((True, [4.0, 0.0, 1.7, 100.0, 51.8]),
-                               (False, [4.0, 0.0, 0.0, 100.0, 51.8])):
-        level = EpsilonLevel.of_accepted(0.5, ev, ev.violation, dataclasses.replace(cfg, epsilon_pairwise=pairwise))
+    for pairwise, expected in ((True, [4.0, 0.0, 1.7, 100.0, 51.8, 1.9]),
+                               (False, [4.0, 0.0, 0.0, 100.0, 51.8, 0.0])):
+        cfg_pairwise = dataclasses.replace(cfg, epsilon_pairwise=pairwise)
+        level = EpsilonLevel.of_accepted(0.5, ev, ev.violation, cfg_pairwise)
         assert level.rank(ev, ev.violation) == pytest.approx(expected)
 
 
