@@ -304,15 +304,15 @@ class EpsilonLevel:
         accepted curve's conflict with *each* other robot (and of its own terms), so that every
         conflict is shared out; in sum, one conflict can be traded for another.
         """
-        own = ranked - ev.temporal
-        ranked = ranked + _CAP_PENALTY * np.maximum(0.0, ev.cost - self.cap)
+        penalised = ranked + _CAP_PENALTY * np.maximum(0.0, ev.cost - self.cap)
         if self.total <= 0.0:
-            return ranked
-        within = ranked <= self.total
+            return penalised
+        within = penalised <= self.total
         if self.pairwise:
             # (a hair of slack: a term's fraction and a candidate's term are rounded apart)
-            within &= (own <= self.own + 1e-12) & np.all(ev.pairs <= self.pairs + 1e-12, axis=1)
-        return np.where(within, 0.0, ranked)
+            within &= ((ranked - ev.temporal <= self.own + 1e-12)
+                       & np.all(ev.pairs <= self.pairs + 1e-12, axis=1))
+        return np.where(within, 0.0, penalised)
 
 
 class AgentPool(Protocol):

@@ -15,7 +15,7 @@ import pytest
 from common.coevolution import (AgentCore, Coevolution, EpsilonLevel, EvolveRequest, EvolveResult,
                                 InProcessPool, agent_rng, run_coevolution, run_epoch)
 from common.model import PlannerConfig
-from common.problem import Evaluation, RobotProblem
+from common.problem import Evaluation, evaluate_solution
 from common.scenario import load_scenario
 from common.solution import SolutionTerms
 
@@ -201,8 +201,7 @@ def test_within_epsilon_a_robot_leaves_part_of_a_conflict_and_moves_less():
         agents = [AgentCore(head_on(seed=1, epsilon_level=level), i) for i in range(2)]
         refs = [a.initial_reference() for a in agents]
         results[level] = agents[0].run(EvolveRequest(1, 0, refs[0], (refs[1],)))
-    problem = RobotProblem(agents[0].geometry, 0, refs[0].curve, {1: refs[1].curve})
-    straight = problem.evaluate(problem.encoding.encode_at_reference(refs[0].curve)[None, :])
+    straight = evaluate_solution(agents[0].geometry, [r.curve for r in refs])[0]
     conflict = float(straight.violation[0])
     assert conflict > 0.5
     assert results[0.0].violation == 0.0
@@ -223,8 +222,8 @@ def test_a_pairwise_epsilon_level_shares_out_every_conflict(pairwise):
     result = agents[0].run(EvolveRequest(1, 0, refs[0], tuple(refs[1:])))
 
     def conflicts(curve):
-        problem = RobotProblem(agents[0].geometry, 0, curve, {1: refs[1].curve, 2: refs[2].curve})
-        return problem.evaluate(problem.encoding.encode_at_reference(curve)[None, :]).pairs[0]
+        curves = [curve, refs[1].curve, refs[2].curve]
+        return evaluate_solution(agents[0].geometry, curves)[0].pairs[0]
 
     before, after = conflicts(refs[0].curve), conflicts(result.curve)
     assert np.all(before > 2.0)
@@ -260,8 +259,7 @@ def test_in_an_epsilon_epoch_a_step_adds_at_most_the_cost_cap():
 
     tight, agents, refs = step(0.01, 1)
     loose, _, _ = step(100.0, 1)
-    problem = RobotProblem(agents[0].geometry, 0, refs[0].curve, {1: refs[1].curve})
-    straight = problem.evaluate(problem.encoding.encode_at_reference(refs[0].curve)[None, :])
+    straight = evaluate_solution(agents[0].geometry, [r.curve for r in refs])[0]
     cost, conflict = float(straight.cost[0]), float(straight.violation[0])
     assert cost < tight.cost <= cost + 0.01 < loose.cost
     assert 0.0 < loose.violation < tight.violation < conflict
