@@ -320,6 +320,13 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         log(f"mapp-tracker: {exc}")
         return 2
+    from common.kernels import CompiledUnavailable
+    from common.nearest_segment import warm
+    try:
+        warm()   # fail here, not at the first control step
+    except CompiledUnavailable as exc:
+        log(f"mapp-tracker: {exc}")
+        return 1
     return run_worker("mapp-tracker", args, lambda session, worker_id: TrackerService(
         session, args.run_id, worker_id, model_factory=factory, ros2=ros2,
         idle_timeout=args.idle_timeout))

@@ -366,6 +366,8 @@ def warm() -> None:
         x[1, 0:8] = 0.3        # a bend: curvature peaks to refine
         x[2, 8:12] = 5.0
         problem.evaluate(x)
+        from .nearest_segment import warm as warm_tracker
+        warm_tracker()        # the trackers' nearest-segment descent
     except CompiledUnavailable:
         raise
     except Exception as exc:   # numba's own errors: unsupported platform, LLVM failures

@@ -82,6 +82,8 @@ from typing import Callable, Any, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
+from .nearest_segment import descend
+
 __all__ = [
     "DEFAULT_KF", "DEFAULT_LOOKAHEAD", "DEFAULT_DT", "DEFAULT_BRAKE_DISTANCE", "DEFAULT_GOAL_TOL",
     "DEFAULT_KS",
@@ -267,6 +269,11 @@ class SampledPath:
         self._dx = seg[:, 0].tolist()
         self._dy = seg[:, 1].tolist()
         self._l2 = self._len2.tolist()
+        # contiguous float64 copies for the compiled descent
+        self._xa = np.ascontiguousarray(pts[:-1, 0])
+        self._ya = np.ascontiguousarray(pts[:-1, 1])
+        self._dxa = np.ascontiguousarray(seg[:, 0])
+        self._dya = np.ascontiguousarray(seg[:, 1])
         self._tx = tang[:, 0].tolist()
         self._ty = tang[:, 1].tolist()
         self._sl = s_arr.tolist()
@@ -334,20 +341,6 @@ class SampledPath:
                 return self._tx[i], self._ty[i]
         return tx / n, ty / n
 
-    def _seg_d2(self, i: int, px: float, py: float) -> tuple[float, float]:
-        """(squared distance, fraction) from (px, py) to segment i."""
-        x0 = self._x[i]
-        y0 = self._y[i]
-        l2 = self._l2[i]
-        if l2 <= 0.0:
-            f = 0.0
-        else:
-            f = ((px - x0) * self._dx[i] + (py - y0) * self._dy[i]) / l2
-            f = 0.0 if f < 0.0 else (1.0 if f > 1.0 else f)
-        ex = x0 + f * self._dx[i] - px
-        ey = y0 + f * self._dy[i] - py
-        return ex * ex + ey * ey, f
-
     def _search_range(self, px: float, py: float, lo: int, hi: int) -> tuple[int, float, float]:
         """Vectorised nearest over segments lo..hi-1: (index, fraction, squared distance)."""
         p0 = self.points[lo:hi]
@@ -368,20 +361,10 @@ class SampledPath:
         if hint is None:
             return self._search_range(px, py, 0, nseg)
         i = min(max(int(hint), 0), nseg - 1)
-        d2, f = self._seg_d2(i, px, py)
         w = self.window
         # local descent: move while a segment within the window is strictly closer
-        while True:
-            best_j, best_d2, best_f = i, d2, f
-            for j in range(max(0, i - w), min(nseg, i + w + 1)):
-                if j == i:
-                    continue
-                dj, fj = self._seg_d2(j, px, py)
-                if dj < best_d2 - 1e-18:
-                    best_j, best_d2, best_f = j, dj, fj
-            if best_j == i:
-                break
-            i, d2, f = best_j, best_d2, best_f
+        i, f, d2 = descend(self._xa, self._ya, self._dxa, self._dya, self._len2, px, py, i, w)
+        i, f, d2 = int(i), float(f), float(d2)
         # jump check: the true distance is 1-Lipschitz; a jump means we sit in a stale local
         # minimum -> widen the window (x4 each time) until consistent, at worst the whole path
         if prev_distance is not None and math.sqrt(d2) > prev_distance + self.jump_tol:

@@ -107,14 +107,15 @@ def test_trackers_not_needed_are_ended_at_once(tmp_path):
     """A tracked run without a feasible plan tracks nothing: its trackers are ended, not left
     to wait out the 5 s grace for a stop that never comes."""
     out = tmp_path / "o"
-    started = time.monotonic()
     proc = mapp("run", "scenario1-8", "--no-figures", "--out", str(out), "--epochs", "1",
                 "--evaluations", "20")
-    wall = time.monotonic() - started
+    ended = time.time()
     assert proc.returncode == 3, proc.stderr
     report = read_json(out / "report.json")
     assert "execution" not in report
-    assert wall - report["wall_s"] < 4.5, (wall, report["wall_s"])   # the grace alone is 5 s
+    # From the report on, only the shutdown is left: well inside the 5 s grace, however loaded
+    # the machine was during planning (the outputs are written before the workers are stopped).
+    assert ended - (out / "report.json").stat().st_mtime < 4.5
 
 
 def test_trackers_wait_for_a_planning_coordinator_past_their_idle_timeout(tmp_path):

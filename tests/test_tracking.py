@@ -431,3 +431,38 @@ def test_planner_like_paths_at_the_curvature_limit():
             assert ex.max_deviation_ref()[0] <= RC + TOL
             assert ex.max_deviation_body()[0] <= RC + DEFAULT_LOOKAHEAD
             assert not np.isnan(ex.arrival_time[0])
+
+
+def python_descent(path, px, py, i, w):
+    """The scalar loop the compiled descent replaced, written out in plain Python."""
+    def seg(j):
+        x0, y0, dx, dy, l2 = path._x[j], path._y[j], path._dx[j], path._dy[j], path._l2[j]
+        f = 0.0 if l2 <= 0.0 else min(max(((px - x0) * dx + (py - y0) * dy) / l2, 0.0), 1.0)
+        ex, ey = x0 + f * dx - px, y0 + f * dy - py
+        return f, ex * ex + ey * ey
+    f, d2 = seg(i)
+    while True:
+        best = (i, f, d2)
+        for j in range(max(0, i - w), min(path.nseg, i + w + 1)):
+            fj, dj = seg(j)
+            if j != i and dj < best[2] - 1e-18:
+                best = (j, fj, dj)
+        if best[0] == i:
+            return i, f, d2
+        i, f, d2 = best
+
+
+@SIM
+@given(seed=st.integers(0, 10**6), n=st.integers(2, 400), window=st.integers(1, 6))
+def test_compiled_descent_is_bit_identical_to_the_python_loop(seed, n, window):
+    from common.nearest_segment import descend
+    rng = np.random.default_rng(seed)
+    pts = np.cumsum(rng.normal(0.0, rng.uniform(1e-4, 0.2), (n, 2)), axis=0)
+    pts[rng.random(n) < 0.05] = pts[0]        # repeated points: zero-length segments
+    path = SampledPath(pts, min_spacing=0.0)
+    for _ in range(20):
+        px, py = pts[rng.integers(n)] + rng.normal(0.0, 0.3, 2)
+        start = int(rng.integers(path.nseg))
+        got = descend(path._xa, path._ya, path._dxa, path._dya, path._len2, px, py, start, window)
+        assert (int(got[0]), float(got[1]), float(got[2])) == \
+            python_descent(path, float(px), float(py), start, window)
