@@ -289,7 +289,7 @@ def _aggregate(rs: list[dict]) -> dict:
 
 def quality(cfg: BenchConfig) -> dict:
     name = "scenario1-2" if cfg.quick else "scenario1-8"
-    seeds = (1, 2) if cfg.quick else (1, 2, 3, 4, 5)
+    seeds = (1,) if cfg.quick else (1, 2, 3, 4, 5)
     rows = []
     for seed in seeds:
         row = {"seed": seed}

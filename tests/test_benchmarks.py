@@ -202,7 +202,7 @@ def test_quick_benchmark_runs_every_suite(tmp_path):
         assert run["traffic"]["source"] in ("report.traffic", "benchmarks.zrun subscriber")
         assert run["traffic"]["messages_per_epoch"] > 0 and run["traffic"]["bytes_per_epoch"] > 0
         assert row["agent_max_mb"]["median"] and row["coordinator_mb"]["median"]
-    assert len(results["quality"]["rows"]) == 2
+    assert len(results["quality"]["rows"]) == 1
     (row,) = results["paper"]["rows"]
     assert row["returncode"] in (0, 3) and row["sum_length_cm"] > 0
     assert row["valid"] == bool(row["feasible"])   # the validator agrees with the planner

@@ -103,19 +103,26 @@ def test_a_checkpoint_with_broken_fields_is_refused_by_resume(tmp_path):
     assert "Traceback" not in proc.stderr
 
 
-def test_trackers_not_needed_are_ended_at_once(tmp_path):
+def test_trackers_not_needed_are_ended_at_once(tmp_path, monkeypatch):
     """A tracked run without a feasible plan tracks nothing: its trackers are ended, not left
-    to wait out the 5 s grace for a stop that never comes."""
+    to wait out the 5 s grace for a stop that never comes. (Judged by the grace each group of
+    workers is given, since a wall-time bound fails on a loaded machine.)"""
+    from coordinator import cli, local
+    graces: list[tuple[str, float]] = []
+    real_stop = local.AgentSupervisor.stop
+
+    def stop(self, grace: float = 5.0) -> None:
+        graces.append((self.module, grace))
+        real_stop(self, grace)
+
+    monkeypatch.setattr(local.AgentSupervisor, "stop", stop)
     out = tmp_path / "o"
-    proc = mapp("run", "scenario1-8", "--no-figures", "--out", str(out), "--epochs", "1",
-                "--evaluations", "20")
-    ended = time.time()
-    assert proc.returncode == 3, proc.stderr
-    report = read_json(out / "report.json")
-    assert "execution" not in report
-    # From the report on, only the shutdown is left: well inside the 5 s grace, however loaded
-    # the machine was during planning (the outputs are written before the workers are stopped).
-    assert ended - (out / "report.json").stat().st_mtime < 4.5
+    code = cli.main(["run", "scenario1-8", "--no-figures", "--out", str(out), "--epochs", "1",
+                     "--evaluations", "20"])
+    assert code == 3
+    assert "execution" not in read_json(out / "report.json")
+    trackers = [g for module, g in graces if module.endswith("tracker_service")]
+    assert trackers and all(g == 0.0 for g in trackers), graces
 
 
 def test_trackers_wait_for_a_planning_coordinator_past_their_idle_timeout(tmp_path):
