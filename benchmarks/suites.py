@@ -685,11 +685,16 @@ def generality(cfg: BenchConfig) -> dict:
     from .generality import write_instances
 
     records = write_instances(cfg.workdir / "generality", cfg.quick, log=cfg.note)
-    rows = _two_at_a_time(lambda rec: _generality_case(cfg, rec), [(r,) for r in records])
+    rows = generality_rows(cfg, records)
     return {"command": "mapp run FILE --transport inprocess --no-track --no-figures --seed "
                        f"{GENERALITY_SEED}; mapp validate plan.json",
             "budget": "default settings", "instances": "quick" if cfg.quick else "full",
             "manifest": records, "rows": rows, "summary": generality_summary(rows)}
+
+
+def generality_rows(cfg: BenchConfig, records: list[dict]) -> list[dict]:
+    """Every instance planned and judged (_generality_case), two at a time."""
+    return _two_at_a_time(lambda rec: _generality_case(cfg, rec), [(r,) for r in records])
 
 
 def generality_summary(rows: list[dict]) -> dict:

@@ -44,6 +44,17 @@ def test_an_instance_is_a_fixed_certified_scenario_that_mapp_accepts(inst, tmp_p
     check_plannable(sc)                                 # what the certificate proves, mapp accepts
 
 
+@pytest.mark.parametrize("inst", [i for i in QUICK if i.index == 0], ids=lambda i: i.name)
+def test_a_held_out_set_draws_new_certified_instances_of_the_same_recipe(inst):
+    from dataclasses import replace
+    held = replace(inst, draw_set=1)
+    (doc, record), (doc0, _) = draw(held), draw(inst)
+    assert held.name == inst.name + "-set1" and record["set"] == 1
+    assert doc["robots"] != doc0["robots"]              # other poses: a new instance
+    assert len(doc["robots"]) == len(doc0["robots"])    # of the same recipe
+    assert certify(scenario_from_dict(doc, file=held.name)).ok
+
+
 def _room(robots, obstacles=(), model="paper", size=(3.2, 2.0)):
     w, h = size
     return scenario_from_dict({
