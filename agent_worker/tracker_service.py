@@ -17,10 +17,13 @@ import time
 import zenoh
 
 from common import protocol as P
-from common.clock import PROGRESS_EVERY, ProgressMonitor, SharedClock, monitored_progress
-from common.execution import TrackOptions, load_model_factory, make_tracker, record_to_wire
+from common.tracking.clock import PROGRESS_EVERY, ProgressMonitor, SharedClock, monitored_progress
+from common.tracking.from_plan import TrackOptions, load_model_factory, make_tracker
+from common.tracking.records import record_to_wire
 from common.scenario import ScenarioError, scenario_from_dict
-from common.tracking import ExecutionStop, PathTracker, simulate
+from common.tracking.execution import ExecutionStop
+from common.tracking.tracker import PathTracker
+from common.tracking.simulation import simulate
 
 from .ros2_output import Ros2Output, Ros2Settings, add_ros2_arguments, ros2_settings
 from .worker import Worker, log, run_worker, worker_arguments
@@ -29,7 +32,7 @@ POSE_EVERY_S = 0.1  # simulated seconds between streamed poses
 
 
 class ZenohClock:
-    """The shared clock of one tracker process (common.clock): publishes its robot's progress
+    """The shared clock of one tracker process (common.tracking.clock): publishes its robot's progress
     every PROGRESS_EVERY steps on `clock/<robot>` and hears every other robot's.
 
     Lockstep: step k uses exactly the samples of step PROGRESS_EVERY * floor(k / PROGRESS_EVERY),

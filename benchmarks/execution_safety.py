@@ -18,7 +18,7 @@ from pathlib import Path
 import common.blas  # noqa: F401  (one BLAS thread)
 from common.coevolution import Coevolution, InProcessPool, run_coevolution
 from common.scenario import load_scenario
-from common.tracking import max_safe_disturbance
+from common.tracking.margins import max_safe_disturbance
 from coordinator.outputs import build_plan
 from coordinator.tracking import track_inprocess, track_options
 

@@ -41,7 +41,7 @@ class RunResult:
     plan: dict
     report: dict
     events: list[str] = field(default_factory=list)
-    execution: object | None = None   # common.tracking.Execution when tracked
+    execution: object | None = None   # common.tracking.execution.Execution when tracked
     refusal: str | None = None        # why tracking was refused (safety margin)
 
 

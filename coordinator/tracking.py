@@ -10,7 +10,8 @@ import numpy as np
 import zenoh
 
 from common import protocol as P
-from common.execution import TrackOptions, margin_problems, merge_records, safe_disturbance
+from common.tracking.from_plan import TrackOptions, margin_problems, safe_disturbance
+from common.tracking.records import merge_records
 from common.model import Scenario
 from common.scenario import ScenarioError
 from common.zsession import Inbox
@@ -23,9 +24,9 @@ class TrackingError(RuntimeError):
 def track_inprocess(plan: dict, scenario: Scenario, options: TrackOptions, models=None):
     """The same execution without processes: every tracker simulated here, in lockstep, with
     the clock the tracker processes share (`models`: robot id -> RobotModel, for tests)."""
-    from common.clock import LockstepClock
-    from common.execution import make_tracker
-    from common.tracking import simulate
+    from common.tracking.clock import LockstepClock
+    from common.tracking.from_plan import make_tracker
+    from common.tracking.simulation import simulate
     entries = {r["id"]: r for r in plan["robots"]}
     models = models or {}
     trackers = [make_tracker(robot, i, entries[robot.id], options, model=models.get(robot.id))
@@ -38,14 +39,14 @@ def track_inprocess(plan: dict, scenario: Scenario, options: TrackOptions, model
 
 def finish_summary(execution, options: TrackOptions, *, trackers: list, poses: int,
                    lost: list[str] | None = None) -> dict:
-    from common.clock import LEAD_S, lag_bound, stop_bound_s
+    from common.tracking.clock import LEAD_S, lag_bound, stop_bound_s
     summary = execution.summary()
     summary.update({
         "disturbance_m_s": options.disturbance, "disturbance_mode": options.mode,
         "schedule_keeping": options.schedule_keeping, "time_scale": options.time_scale,
         "k_f": options.k_f, "poses_streamed": poses, "trackers": trackers,
     })
-    from common.tracking import DEFAULT_LOOKAHEAD
+    from common.tracking.defaults import DEFAULT_LOOKAHEAD
     for robot in summary["robots"]:
         robot["within_tube"] = robot["max_tube_deviation_m"] <= robot["tube_radius_m"] + TUBE_TOL
         # the body centre is within look-ahead + r_control of its path: the premise of the
@@ -127,7 +128,7 @@ def track_options(plan: dict, scenario: Scenario, disturbance: float | None, *,
     problems = margin_problems(list(scenario.robots), speeds, du, shared_clock=shared_clock)
     if problems:
         raise MarginError("; ".join(problems) + f" (largest safe Du for this plan: {safe:.4f} m/s)")
-    from common.execution import departure
+    from common.tracking.from_plan import departure
     t_max = max(r["travel_time"] + departure(r) for r in plan["robots"]) + 10.0
     return TrackOptions(disturbance=du, mode=mode, t_max=t_max, seed=plan["seed"],
                         schedule_keeping=schedule_keeping, time_scale=time_scale,
@@ -327,8 +328,9 @@ class TrackerPool:
     def _record_from_stream(self, robot, entry: dict, options: TrackOptions) -> dict:
         """A lost tracker's record, from the progress it published (every PROGRESS_EVERY
         steps; each sample held to the next)."""
-        from common.execution import departure
-        from common.tracking import DEFAULT_LOOKAHEAD, r_control
+        from common.tracking.from_plan import departure
+        from common.tracking.defaults import DEFAULT_LOOKAHEAD
+        from common.tracking.margins import r_control
         samples = self.samples.get(robot.id) or [{
             "k": 0, "t": 0.0, "x": robot.start[0], "y": robot.start[1], "psi": robot.start[2],
             "progress": departure(entry), "s": 0.0, "dev_ref": 0.0, "dev_body": 0.0,

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import os
 
-from common.tracking import Unicycle
+from common.tracking.robot import Unicycle
 
 
 class FailingUnicycle(Unicycle):

@@ -1,4 +1,4 @@
-"""The shared clock's rule (common.clock): messages can only slow robots down; departures."""
+"""The shared clock's rule (common.tracking.clock): messages can only slow robots down; departures."""
 from __future__ import annotations
 
 import math
@@ -7,9 +7,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.clock import (LEAD_S, LockstepClock, ProgressFault, ProgressMonitor, SharedClock,
-                          lag_bound)
-from common.tracking import PathTracker, simulate
+from common.tracking.clock import (LEAD_S, LockstepClock, ProgressFault, ProgressMonitor, SharedClock, lag_bound)
+from common.tracking.tracker import PathTracker
+from common.tracking.simulation import simulate
 
 ROBOTS = ["a", "b", "c"]
 

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from common.clock import stop_bound_s
-from common.tracking import DEFAULT_DT
+from common.tracking.clock import stop_bound_s
+from common.tracking.defaults import DEFAULT_DT
 from helpers import SMALL, mapp, pid_alive, processes_with, read_json, start_mapp, wait_for
 
 pytestmark = pytest.mark.timeout(300)

@@ -4,10 +4,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from common.clock import LockstepClock, lag_bound
+from common.tracking.clock import LockstepClock, lag_bound
 from common.coevolution import Coevolution, InProcessPool, run_coevolution
 from common.scenario import load_scenario
-from common.tracking import PathFrameDisturbance, PathTracker, simulate
+from disturbances import PathFrameDisturbance
+from common.tracking.tracker import PathTracker
+from common.tracking.simulation import simulate
 from coordinator.outputs import build_plan
 from coordinator.tracking import TUBE_TOL, track_inprocess, track_options
 from helpers import SMALL, mapp, pid_alive, read_json
@@ -125,7 +127,7 @@ class RecordingModel:
     """A stand-in for a real robot's driver: receives the commands, reports its pose."""
 
     def __init__(self, robot):
-        from common.tracking import Unicycle
+        from common.tracking.robot import Unicycle
         self.inner = Unicycle(*robot.start, omega_max=robot.omega_max)
         self.commands = []
 
@@ -139,7 +141,7 @@ class RecordingModel:
 
 
 def test_robot_model_can_be_replaced_without_touching_the_controller(plans):
-    from common.execution import make_tracker
+    from common.tracking.from_plan import make_tracker
     scenario, plan = plans["scenario1-4"]
     options = track_options(plan, scenario, None)
     robot = scenario.robots[0]

@@ -13,12 +13,16 @@ from hypothesis import strategies as st
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run without installing the package
 
-from common.tracking import (  # noqa: E402
-    DEFAULT_KF, DEFAULT_LOOKAHEAD, ConstantDisturbance, PathFrameDisturbance, PathTracker,
-    RandomDisturbance, RobotModel, SampledPath, Unicycle, WorstCaseDisturbance, check_margin,
-    gain_for_margin, max_safe_disturbance, min_speed_for_margin, r_control, simulate,
-    vector_field,
-)
+from common.tracking.defaults import DEFAULT_KF, DEFAULT_LOOKAHEAD  # noqa: E402
+from common.tracking.disturbances import RandomDisturbance, WorstCaseDisturbance  # noqa: E402
+from common.tracking.field import vector_field  # noqa: E402
+from common.tracking.margins import (  # noqa: E402
+    check_margin, gain_for_margin, max_safe_disturbance, min_speed_for_margin, r_control)
+from common.tracking.path import SampledPath  # noqa: E402
+from common.tracking.robot import RobotModel, Unicycle  # noqa: E402
+from common.tracking.simulation import simulate  # noqa: E402
+from common.tracking.tracker import PathTracker  # noqa: E402
+from disturbances import ConstantDisturbance, PathFrameDisturbance  # noqa: E402
 
 V, RADIUS, RHO, OMEGA = 0.1, 0.055, 0.1075, 0.8
 SIM = settings(max_examples=15, deadline=None, derandomize=True,

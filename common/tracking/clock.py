@@ -24,6 +24,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from .execution import ExecutionStop
+
 LEAD_S = 0.04        # how far (plan seconds) s may run ahead of the least progress known
 BACKSLIDE_S = 0.01   # progress may fall back this much below its running maximum, no more
 STEP_FACTOR = 4.0    # one step may advance a robot's progress by at most this many dt
@@ -142,7 +144,6 @@ class SharedClock:
 
 def monitored_progress(tracker, monitor: ProgressMonitor) -> float:
     """A tracker's progress, checked; ExecutionStop (naming the robot) on a fault."""
-    from .tracking import ExecutionStop
     try:
         sigma = tracker.progress()
         top = max(tracker.v, tracker.v_max) + float(getattr(tracker.disturbance, "du", 0.0))

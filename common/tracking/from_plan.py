@@ -1,23 +1,22 @@
-"""From a plan to trackers and back: building one robot's tracker, margins, merging records.
-
-Each tracker process simulates (or drives) one robot; the coordinator merges their records on
-the common time grid k * dt into one `Execution` for the report's metrics.
-"""
+"""From a plan to trackers: the options every tracker shares, the plan's margins, and one
+robot's `PathTracker` for its plan entry."""
 from __future__ import annotations
 
 import importlib
-import math
 from dataclasses import asdict, dataclass
 from typing import Callable
 
 import numpy as np
 
+from ..model import Robot
+from ..validate import dense_curve
 from .clock import clock_lag_m
-from .model import Robot
-from .tracking import (DEFAULT_DT, DEFAULT_KF, DEFAULT_LOOKAHEAD, Execution, PathTracker,
-                       RandomDisturbance, RobotModel, SampledPath, WorstCaseDisturbance,
-                       check_margin, max_safe_disturbance)
-from .validate import dense_curve
+from .defaults import DEFAULT_DT, DEFAULT_KF, DEFAULT_LOOKAHEAD
+from .disturbances import RandomDisturbance, WorstCaseDisturbance
+from .margins import check_margin, max_safe_disturbance
+from .path import SampledPath
+from .robot import RobotModel
+from .tracker import PathTracker
 
 _DISTURBANCE_STREAM = 0x7AC  # keeps the trackers' random streams apart from the planner's
 
@@ -32,7 +31,7 @@ class TrackOptions:
     schedule_keeping: bool = False
     seed: int = 1
     time_scale: float = 0.0           # 0: lockstep (as fast as possible, deterministic)
-    shared_clock: bool = True         # follow the plan at the common plan time (common.clock)
+    shared_clock: bool = True         # follow the plan at the common plan time (common.tracking.clock)
     fault_timeout_s: float = 0.0      # wall s without a robot's progress = fault (0: 10 lockstep,
                                       # 2 real time)
 
@@ -116,69 +115,3 @@ def load_model_factory(spec: str) -> Callable[[Robot], RobotModel]:
     if not module_name or not attr:
         raise ValueError(f"--model {spec!r}: expected 'package.module:function'")
     return getattr(importlib.import_module(module_name), attr)
-
-
-_ARRAYS = ("poses", "references", "dev_ref", "dev_body", "s_actual", "s_plan", "v_now",
-           "parked", "saturated", "plan_time", "held", "progress")
-_SCALARS = ("radii", "planned_time", "tube_radius", "saturated_fraction")
-
-
-def record_to_wire(execution: Execution, wall: list[float] | None = None) -> dict:
-    """One robot's record as plain lists (for a message). `wall`: when each instant was
-    observed, in scaled seconds since the common start (real time only)."""
-    out = {name: getattr(execution, name)[0].tolist() for name in _ARRAYS}
-    out.update({name: float(getattr(execution, name)[0]) for name in _SCALARS})
-    out["times"] = execution.times.tolist()
-    out["name"] = execution.names[0]
-    if wall is not None:
-        out["wall"] = list(wall[:len(out["times"])])
-    return out
-
-
-def on_wall_grid(record: dict, dt: float, end: float) -> dict:
-    """A real-time record resampled on the grid k * dt of scaled wall time: at each instant the
-    state its tracker had reached by then (a tracker that fell behind its pacing drove a robot
-    that was, in wall time, slower). Robots are compared where they were at the same moment."""
-    wall = np.asarray(record["wall"], dtype=float)
-    n = len(wall)
-    grid = np.round(np.arange(int(math.ceil(end / dt - 1e-9)) + 1) * dt, 12)
-    idx = np.clip(np.searchsorted(wall, grid + 1e-9, side="right") - 1, 0, n - 1)
-    out = dict(record)
-    for name in _ARRAYS:
-        out[name] = np.asarray(record[name])[:n][idx]
-    after = grid > wall[-1] + 1e-9      # its record had ended: the robot stood still since
-    out["v_now"] = np.where(after, 0.0, out["v_now"])
-    out["held"] = np.where(after, True, out["held"])
-    out["times"] = grid
-    return out
-
-
-def merge_records(records: list[dict], fault: dict | None = None) -> Execution:
-    """Robots' records (same time grid k * dt) -> one Execution. A record that ends early (its
-    robot stopped on a fault) is continued by holding its last instant: a stopped robot stays
-    where it stood, with zero speed."""
-    if all("wall" in r and len(r["wall"]) for r in records):
-        end = max(float(r["wall"][-1]) for r in records)
-        dt = float(records[0]["times"][1] - records[0]["times"][0])
-        records = [on_wall_grid(r, dt, end) for r in records]
-    longest = max(records, key=lambda r: len(r["times"]))
-    times = np.asarray(longest["times"], dtype=float)
-    n_t = len(times)
-
-    def padded(r, name):
-        a = np.asarray(r[name])
-        if len(a) >= n_t:
-            return a[:n_t]
-        tail = np.repeat(a[-1:], n_t - len(a), axis=0)
-        if name == "v_now":
-            tail = np.zeros_like(tail)
-        elif name == "held":
-            tail = np.ones_like(tail)
-        return np.concatenate([a, tail])
-
-    arrays = {name: np.stack([padded(r, name) for r in records]) for name in _ARRAYS}
-    for name in ("parked", "saturated", "held"):
-        arrays[name] = arrays[name].astype(bool)
-    scalars = {name: np.array([float(r[name]) for r in records]) for name in _SCALARS}
-    return Execution(names=[r["name"] for r in records], times=times, **arrays, **scalars,
-                     fault=fault)

@@ -1,0 +1,74 @@
+"""One robot's execution record as plain lists (the `tracked` message), and the merge of the
+robots' records on the common time grid k * dt into one `Execution` for the report's metrics."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .execution import Execution
+
+_ARRAYS = ("poses", "references", "dev_ref", "dev_body", "s_actual", "s_plan", "v_now",
+           "parked", "saturated", "plan_time", "held", "progress")
+_SCALARS = ("radii", "planned_time", "tube_radius", "saturated_fraction")
+
+
+def record_to_wire(execution: Execution, wall: list[float] | None = None) -> dict:
+    """One robot's record as plain lists (for a message). `wall`: when each instant was
+    observed, in scaled seconds since the common start (real time only)."""
+    out = {name: getattr(execution, name)[0].tolist() for name in _ARRAYS}
+    out.update({name: float(getattr(execution, name)[0]) for name in _SCALARS})
+    out["times"] = execution.times.tolist()
+    out["name"] = execution.names[0]
+    if wall is not None:
+        out["wall"] = list(wall[:len(out["times"])])
+    return out
+
+
+def on_wall_grid(record: dict, dt: float, end: float) -> dict:
+    """A real-time record resampled on the grid k * dt of scaled wall time: at each instant the
+    state its tracker had reached by then (a tracker that fell behind its pacing drove a robot
+    that was, in wall time, slower). Robots are compared where they were at the same moment."""
+    wall = np.asarray(record["wall"], dtype=float)
+    n = len(wall)
+    grid = np.round(np.arange(int(math.ceil(end / dt - 1e-9)) + 1) * dt, 12)
+    idx = np.clip(np.searchsorted(wall, grid + 1e-9, side="right") - 1, 0, n - 1)
+    out = dict(record)
+    for name in _ARRAYS:
+        out[name] = np.asarray(record[name])[:n][idx]
+    after = grid > wall[-1] + 1e-9      # its record had ended: the robot stood still since
+    out["v_now"] = np.where(after, 0.0, out["v_now"])
+    out["held"] = np.where(after, True, out["held"])
+    out["times"] = grid
+    return out
+
+
+def merge_records(records: list[dict], fault: dict | None = None) -> Execution:
+    """Robots' records (same time grid k * dt) -> one Execution. A record that ends early (its
+    robot stopped on a fault) is continued by holding its last instant: a stopped robot stays
+    where it stood, with zero speed."""
+    if all("wall" in r and len(r["wall"]) for r in records):
+        end = max(float(r["wall"][-1]) for r in records)
+        dt = float(records[0]["times"][1] - records[0]["times"][0])
+        records = [on_wall_grid(r, dt, end) for r in records]
+    longest = max(records, key=lambda r: len(r["times"]))
+    times = np.asarray(longest["times"], dtype=float)
+    n_t = len(times)
+
+    def padded(r, name):
+        a = np.asarray(r[name])
+        if len(a) >= n_t:
+            return a[:n_t]
+        tail = np.repeat(a[-1:], n_t - len(a), axis=0)
+        if name == "v_now":
+            tail = np.zeros_like(tail)
+        elif name == "held":
+            tail = np.ones_like(tail)
+        return np.concatenate([a, tail])
+
+    arrays = {name: np.stack([padded(r, name) for r in records]) for name in _ARRAYS}
+    for name in ("parked", "saturated", "held"):
+        arrays[name] = arrays[name].astype(bool)
+    scalars = {name: np.array([float(r[name]) for r in records]) for name in _SCALARS}
+    return Execution(names=[r["name"] for r in records], times=times, **arrays, **scalars,
+                     fault=fault)

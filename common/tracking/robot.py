@@ -1,0 +1,59 @@
+"""Robot models a tracker drives: the `RobotModel` interface and the built-in unicycle."""
+from __future__ import annotations
+
+import math
+from typing import Protocol, Sequence, runtime_checkable
+
+
+@runtime_checkable
+class RobotModel(Protocol):
+    """A robot driven by a linear and an angular speed command, perturbed by a velocity ``du``."""
+
+    @property
+    def pose(self) -> tuple[float, float, float]: ...
+
+    def apply(self, v_cmd: float, w_cmd: float, dt: float, disturbance: Sequence[float]) -> None:
+        ...
+
+
+class Unicycle:
+    """``x' = v cos psi + du_x``, ``y' = v sin psi + du_y``, ``psi' = w``, ``|w| <= omega_max``.
+
+    Integrated exactly for inputs held constant over the step (zero-order hold).
+    """
+
+    def __init__(self, x: float = 0.0, y: float = 0.0, psi: float = 0.0,
+                 omega_max: float = math.inf, v_max: float = math.inf):
+        self.x = float(x)
+        self.y = float(y)
+        self.psi = float(psi)
+        self.omega_max = float(omega_max)
+        self.v_max = float(v_max)
+        self.last_v = 0.0
+        self.last_w = 0.0
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        return (self.x, self.y, self.psi)
+
+    def apply(self, v_cmd: float, w_cmd: float, dt: float, disturbance: Sequence[float]) -> None:
+        vm, wm = self.v_max, self.omega_max
+        v = -vm if v_cmd < -vm else (vm if v_cmd > vm else v_cmd)
+        w = -wm if w_cmd < -wm else (wm if w_cmd > wm else w_cmd)
+        psi = self.psi
+        if abs(w * dt) < 1e-9:
+            c, s_ = math.cos(psi + 0.5 * w * dt), math.sin(psi + 0.5 * w * dt)
+            self.x += v * c * dt
+            self.y += v * s_ * dt
+        else:
+            p2 = psi + w * dt
+            self.x += v / w * (math.sin(p2) - math.sin(psi))
+            self.y -= v / w * (math.cos(p2) - math.cos(psi))
+        self.x += disturbance[0] * dt
+        self.y += disturbance[1] * dt
+        p = psi + w * dt
+        if p > math.pi or p <= -math.pi:
+            p = (p + math.pi) % (2.0 * math.pi) - math.pi
+        self.psi = p
+        self.last_v = v
+        self.last_w = w

@@ -1,0 +1,95 @@
+"""`simulate`: several trackers stepped in lockstep on the grid k * dt, with an optional clock."""
+from __future__ import annotations
+
+import math
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .defaults import DEFAULT_DT
+from .execution import Execution, ExecutionStop
+from .tracker import Observation, PathTracker
+
+
+def simulate(trackers: Sequence[PathTracker], dt: float = DEFAULT_DT,
+             t_max: float | None = None,
+             on_step: Callable[[int, float, np.ndarray], None] | None = None,
+             clock: "Callable[[int, float, list], tuple[float, list[float]]] | None" = None
+             ) -> Execution:
+    """Run all trackers in lockstep from t = 0 to ``t_max`` (default: the longest planned time
+    plus 5 s) with step ``dt``, recording every instant ``k dt``.
+
+    ``clock(k, t, trackers) -> (s, progress)`` gives the plan time of step ``k`` and every
+    robot's progress (common.tracking.clock); a robot moves in that step only if its progress is below s.
+    It may raise :class:`ExecutionStop`: every robot then holds, the instant is recorded and
+    the execution ends there with ``fault`` set.  Without a clock s = t and nobody is held.
+
+    ``on_step(k, t, poses)`` runs after every recorded instant (poses (N, 3)): a tracker process
+    paces real time and streams poses there."""
+    if dt <= 0:
+        raise ValueError("dt must be positive")
+    trackers = list(trackers)
+    n = len(trackers)
+    if t_max is None:
+        t_max = max((tr.planned_time for tr in trackers), default=0.0) + 5.0
+    K = int(math.ceil(t_max / dt - 1e-9))
+    times = np.round(np.arange(K + 1) * dt, 12)
+    poses = np.zeros((n, K + 1, 3))
+    refs = np.zeros((n, K + 1, 2))
+    rec = np.zeros((n, K + 1, 7))  # dev_ref, dev_body, s_body, s_plan, v_now, plan time, progress
+    rec[:, :, 6] = np.nan
+    parked = np.zeros((n, K + 1), dtype=bool)
+    saturated = np.zeros((n, K + 1), dtype=bool)
+    held = np.zeros((n, K + 1), dtype=bool)
+    fault = None
+    last = K
+    s_last = 0.0
+    for k in range(K + 1):
+        t = k * dt
+        s = t if clock is None else s_last
+        progress = None
+        stop = k == K
+        if clock is not None:
+            try:
+                s, progress = clock(k, t, trackers)
+                s_last = s
+            except ExecutionStop as exc:
+                fault = dict(exc.fault, t=t)
+                stop = True
+        for i, tr in enumerate(trackers):
+            if not stop:
+                tr.step(t, dt, plan_time=s, hold=clock is not None and not progress[i] < s)
+                o = tr.last
+            else:
+                o = tr.observe(t, plan_time=s)
+                if k and not all(math.isfinite(c) for c in o.pose):
+                    # a robot whose pose went bad stands where it was last seen
+                    o = Observation(t, tuple(poses[i, k - 1]), tuple(refs[i, k - 1]),
+                                    *rec[i, k - 1, :4], o.parked, 0.0, False, True)
+            poses[i, k] = o.pose
+            refs[i, k] = o.reference
+            rec[i, k, :6] = (o.dev_ref, o.dev_body, o.s_body, o.s_plan,
+                             0.0 if fault is not None else o.v_now, s)
+            if progress is not None:
+                rec[i, k, 6] = progress[i]
+            parked[i, k] = o.parked
+            saturated[i, k] = o.saturated
+            held[i, k] = o.held or (stop and fault is not None)
+        if on_step is not None:
+            on_step(k, t, poses[:, k])
+        if stop:
+            last = k
+            break
+    keep = slice(0, last + 1)
+    names = [tr.name if tr.name is not None else str(i) for i, tr in enumerate(trackers)]
+    return Execution(
+        names=names, times=times[keep], poses=poses[:, keep], references=refs[:, keep],
+        dev_ref=rec[:, keep, 0], dev_body=rec[:, keep, 1], s_actual=rec[:, keep, 2],
+        s_plan=rec[:, keep, 3], v_now=rec[:, keep, 4], parked=parked[:, keep],
+        saturated=saturated[:, keep],
+        radii=np.array([tr.radius for tr in trackers]),
+        planned_time=np.array([tr.planned_time for tr in trackers]),
+        tube_radius=np.array([tr.tube_radius for tr in trackers]),
+        saturated_fraction=np.array([tr.saturated_steps / max(tr.steps, 1) for tr in trackers]),
+        plan_time=rec[:, keep, 5], held=held[:, keep], progress=rec[:, keep, 6], fault=fault,
+    )
