@@ -86,26 +86,6 @@ def robot_namespace(robot: Robot) -> str:
                            "ros_namespace") from None
 
 
-class CommandTap:
-    """Wraps a RobotModel and keeps the last command it was given (what goes to ROS)."""
-
-    def __init__(self, model):
-        self.model = model
-        self.v = 0.0
-        self.omega = 0.0
-
-    @property
-    def pose(self):
-        return self.model.pose
-
-    def apply(self, v_cmd, w_cmd, dt, disturbance) -> None:
-        self.v, self.omega = float(v_cmd), float(w_cmd)
-        self.model.apply(v_cmd, w_cmd, dt, disturbance)
-
-    def __getattr__(self, name):   # anything else a model offers (e.g. last_v) passes through
-        return getattr(self.model, name)
-
-
 class OdometryModel:
     """A real robot as the tracker's RobotModel: its pose is the latest ``<ns>/odom``, moved
     into the scenario's frame so that the pose when the drive starts is the robot's start pose
@@ -163,11 +143,10 @@ PLAN_POSES = 200   # poses of a published plan, evenly spaced along the tracker'
 
 
 class RobotTopics:
-    """A robot's ROS 2 publishers, its tracker's command tap and its plan."""
+    """A robot's ROS 2 publishers and its plan."""
 
-    def __init__(self, node, namespace: str, stamped: bool, tap: CommandTap, plan, stride: int):
+    def __init__(self, node, namespace: str, stamped: bool, plan, stride: int):
         self.stamped = stamped
-        self.tap = tap
         self.plan_poses = plan
         self.stride = stride
         self.cmd_vel = node.publisher(f"{namespace}/cmd_vel",
@@ -208,32 +187,31 @@ class Ros2Output:
         return model
 
     def attach(self, robot: Robot, tracker, options) -> None:
-        """Tap the tracker's commands for `robot` (driven with TrackOptions `options`) and
-        publish its plan."""
+        """Topics for `robot`'s commands (its tracker driven with TrackOptions `options`), and
+        its plan published."""
         namespace = robot_namespace(robot)
         if options.time_scale <= 0:
             print(f"mapp-tracker: --ros2 with a lockstep execution (time scale 0): {robot.id}'s "
                   "commands go out as fast as the simulation runs; give the coordinator "
                   "--time-scale 1", file=sys.stderr, flush=True)
         dt = options.dt
-        tap = CommandTap(tracker.model)
-        tracker.model = tap
         stride = max(1, int(round(1.0 / (self.settings.rate_hz * dt))))   # steps per command
         old = self.robots.get(robot.id)
         if old is not None and old.cmd_vel.topic == f"{namespace}/cmd_vel":
-            old.tap, old.plan_poses, old.stride = tap, plan_poses(tracker.path.points), stride
+            old.plan_poses, old.stride = plan_poses(tracker.path.points), stride
         else:
-            self.robots[robot.id] = RobotTopics(self.node, namespace, self.settings.stamped, tap,
+            self.robots[robot.id] = RobotTopics(self.node, namespace, self.settings.stamped,
                                                 plan_poses(tracker.path.points), stride)
         self.publish_plan(robot.id)
 
-    def on_step(self, robot_id: str, k: int) -> None:
-        """After step k of the tracker: the command of that step, every `stride` steps."""
+    def on_command(self, robot_id: str, k: int, v: float, omega: float) -> None:
+        """The tracker's command of step k (TrackerService.command_out): published every
+        `stride` steps."""
         topics = self.robots[robot_id]
         if k == 0:
             self.publish_plan(robot_id)   # again at the start, for viewers that joined since
         if k % topics.stride == 0:
-            self.publish_cmd(robot_id, topics.tap.v, topics.tap.omega)
+            self.publish_cmd(robot_id, v, omega)
 
     def publish_cmd(self, robot_id: str, v: float, omega: float) -> None:
         topics = self.robots[robot_id]

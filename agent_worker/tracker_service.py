@@ -16,14 +16,14 @@ import time
 
 import zenoh
 
-from common import protocol as P
+from common.scenario import ScenarioError, scenario_from_dict
 from common.tracking.clock import PROGRESS_EVERY, ProgressMonitor, SharedClock, monitored_progress
+from common.tracking.execution import ExecutionStop
 from common.tracking.from_plan import TrackOptions, load_model_factory, make_tracker
 from common.tracking.records import record_to_wire
-from common.scenario import ScenarioError, scenario_from_dict
-from common.tracking.execution import ExecutionStop
-from common.tracking.tracker import PathTracker
 from common.tracking.simulation import simulate
+from common.tracking.tracker import PathTracker
+from common.wire import protocol as P
 
 from .ros2_output import Ros2Output, Ros2Settings, add_ros2_arguments, ros2_settings
 from .worker import Worker, log, run_worker, worker_arguments
@@ -117,34 +117,31 @@ class ZenohClock:
     def _pump(self, timeout: float, t: float) -> None:
         """Take what arrived: progress samples, a halt, a stop; keep anything else for later."""
         svc = self.service
-        item = svc.inbox.get(timeout) if timeout > 0 else svc.inbox.get(0.0)
-        while item is not None:
-            tag, _key, kind, payload = item
-            if tag == "coordinator":
-                if kind != zenoh.SampleKind.PUT:
+        item = svc.endpoint.receive(timeout)
+        while item is not None:   # one at a time: what follows a stop stays queued
+            msg = item.msg
+            if item.tag == "coordinator":
+                if not item.alive:
                     svc.coordinator_gone = True
                     raise ExecutionStop(None, "the coordinator is gone")
-            elif tag in ("clock", "halt"):
-                msg = svc.decode(payload)
-                wanted = "halt" if tag == "halt" else "progress"
-                if msg is not None and msg["type"] != wanted:
-                    svc.dropped += 1
-                    msg = None
-                if msg is not None and tag == "halt":
+            elif item.tag in ("clock", "halt"):
+                wanted = "halt" if item.tag == "halt" else "progress"
+                if msg["type"] != wanted:
+                    svc.drop(f"{msg['type']} on the {item.tag} key")
+                elif item.tag == "halt":
                     raise ExecutionStop(msg["robot"] or None, msg["reason"])
-                if msg is not None and self._from_driver(msg):
+                elif self._from_driver(msg):
                     self.pending[msg["robot"]].append((int(msg["k"]), float(msg["progress"])))
                     self.heard_at[msg["robot"]] = time.monotonic()
                     if msg.get("final") is True:
                         self.finished.add(msg["robot"])
-            elif tag == "inbox":
-                msg = svc.decode(payload)
-                if msg is not None and msg["type"] == "stop":
+            elif item.tag == "inbox":
+                if msg["type"] == "stop":
                     svc.stopping = True
                     raise ExecutionStop(None, f"told to stop: {msg['reason']}")
-                if msg is not None:   # a plan or start while driving: not for this execution
-                    svc.dropped += 1
-            item = svc.inbox.get(0.0)
+                else:   # a plan or start while driving: not for this execution
+                    svc.drop(f"{msg['type']} while driving")
+            item = svc.endpoint.receive(0.0)
 
 
 class TrackerService(Worker):
@@ -246,7 +243,6 @@ class TrackerService(Worker):
         wall0 = time.monotonic()
 
         def on_step(k: int, t: float, poses) -> None:
-            self.command_out(*self.tracker.last_command)
             if opts.time_scale > 0:
                 self.walls.append((time.time() - self.t0) * opts.time_scale)
                 pause = wall0 + (t + opts.dt) / opts.time_scale - time.monotonic()
@@ -254,8 +250,7 @@ class TrackerService(Worker):
                     time.sleep(pause)
             if k % stride == 0:
                 self._publish_pose(t, poses[0])
-            if self.ros2 is not None:
-                self.ros2.on_step(self.robot_id, k)
+            self.command_out(k, *self.tracker.last_command)
 
         clock = ZenohClock(self, self.robot_ids, opts) if opts.shared_clock else None
         try:
@@ -265,9 +260,12 @@ class TrackerService(Worker):
             if self.ros2 is not None:   # at the goal, on a halt or a failure: the robot stops
                 self.ros2.publish_cmd(self.robot_id, 0.0, 0.0)
 
-    def command_out(self, t: float, v: float, omega: float) -> None:
-        """The robot's command for the step from t (the one place commands leave the tracker;
-        the built-in model has applied it already, a bridge to a real robot hooks in here)."""
+    def command_out(self, k: int, t: float, v: float, omega: float) -> None:
+        """The robot's command for step k, from t: the one place commands leave the tracker
+        (the model has applied it already). The ROS 2 output publishes it; another bridge to
+        a real robot hooks in here too."""
+        if self.ros2 is not None:
+            self.ros2.on_command(self.robot_id, k, v, omega)
 
     def publish_progress(self, k: int, t: float, progress: float, s: float,
                          tracker: PathTracker, final: bool = False) -> None:
@@ -296,11 +294,8 @@ class TrackerService(Worker):
                 self.ros2.close()
 
     def _publish_pose(self, t: float, pose) -> None:
-        self.seq += 1
-        self.session.put(P.pose(self.run, self.robot_id),
-                         P.encode("pose", self.run, self.id, self.seq, robot=self.robot_id, t=t,
-                                  x=float(pose[0]), y=float(pose[1]), psi=float(pose[2])),
-                         congestion_control=zenoh.CongestionControl.DROP, express=True)
+        self.send(P.pose(self.run, self.robot_id), "pose", lossy=True, robot=self.robot_id, t=t,
+                  x=float(pose[0]), y=float(pose[1]), psi=float(pose[2]))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -11,9 +11,10 @@ from collections import deque
 
 import zenoh
 
-from common import protocol as P
 from common.process import peak_rss_mb
-from common.zsession import Inbox, config_from_env_and_args, open_session
+from common.wire import protocol as P
+from common.wire.endpoint import Endpoint, Received
+from common.wire.session import config_from_env_and_args, open_session
 
 
 def log(text: str) -> None:
@@ -44,15 +45,10 @@ class Worker:
         self.run = run
         self.id = worker_id
         self.idle_timeout = idle_timeout
-        self.inbox = Inbox()
-        self.guard = P.ReplayGuard()
-        self.seq = 0
-        self.sent_messages = 0
-        self.sent_bytes = 0
-        self.deferred: deque = deque()
+        self.endpoint = Endpoint(session, run, worker_id)
+        self.deferred: deque[Received] = deque()   # read while waiting for something else
         self.coordinator_seen = False
         self.coordinator_gone = False
-        self.dropped = 0
         self.stopping = False
 
     # --- subclass hooks -----------------------------------------------------------------------
@@ -74,57 +70,52 @@ class Worker:
         """A valid message from an extra subscription."""
 
     # --- messaging ----------------------------------------------------------------------------
-    def send(self, key: str, mtype: str, **body) -> None:
-        self.seq += 1
-        payload = P.encode(mtype, self.run, self.id, self.seq, **body)
-        self.sent_messages += 1
-        self.sent_bytes += len(payload)
-        self.session.put(key, payload, congestion_control=P.RELIABLE)
+    def send(self, key: str, mtype: str, *, lossy: bool = False, **body) -> None:
+        self.endpoint.send(key, mtype, lossy=lossy, **body)
+
+    def drop(self, why: str) -> None:
+        self.endpoint.drop(why)
+
+    @property
+    def dropped(self) -> int:
+        return self.endpoint.dropped
 
     def process_stats(self) -> dict:
         """What this process sent and its peak memory, for the report."""
-        return {"messages_sent": self.sent_messages, "bytes_sent": self.sent_bytes,
-                "max_rss_mb": peak_rss_mb(), "dropped": self.dropped}
+        return {"messages_sent": self.endpoint.sent_messages,
+                "bytes_sent": self.endpoint.sent_bytes, "max_rss_mb": peak_rss_mb(),
+                "dropped": self.dropped}
 
     def to_coordinator(self, mtype: str, **body) -> None:
         self.send(P.coordinator_inbox(self.run), mtype, **body)
 
-    def decode(self, payload: bytes, guard: bool = True) -> dict | None:
-        """A valid message (fresh, unless `guard` is off for a query reply), else None."""
-        if guard:
-            msg, _why = self.guard.accept(payload, self.run)
-        else:
-            try:
-                msg = P.decode(payload, self.run)
-            except P.BadMessage:
-                msg = None
-        if msg is None:
-            self.dropped += 1
-        return msg
+    def next_item(self, timeout: float) -> tuple[bool, Received | None]:
+        """(whether anything arrived, the valid item read from it) within `timeout`."""
+        item = self.endpoint.inbox.get(timeout)
+        return item is not None, None if item is None else self.endpoint.read(item)
 
     # --- main loop ----------------------------------------------------------------------------
     def serve(self) -> int:
-        liveliness = self.session.liveliness()
-        subs = [self.session.declare_subscriber(self.inbox_key(), self.inbox.callback("inbox"))]
-        subs += [self.session.declare_subscriber(k, self.inbox.callback(tag))
-                 for k, tag in self.extra_subscriptions()]
-        subs.append(liveliness.declare_subscriber(P.coordinator_alive(self.run),
-                                                  self.inbox.callback("coordinator"),
-                                                  history=True))
+        self.endpoint.listen(self.inbox_key(), "inbox")
+        for key, tag in self.extra_subscriptions():
+            self.endpoint.listen(key, tag)
+        self.endpoint.watch(P.coordinator_alive(self.run), "coordinator")
         # Announce only once the inbox listens: the coordinator may write the moment it sees us.
-        token = liveliness.declare_token(self.alive_key())
+        token = self.endpoint.announce(self.alive_key())
         try:
             return self._loop()
         finally:
             token.undeclare()
-            for sub in subs:
-                sub.undeclare()
+            self.endpoint.close()
 
     def _loop(self) -> int:
         last_activity = time.monotonic()
         while not self.stopping:
-            item = self.deferred.popleft() if self.deferred else self.inbox.get(timeout=0.5)
-            if item is None:
+            if self.deferred:
+                arrived, item = True, self.deferred.popleft()
+            else:
+                arrived, item = self.next_item(0.5)
+            if not arrived:
                 if self.coordinator_gone:
                     log(f"{self.role} {self.id}: coordinator gone, exiting")
                     return 0
@@ -137,28 +128,25 @@ class Worker:
                     return 0
                 continue
             last_activity = time.monotonic()
-            self.handle(item)
+            if item is not None:
+                self.handle(item)
         return 0
 
-    def handle(self, item) -> None:
-        tag, _key, kind, payload = item
-        if tag == "coordinator":
-            if kind == zenoh.SampleKind.PUT:
+    def handle(self, item: Received) -> None:
+        if item.tag == "coordinator":
+            if item.alive:
                 self.coordinator_seen = True
             elif self.coordinator_seen:
                 self.coordinator_gone = True
             return
-        msg = self.decode(payload)
-        if msg is None:
+        if item.tag != "inbox":
+            self.on_tagged(item.tag, item.msg)
             return
-        if tag != "inbox":
-            self.on_tagged(tag, msg)
-            return
-        handler = self.handlers().get(msg["type"])
+        handler = self.handlers().get(item.msg["type"])
         if handler is None:
-            self.dropped += 1
+            self.drop(f"unexpected {item.msg['type']}")
             return
-        handler(msg)
+        handler(item.msg)
 
     def on_stop(self, msg: dict) -> None:
         log(f"{self.role} {self.id}: stop ({msg['reason']})")

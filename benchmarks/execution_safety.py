@@ -20,7 +20,8 @@ from common.coevolution import Coevolution, InProcessPool, run_coevolution
 from common.scenario import load_scenario
 from common.tracking.margins import max_safe_disturbance
 from coordinator.outputs import build_plan
-from coordinator.tracking import track_inprocess, track_options
+from coordinator.pipeline import track_options
+from coordinator.tracker_pool import track_inprocess
 
 SCENARIOS = ("scenario1-2", "scenario1-4", "scenario1-8", "scenario2", "scenario3")
 EPOCHS = 8

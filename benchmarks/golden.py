@@ -79,13 +79,13 @@ def run_case(case: dict, out: Path) -> int:
     run_id = f"golden-{os.getpid()}"
     common = ["--connect", endpoint, "--run-id", run_id]
     coordinator = subprocess.Popen(
-        [sys.executable, "-m", "coordinator.service", *args, "--mode", "router", "--listen",
+        [sys.executable, "-m", "coordinator.cluster", *args, "--mode", "router", "--listen",
          endpoint, "--run-id", run_id], cwd=ROOT, env=_env(), stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL, start_new_session=True)
     workers = []
     try:
         time.sleep(1.0)   # the coordinator is the router: let it listen first
-        for module in ("agent_worker.service", "agent_worker.tracker_service"):
+        for module in ("agent_worker.agent_service", "agent_worker.tracker_service"):
             workers += [subprocess.Popen([sys.executable, "-m", module, *common], cwd=ROOT,
                                          env=_env(), stdout=subprocess.DEVNULL,
                                          stderr=subprocess.DEVNULL, start_new_session=True)

@@ -1,9 +1,9 @@
 """`python -m benchmarks.zrun ARGS...`: exactly `mapp ARGS...`, plus a zenoh traffic counter.
 
-`coordinator.cli.run_embedded` opens the embedded router's session and passes it, with the
-run id, to `coordinator.service.plan_over_zenoh`; this wrapper replaces that function by one
-that first declares a subscriber on `mapp/<run>/**` in the same session, then calls the
-original. Every put of the run (coordinator to agents, agents to coordinator, shared curves,
+`coordinator.cli.run_embedded` opens the embedded router's session and plans through
+`coordinator.planning.plan_over_zenoh` with the run's agent pool; this wrapper replaces that
+function by one that first declares a subscriber on `mapp/<run>/**` in the pool's session, then
+calls the original. Every put of the run (coordinator to agents, agents to coordinator, shared curves,
 progress) is routed through this router and so reaches the subscriber once; the counts go
 into report.json under "bench_traffic". A snapshot is taken at every `progress` message (one
 per closed epoch), which gives the traffic per epoch.
@@ -63,21 +63,21 @@ class TrafficCounter:
 
 
 def install() -> None:
-    import coordinator.service as service
+    import coordinator.planning as planning
 
-    original = service.plan_over_zenoh
+    original = planning.plan_over_zenoh
 
-    def counted(session, run_id, scenario, **kwargs):
-        counter = TrafficCounter(run_id)
-        sub = session.declare_subscriber(f"mapp/{run_id}/**", counter.on_sample)
+    def counted(pool, scenario, **kwargs):
+        counter = TrafficCounter(pool.run)
+        sub = pool.session.declare_subscriber(f"mapp/{pool.run}/**", counter.on_sample)
         try:
-            result = original(session, run_id, scenario, **kwargs)
+            result = original(pool, scenario, **kwargs)
         finally:
             sub.undeclare()
-        result.report["bench_traffic"] = counter.summary()
+        result.extra["bench_traffic"] = counter.summary()
         return result
 
-    service.plan_over_zenoh = counted
+    planning.plan_over_zenoh = counted
 
 
 def main(argv: list[str] | None = None) -> int:

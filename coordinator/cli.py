@@ -22,7 +22,7 @@ class Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .service import add_planner_arguments, add_tracking_arguments
+    from .arguments import add_planner_arguments, add_tracking_arguments
     p = Parser(prog="mapp", description="Co-evolutionary multi-robot path planning over zenoh.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
     run = sub.add_parser("run", help="plan (and track) a scenario on this machine")
@@ -92,8 +92,8 @@ def cmd_validate(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from .service import load_planned_scenario, write_run
-    from .tracking import track_settings, tracking_line
+    from .arguments import load_planned_scenario
+    from .pipeline import run_pipeline, track_settings
     started = time.perf_counter()
     try:
         scenario = load_planned_scenario(args)
@@ -120,18 +120,16 @@ def cmd_run(args) -> int:
         print(f"mapp run: {problem}", file=sys.stderr)
         return EXIT_ERROR
 
-    def finish(result) -> None:
-        result.report["wall_s"] = time.perf_counter() - started
-        write_run(out, result, scenario, figures=not args.no_figures, gif=args.gif)
-
     try:
         if args.transport == "inprocess":
-            result = run_inprocess(scenario, progress, started, track)
-            finish(result)
+            from .planning import plan_inprocess
+            result = run_pipeline(lambda: plan_inprocess(scenario, progress), scenario, out,
+                                  settings=track, started=started, progress=progress,
+                                  figures=not args.no_figures)
         else:
             result = run_embedded(scenario, progress, started, out, args.agent_wait, track,
                                   on_ready=None if args.no_figures else preload_figures,
-                                  finish=finish, connect=args.connect,
+                                  figures=not args.no_figures, connect=args.connect,
                                   tracker_args=ros2.worker_args() if ros2 else None)
     except RuntimeError as exc:
         progress.note(f"mapp run: {exc}")
@@ -139,7 +137,14 @@ def cmd_run(args) -> int:
     except OSError as exc:   # e.g. the disk filled up while writing
         progress.note(f"mapp run: cannot write the outputs in {out}: {exc}")
         return EXIT_ERROR
-    feasible = result.plan["feasible"]
+    return run_outcome(result, out, progress, started, figures=not args.no_figures)
+
+
+def run_outcome(result, out: Path, progress, started: float, *, figures: bool) -> int:
+    """What `mapp run` says about a finished run on stderr, and its exit code."""
+    from .execution_report import tracking_line
+    from .pipeline import execution_exit
+    feasible = result.feasible
     check = result.plan.get("dense_check") or {}
     if check.get("violations"):
         progress.note(f"mapp run: the planner's solution fails the dense check: "
@@ -147,7 +152,7 @@ def cmd_run(args) -> int:
     progress.note(f"{'feasible' if feasible else 'NO feasible plan'}: cost {result.coevo.cost:.3f}, "
                   f"violation {result.coevo.violation:.4g}, first feasible epoch "
                   f"{result.coevo.epochs_to_feasible}; wrote {out}/plan.json, report.json"
-                  + ("" if args.no_figures else ", paths.png, convergence.png")
+                  + (", paths.png, convergence.png" if figures else "")
                   + f" in {time.perf_counter() - started:.1f} s")
     if result.report.get("failures"):
         from .outputs import failure_lines
@@ -155,16 +160,10 @@ def cmd_run(args) -> int:
         for line in failure_lines(result.report["failures"]):
             progress.note(line)
     if result.execution is not None:
-        progress.note(tracking_line(result.report["execution"]))
-    if result.refusal:
-        progress.note(f"mapp run: not tracked: {result.refusal}")
-        return EXIT_USAGE
-    if result.execution is not None:
-        from .tracking import execution_failure
-        failure = execution_failure(result.report["execution"])
-        if failure:
-            progress.note(f"mapp run: execution failed: {failure}")
-            return EXIT_EXECUTION
+        progress.note(tracking_line(result.execution_summary))
+    code = execution_exit(result, "mapp run", progress.note)   # EXIT_USAGE or EXIT_EXECUTION
+    if code is not None:
+        return code
     return EXIT_OK if feasible else EXIT_INFEASIBLE
 
 
@@ -201,36 +200,17 @@ def _extra(cfg) -> str:
             else "")
 
 
-def run_inprocess(scenario, progress, started, track):
-    from .tracking import plan_and_track
-    from common.coevolution import Coevolution, InProcessPool, run_coevolution
-    from common.process import peak_rss_mb
-    from .outputs import build_plan, build_report
-    from .service import RunResult
-    cpu0 = time.process_time()
-    coevo = run_coevolution(Coevolution(scenario), InProcessPool(scenario), progress.epoch)
-    plan = build_plan(coevo)
-    agents = [{"id": "inprocess", "pid": os.getpid(), "host": os.uname().nodename,
-               "evaluations": coevo.evaluations, "cpu_s": time.process_time() - cpu0}]
-    report = build_report(coevo, plan, agents=agents, wall_s=time.perf_counter() - started,
-                          transport="inprocess")
-    report["coordinator"] = {"pid": os.getpid(), "max_rss_mb": peak_rss_mb(),
-                             "cpu_s": time.process_time()}
-    return plan_and_track(RunResult(coevo, plan, report), scenario, track, progress=progress)
-
-
 def run_embedded(scenario, progress, started, out: Path, agent_wait: float, track,
-                 on_ready=None, finish=None, connect: str | None = None,
+                 on_ready=None, figures: bool = True, connect: str | None = None,
                  tracker_args: list[str] | None = None):
-    """An embedded zenoh router on a free loopback port (or the router at `connect`), one agent
-    (and tracker, started with `tracker_args`) per robot.
-
-    `finish(result)` (writing the outputs) runs while the workers, already told to stop, exit."""
-    from common.zsession import free_port, make_config, open_session
-    from .local import AgentSupervisor
+    """The pipeline over an embedded zenoh router on a free loopback port (or the router at
+    `connect`), one agent (and tracker, started with `tracker_args`) per robot. The agents are
+    told to stop once the plan is made; the outputs are written while they exit."""
+    from common.wire.session import free_port, make_config, open_session
+    from . import planning   # looked up at call time: benchmarks/zrun.py wraps plan_over_zenoh
+    from .pipeline import run_pipeline
     from .pool import PoolError
-    from .service import coordinator_presence, plan_over_zenoh
-    from .tracking import TrackerPool, TrackingError, plan_and_track
+    from .tracker_pool import TrackingError, ZenohTrackerPool
     endpoint = connect or f"tcp/127.0.0.1:{free_port()}"
     # Run ids are [A-Za-z0-9_-]{1,64} (they are key segments); scenario names may be anything.
     name = re.sub(r"[^A-Za-z0-9_-]", "_", scenario.name)[:48]
@@ -241,40 +221,57 @@ def run_embedded(scenario, progress, started, out: Path, agent_wait: float, trac
     if tracker_args and "--ros2" in tracker_args and not connect:
         progress.note(f"ROS 2 topics on the embedded router {endpoint} (--connect joins "
                       "rmw_zenohd's router instead)")
-    with open_session(config) as session, coordinator_presence(session, run_id):
-        supervisors = [AgentSupervisor(endpoint, run_id, n, out / "logs", on_event=progress.note)]
-        if track is not None:  # trackers start now and wait, so their start-up overlaps planning
-            supervisors.append(AgentSupervisor(endpoint, run_id, n, out / "logs",
-                                               module="agent_worker.tracker_service",
-                                               extra_args=tracker_args, on_event=progress.note))
+    with open_session(config) as session, planning.coordinator_presence(session, run_id):
+        supervisors = local_workers(endpoint, run_id, n, out / "logs", tracked=track is not None,
+                                    tracker_args=tracker_args, on_event=progress.note)
 
         def tick():
             for sup in supervisors:
                 sup.check()
 
-        tracker_pool = None
+        events: list[str] = []
+
+        def event(text: str) -> None:
+            events.append(text)
+            progress.note(text)
+
+        tracker_pool = ZenohTrackerPool(session, run_id, wait=agent_wait, on_tick=tick)
         try:
-            result = plan_over_zenoh(session, run_id, scenario, progress=progress,
-                                     started=started, agent_wait=agent_wait, on_tick=tick,
-                                     on_lost=lambda agent: supervisors[0].kill(agent.pid),
-                                     checkpoint_path=out / "checkpoint.json", on_ready=on_ready)
-            supervisors[0].stopping = True  # agents were told to stop: no restarts from here
-            tracker_pool = TrackerPool(session, run_id, wait=agent_wait, on_tick=tick)
-            result = plan_and_track(result, scenario, track, tracker_pool, progress=progress)
-            for sup in supervisors:
-                sup.stopping = True
-            if finish is not None:
-                finish(result)
-            return result
+            with planning.agent_pool(session, run_id, scenario, agent_wait=agent_wait,
+                                     on_tick=tick, on_event=event,
+                                     on_lost=lambda agent: supervisors[0].kill(agent.pid)) as pool:
+
+                def agents_done() -> None:   # agents told to stop: no restarts from here
+                    pool.close()
+                    supervisors[0].stopping = True
+
+                return run_pipeline(
+                    lambda: planning.plan_over_zenoh(pool, scenario, progress=progress,
+                                                     events=events, on_ready=on_ready,
+                                                     checkpoint_path=out / "checkpoint.json"),
+                    scenario, out, settings=track, started=started, progress=progress,
+                    trackers=tracker_pool, planned_hook=agents_done, figures=figures)
         except (PoolError, TrackingError) as exc:
             raise RuntimeError(str(exc)) from exc
         finally:
             supervisors[0].stop()
             # Trackers are told to stop by an execution; without one (no feasible plan, a refused
             # disturbance, an error) they would wait out the grace period: end them now.
-            told = tracker_pool is not None and tracker_pool.told_stop
             for sup in supervisors[1:]:
-                sup.stop(grace=5.0 if told else 0.0)
+                sup.stop(grace=5.0 if tracker_pool.told_stop else 0.0)
+
+
+def local_workers(endpoint: str, run_id: str, n: int, logs: Path, *, tracked: bool,
+                  tracker_args: list[str] | None, on_event) -> list:
+    """n agent processes, and n trackers for a tracked run (they start now and wait, so their
+    start-up overlaps planning): their supervisors, the agents' first."""
+    from .local import AgentSupervisor
+    supervisors = [AgentSupervisor(endpoint, run_id, n, logs, on_event=on_event)]
+    if tracked:
+        supervisors.append(AgentSupervisor(endpoint, run_id, n, logs,
+                                           module="agent_worker.tracker_service",
+                                           extra_args=tracker_args, on_event=on_event))
+    return supervisors
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ class AgentSupervisor:
 
     def __init__(self, endpoint: str, run_id: str, count: int, log_dir: Path, *,
                  max_restarts: int = 3, on_event: Callable[[str], None] | None = None,
-                 module: str = "agent_worker.service", extra_args: list[str] | None = None):
+                 module: str = "agent_worker.agent_service", extra_args: list[str] | None = None):
         self.endpoint = endpoint
         self.run_id = run_id
         self.log_dir = log_dir

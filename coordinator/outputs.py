@@ -30,7 +30,9 @@ def build_plan(coevo: Coevolution) -> dict:
 
 def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], wall_s: float,
                  transport: str, dropped: dict | None = None, events: list[str] | None = None,
-                 execution: dict | None = None) -> dict:
+                 messages: dict | None = None, coordinator: dict | None = None,
+                 execution: dict | None = None, extra: dict | None = None) -> dict:
+    """report.json (docs/formats.md) of a finished run."""
     ids = coevo.scenario.robot_ids
     report = {
         "format": REPORT_FORMAT,
@@ -62,8 +64,13 @@ def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], wall_s: 
     }
     if not plan["feasible"]:
         report["failures"] = plan_failures(plan, coevo.scenario)
+    if messages is not None:
+        report["messages"] = messages
+    if coordinator is not None:
+        report["coordinator"] = coordinator
     if execution is not None:
         report["execution"] = execution
+    report.update(extra or {})
     return report
 
 

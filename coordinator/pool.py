@@ -14,11 +14,11 @@ from typing import Callable
 
 import zenoh
 
-from common import protocol as P
 from common.coevolution import EpochRecord, EvolveRequest, EvolveResult
 from common.encoding import Curve
 from common.model import Scenario
-from common.zsession import Inbox
+from common.wire import protocol as P
+from common.wire.endpoint import Endpoint
 
 
 _HELD_MAX = 1000  # results kept across a reassignment (a run has at most one per robot pending)
@@ -64,11 +64,7 @@ class ZenohPool:
         self.on_event = on_event or (lambda text: None)
         self.on_tick = on_tick or (lambda: None)  # e.g. the local supervisor restarting agents
         self.on_lost = on_lost or (lambda agent: None)  # e.g. kill a frozen local process
-        self.inbox = Inbox()
-        self.guard = P.ReplayGuard()
-        self.seq = 0
-        self.sent_messages = 0
-        self.sent_bytes = 0
+        self.endpoint = Endpoint(session, run, "coordinator")
         self.agents: dict[str, AgentInfo] = {}
         self.robot_agent: dict[int, str] = {}
         self.accepted: dict[tuple[int, int], Curve] = {}
@@ -82,58 +78,45 @@ class ZenohPool:
         # would reach the next agent a hop later (measured: 1.75 ms per turn of waiting).
         self.last_accepted: tuple[int, int, Curve] | None = None
         self.next_request = 0
-        self.dropped: dict[str, int] = {}
+        self.dropped = self.endpoint.drops   # reason -> count, for the report
         self.lost_agents: list[str] = []
-        self._entities = []
+        self.queryable = None   # declared by open()
 
     # --- lifecycle ----------------------------------------------------------------------------
     def open(self) -> "ZenohPool":
-        s = self.session
-        self._entities = [
-            s.declare_subscriber(P.coordinator_inbox(self.run), self.inbox.callback("inbox")),
-            s.liveliness().declare_subscriber(P.agent_alive(self.run), self.inbox.callback("alive"),
-                                              history=True),
-        ]
-        self.queryable = s.declare_queryable(P.accepted(self.run))
-        self._entities.append(self.queryable)
+        self.endpoint.listen(P.coordinator_inbox(self.run), "inbox")
+        self.endpoint.watch(P.agent_alive(self.run), "alive")
+        self.queryable = self.session.declare_queryable(P.accepted(self.run))
         return self
 
     def close(self, reason: str = "run finished") -> None:
+        """Tell every agent to stop and stop listening (once: later calls do nothing)."""
+        if self.queryable is None:
+            return
         for agent in self.agents.values():
             if agent.alive:
                 self._send(P.agent_inbox(self.run, agent.id), "stop", reason=reason)
-        for entity in reversed(self._entities):
-            entity.undeclare()
-        self._entities = []
+        self.queryable.undeclare()
+        self.queryable = None
+        self.endpoint.close()
 
     # --- messaging ----------------------------------------------------------------------------
     def _send(self, key: str, mtype: str, **body) -> None:
-        self.seq += 1
-        payload = P.encode(mtype, self.run, "coordinator", self.seq, **body)
-        self.sent_messages += 1
-        self.sent_bytes += len(payload)
-        self.session.put(key, payload, congestion_control=P.RELIABLE)
+        self.endpoint.send(key, mtype, **body)
 
     def _drop(self, why: str) -> None:
-        self.dropped[why] = self.dropped.get(why, 0) + 1
+        self.endpoint.drop(why)
 
     def pump(self, timeout: float) -> list[dict]:
         """Serve queries, track agents' liveliness; return the valid inbox messages received."""
         self.on_tick()
         self._serve_queries()
         messages = []
-        item = self.inbox.get(timeout)
-        while item is not None:
-            tag, key, kind, payload = item
-            if tag == "alive":
-                self._on_liveliness(P.last_segment(key, 2), kind)
+        for received in self.endpoint.drain(timeout):
+            if received.alive is not None:
+                self._on_liveliness(P.last_segment(received.key, 2), received.alive)
             else:
-                msg, why = self.guard.accept(payload, self.run)
-                if msg is None:
-                    self._drop(why)
-                else:
-                    messages.append(msg)
-            item = self.inbox.get(0.0)
+                messages.append(received.msg)
         self._serve_queries()
         return messages
 
@@ -148,13 +131,12 @@ class ZenohPool:
                     continue
                 curve = self.accepted.get((robot, version))
                 if curve is not None:
-                    self.seq += 1
                     query.reply(P.accepted(self.run, robot_id),
-                                P.encode("shared", self.run, "coordinator", self.seq, robot=robot,
-                                         version=version, curve=curve.to_wire()))
+                                self.endpoint.numbered("shared", robot=robot, version=version,
+                                                       curve=curve.to_wire()))
 
-    def _on_liveliness(self, agent_id: str, kind) -> None:
-        if kind == zenoh.SampleKind.PUT:
+    def _on_liveliness(self, agent_id: str, alive: bool) -> None:
+        if alive:
             if agent_id not in self.agents or not self.agents[agent_id].alive:
                 self.agents[agent_id] = AgentInfo(agent_id)
         elif agent_id in self.agents and self.agents[agent_id].alive:
@@ -262,14 +244,12 @@ class ZenohPool:
         if request.robot not in self.robot_agent:
             self._assign(request.robot)
         agent = self.robot_agent[request.robot]
-        extra = {}
+        inline = None
         if self.last_accepted is not None:
-            robot, version, curve = self.last_accepted
+            robot, version, _curve = self.last_accepted
             if any(o.robot == robot and o.version == version for o in request.others):
-                extra["inline"] = {"robot": robot, "version": version, "curve": curve.to_wire()}
-        self._send(P.agent_inbox(self.run, agent), "evolve", request=rid, epoch=request.epoch,
-                   robot=request.robot, reference=request.reference.version,
-                   others={str(o.robot): o.version for o in request.others}, **extra)
+                inline = self.last_accepted
+        self._send(P.agent_inbox(self.run, agent), "evolve", **P.evolve_body(rid, request, inline))
         return Pending(request, agent, time.monotonic())
 
     def _result(self, msg: dict, pending: Pending) -> EvolveResult | None:
@@ -277,7 +257,7 @@ class ZenohPool:
             self._drop("result does not match its request")
             return None
         try:
-            curve = P.curve_from_wire(msg["curve"], self.n_control)
+            result = P.result_from_wire(msg, self.n_control)
         except P.BadMessage:
             self._drop("bad curve")
             return None
@@ -288,11 +268,6 @@ class ZenohPool:
             if isinstance(msg.get("stats"), dict):
                 agent.stats = {k: v for k, v in msg["stats"].items()
                                if isinstance(v, (int, float)) and not isinstance(v, bool)}
-        trace = tuple((float(c), float(v)) for c, v in msg.get("trace", [])
-                      if isinstance(c, (int, float)) and isinstance(v, (int, float)))
-        result = EvolveResult(msg["epoch"], msg["robot"], curve, float(msg["cost"]),
-                              float(msg["violation"]), msg["evaluations"], float(msg["cpu_s"]),
-                              trace)
         self.candidates[msg["request"]] = result
         return result
 
@@ -323,8 +298,8 @@ class ZenohPool:
         """Messages and bytes of the whole run (the coordinator's plus every agent's)."""
         agents = [a.stats for a in self.agents.values()]
         return {
-            "coordinator_messages_sent": self.sent_messages,
-            "coordinator_bytes_sent": self.sent_bytes,
+            "coordinator_messages_sent": self.endpoint.sent_messages,
+            "coordinator_bytes_sent": self.endpoint.sent_bytes,
             "agent_messages_sent": sum(s.get("messages_sent", 0) for s in agents),
             "agent_bytes_sent": sum(s.get("bytes_sent", 0) for s in agents),
         }

@@ -9,11 +9,12 @@ import threading
 import numpy as np
 import pytest
 
-from common import protocol as P
-from common.zsession import free_port, make_config, open_session
+from common.wire import protocol as P
+from common.wire.session import free_port, make_config, open_session
 from coordinator.local import AgentSupervisor
-from coordinator.service import coordinator_presence
-from coordinator.tracking import TrackerPool, track_inprocess, track_options
+from coordinator.planning import coordinator_presence
+from coordinator.pipeline import track_options
+from coordinator.tracker_pool import ZenohTrackerPool, track_inprocess
 from test_tracked_runs import planned
 
 pytestmark = pytest.mark.timeout(600)
@@ -54,7 +55,7 @@ def test_worst_case_on_scenario1_8_through_tracker_processes_keeps_bodies_apart(
                                    module="agent_worker.tracker_service")
         attacker.start()
         try:
-            pool = TrackerPool(session, run_id, wait=60.0, on_tick=trackers.check)
+            pool = ZenohTrackerPool(session, run_id, wait=60.0, on_tick=trackers.check)
             summary, execution = pool.execute(plan, scenario, options)
         finally:
             done.set()

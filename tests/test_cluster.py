@@ -14,8 +14,8 @@ import time
 import msgpack
 import pytest
 
-from common import protocol as P
-from common.zsession import Inbox, free_port, make_config, open_session
+from common.wire import protocol as P
+from common.wire.session import Inbox, free_port, make_config, open_session
 from helpers import pid_alive, read_json, reference_plan, stop_processes, wait_for
 
 pytestmark = pytest.mark.timeout(240)
@@ -43,9 +43,9 @@ def test_bad_messages_are_dropped_and_counted_and_plan_unchanged(router, tmp_pat
                                      lambda s: captured.append(s.payload.to_bytes()))
     alive = session.liveliness().declare_subscriber(P.agent_alive(run),
                                                     seen_agents.callback("alive"), history=True)
-    procs = [start("agent_worker.service", "--connect", endpoint, "--run-id", run)
+    procs = [start("agent_worker.agent_service", "--connect", endpoint, "--run-id", run)
              for _ in range(2)]
-    coord = start("coordinator.service", "scenario1-2", "--connect", endpoint, "--run-id", run,
+    coord = start("coordinator.cluster", "scenario1-2", "--connect", endpoint, "--run-id", run,
                   "--out", str(tmp_path), "--no-figures", "--no-track", "--seed", "4", "--epochs", "30",
                   "--evaluations", "1000")
     procs.append(coord)
@@ -95,9 +95,9 @@ def test_coordinator_resumes_from_checkpoint_with_the_same_plan(router, tmp_path
     run = "resumed"
     common = ["scenario1-2", "--connect", endpoint, "--run-id", run, "--out", str(tmp_path),
               "--no-figures", "--no-track", "--seed", "5", "--epochs", "10", "--evaluations", "800"]
-    procs = [start("agent_worker.service", "--connect", endpoint, "--run-id", run)
+    procs = [start("agent_worker.agent_service", "--connect", endpoint, "--run-id", run)
              for _ in range(2)]
-    coord = start("coordinator.service", *common)
+    coord = start("coordinator.cluster", *common)
     try:
         ckpt = tmp_path / "checkpoint.json"
         assert wait_for(lambda: ckpt.exists() and read_json(ckpt)["epoch"] >= 3, 120)
@@ -107,9 +107,9 @@ def test_coordinator_resumes_from_checkpoint_with_the_same_plan(router, tmp_path
         assert interrupted_at < 10
         # Agents notice the coordinator is gone and exit by themselves.
         assert wait_for(lambda: all(p.poll() is not None for p in procs), 60)
-        procs = [start("agent_worker.service", "--connect", endpoint, "--run-id", run)
+        procs = [start("agent_worker.agent_service", "--connect", endpoint, "--run-id", run)
                  for _ in range(2)]
-        coord = start("coordinator.service", *common, "--resume")
+        coord = start("coordinator.cluster", *common, "--resume")
         procs.append(coord)
         output, _ = coord.communicate(timeout=180)
         assert coord.returncode == 0, output
@@ -131,9 +131,9 @@ def test_spare_agent_takes_over_a_frozen_one(router, tmp_path):
     tap = session.declare_subscriber(
         P.key(run, "agent", "*", "inbox"),
         lambda s: assigned.append(msgpack.unpackb(s.payload.to_bytes()).get("agent")))
-    procs = [start("agent_worker.service", "--connect", endpoint, "--run-id", run, env=env)
+    procs = [start("agent_worker.agent_service", "--connect", endpoint, "--run-id", run, env=env)
              for _ in range(3)]  # one spare
-    coord = start("coordinator.service", "scenario1-2", "--connect", endpoint, "--run-id", run,
+    coord = start("coordinator.cluster", "scenario1-2", "--connect", endpoint, "--run-id", run,
                   "--out", str(tmp_path), "--no-figures", "--no-track", "--seed", "6",
                   "--epochs", "16",
                   "--evaluations", "1000", env=env)
@@ -163,9 +163,9 @@ def test_outputs_are_written_before_the_agents_are_stopped(router, tmp_path):
     find the run's files complete: the coordinator writes them before stopping its agents."""
     session, endpoint = router
     run = "writes-first"
-    agents = [start("agent_worker.service", "--connect", endpoint, "--run-id", run)
+    agents = [start("agent_worker.agent_service", "--connect", endpoint, "--run-id", run)
               for _ in range(2)]
-    coord = start("coordinator.service", "scenario1-2", "--connect", endpoint, "--run-id", run,
+    coord = start("coordinator.cluster", "scenario1-2", "--connect", endpoint, "--run-id", run,
                   "--out", str(tmp_path), "--no-track", "--epochs", "2", "--evaluations", "200")
     outputs = [tmp_path / n for n in ("plan.json", "report.json", "paths.png", "convergence.png")]
     try:
@@ -185,8 +185,8 @@ def test_a_cluster_coordinator_dispatches_the_plan_to_trackers(router, tmp_path)
     session, endpoint = router
     run = "tracked"
     workers = [start(module, "--connect", endpoint, "--run-id", run)
-               for module in ("agent_worker.service", "agent_worker.tracker_service") * 2]
-    coord = start("coordinator.service", "scenario1-2", "--connect", endpoint, "--run-id", run,
+               for module in ("agent_worker.agent_service", "agent_worker.tracker_service") * 2]
+    coord = start("coordinator.cluster", "scenario1-2", "--connect", endpoint, "--run-id", run,
                   "--out", str(tmp_path), "--no-figures", "--seed", "2", "--epochs", "3",
                   "--evaluations", "300")
     try:

@@ -386,8 +386,8 @@ def test_zenoh_config_parses_and_is_consistent(path):
 
 
 def test_processes_accept_the_client_configs(monkeypatch):
-    """common.zsession reads them like mapp-agent does (MAPP_ZENOH_CONFIG + MAPP_ZENOH_CONNECT)."""
-    from common.zsession import config_from_env_and_args
+    """common.wire.session reads them like mapp-agent does (MAPP_ZENOH_CONFIG + MAPP_ZENOH_CONNECT)."""
+    from common.wire.session import config_from_env_and_args
     for name, endpoint in (("client.json5", "tcp/router:7447"), ("client-tls.json5", "tls/router:7443")):
         monkeypatch.setenv("MAPP_ZENOH_CONFIG", str(ZENOH_DIR / name))
         monkeypatch.setenv("MAPP_ZENOH_CONNECT", endpoint)
@@ -428,7 +428,7 @@ def local_config(file: str, certs: Path, identity: str, **endpoints) -> zenoh.Co
 
 
 def test_mutual_tls_and_access_control(certs):
-    from common.zsession import free_port
+    from common.wire.session import free_port
     port = free_port()
     router = zenoh.open(local_config("router-tls-acl.json5", certs, "router",
                                      listen=[f"tls/127.0.0.1:{port}"]))

@@ -96,7 +96,7 @@ def test_a_checkpoint_with_broken_fields_is_refused_by_resume(tmp_path):
     path.write_text(json.dumps(data))
     with pytest.raises(checkpoint.CheckpointError):
         checkpoint.load(path, scenario)
-    proc = subprocess.run([sys.executable, "-m", "coordinator.service", "scenario1-2", "--resume",
+    proc = subprocess.run([sys.executable, "-m", "coordinator.cluster", "scenario1-2", "--resume",
                            "--checkpoint", str(path), "--run-id", "t", "--out",
                            str(tmp_path / "o")], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "malformed checkpoint" in proc.stderr

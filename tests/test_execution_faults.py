@@ -106,7 +106,7 @@ def test_mapp_coordinator_exits_4_when_its_execution_stopped_on_a_fault(tmp_path
     import subprocess
     import sys
 
-    from common.zsession import free_port, make_config, open_session
+    from common.wire.session import free_port, make_config, open_session
     from helpers import stop_processes
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     run = "faulty"
@@ -119,8 +119,8 @@ def test_mapp_coordinator_exits_4_when_its_execution_stopped_on_a_fault(tmp_path
                                 stderr=subprocess.STDOUT, text=True, start_new_session=True,
                                 env=env)
     with open_session(make_config("router", listen=[endpoint])):
-        workers = [start(m) for m in ("agent_worker.service", "agent_worker.tracker_service") * 2]
-        coord = start("coordinator.service", "scenario1-2", "--out", str(tmp_path),
+        workers = [start(m) for m in ("agent_worker.agent_service", "agent_worker.tracker_service") * 2]
+        coord = start("coordinator.cluster", "scenario1-2", "--out", str(tmp_path),
                       "--no-figures", "--epochs", "3", "--evaluations", "300")
         try:
             output, _ = coord.communicate(timeout=180)

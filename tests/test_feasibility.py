@@ -153,7 +153,7 @@ def test_mapp_coordinator_refuses_before_connecting(tmp_path):
     d = doc([((1.6 - RHO - 0.01, 0.0, 0.0), (-1.0, 0.0, math.pi))])
     path = tmp_path / "facing.json"
     path.write_text(json.dumps(d))
-    proc = subprocess.run([sys.executable, "-m", "coordinator.service", str(path), "--run-id",
+    proc = subprocess.run([sys.executable, "-m", "coordinator.cluster", str(path), "--run-id",
                            "t", "--out", str(tmp_path / "out")], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 2, proc.stderr

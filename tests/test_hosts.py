@@ -25,7 +25,7 @@ pytestmark = [
 SUBNET = "10.213.77"  # only ever assigned inside the namespaces this test creates
 ROUTER_SCRIPT = textwrap.dedent("""
     import signal, sys, threading
-    from common.zsession import make_config, open_session
+    from common.wire.session import make_config, open_session
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     with open_session(make_config("router", listen=[sys.argv[1]])):
@@ -78,9 +78,9 @@ def test_run_across_four_hosts_matches_loopback(hosts, tmp_path):
     try:
         assert "router up" in procs[0].stdout.readline()
         for role in ("agent1", "agent2"):
-            procs.append(in_ns(hosts[role], "-m", "agent_worker.service", "--connect", endpoint,
+            procs.append(in_ns(hosts[role], "-m", "agent_worker.agent_service", "--connect", endpoint,
                                "--run-id", "hosts"))
-        coord = in_ns(hosts["coord"], "-m", "coordinator.service", "scenario1-2", "--connect",
+        coord = in_ns(hosts["coord"], "-m", "coordinator.cluster", "scenario1-2", "--connect",
                       endpoint, "--run-id", "hosts", "--out", str(tmp_path), "--no-figures", "--no-track",
                       "--seed", "7", "--epochs", "4", "--evaluations", "400")
         procs.append(coord)

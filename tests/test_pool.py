@@ -5,7 +5,7 @@ from __future__ import annotations
 import msgpack
 import zenoh
 
-from common import protocol as P
+from common.wire import protocol as P
 from common.coevolution import Coevolution
 from common.scenario import load_scenario
 from coordinator.pool import ZenohPool
@@ -17,6 +17,9 @@ class NoQueries:
     def try_recv(self):
         return None
 
+    def undeclare(self):
+        pass
+
 
 class ScriptedAgents:
     """A session whose put() plays the agents: `on(type, to)` says what arrives in reply."""
@@ -27,6 +30,13 @@ class ScriptedAgents:
         self.script = {}
         self.sent = []
         self.messages = []
+
+    # subscriptions: the test delivers into the pool's inbox itself
+    def declare_subscriber(self, key, callback, **_kw):
+        return NoQueries()
+
+    def declare_queryable(self, key):
+        return NoQueries()
 
     def put(self, key, payload, **_kw):
         msg = msgpack.unpackb(payload, raw=False)
@@ -42,11 +52,13 @@ class ScriptedAgents:
     def deliver(self, sender, mtype, **body):
         self.seq[sender] = self.seq.get(sender, 0) + 1
         payload = P.encode(mtype, RUN, sender, self.seq[sender], **body)
-        self.pool.inbox.queue.put(("inbox", P.coordinator_inbox(RUN), zenoh.SampleKind.PUT,
+        self.pool.endpoint.inbox.queue.put(("inbox", P.coordinator_inbox(RUN), zenoh.SampleKind.PUT,
                                    payload))
 
-    def liveliness(self, agent, kind):
-        self.pool.inbox.queue.put(("alive", P.agent_alive(RUN, agent), kind, b""))
+    def liveliness(self, agent=None, kind=None):
+        if agent is None:   # session.liveliness(): the test plays the tokens
+            return self
+        self.pool.endpoint.inbox.queue.put(("alive", P.agent_alive(RUN, agent), kind, b""))
 
     def ready(self, agent, robot):
         return lambda msg: self.deliver(agent, "ready", agent=agent, pid=1, host="h", robot=robot)
@@ -65,8 +77,7 @@ def scripted_pool(schedule: str):
     scenario = load_scenario("scenario1-2")
     coevo = Coevolution(scenario, schedule)
     agents = ScriptedAgents()
-    pool = ZenohPool(agents, RUN, scenario, request_timeout=5.0, agent_wait=5.0)
-    pool.queryable = NoQueries()
+    pool = ZenohPool(agents, RUN, scenario, request_timeout=5.0, agent_wait=5.0).open()
     agents.pool = pool
     for name, robot in (("a", 0), ("b", 1)):
         agents.liveliness(name, zenoh.SampleKind.PUT)
@@ -128,7 +139,7 @@ class RecordingSession:
 
 
 def assigned_agent(session):
-    from agent_worker.service import AgentService
+    from agent_worker.agent_service import AgentService
     scenario = load_scenario("scenario1-2").with_planner(evaluations=40, population_factor=1)
     agent = AgentService(session, RUN, "a1", version_timeout=0.5)
     agent._on_assign({"agent": "a1", "robot": 0, "scenario": scenario.to_dict()})

@@ -11,7 +11,9 @@ from disturbances import PathFrameDisturbance
 from common.tracking.tracker import PathTracker
 from common.tracking.simulation import simulate
 from coordinator.outputs import build_plan
-from coordinator.tracking import TUBE_TOL, track_inprocess, track_options
+from coordinator.execution_report import TUBE_TOL
+from coordinator.pipeline import track_options
+from coordinator.tracker_pool import track_inprocess
 from helpers import SMALL, mapp, pid_alive, read_json
 
 pytestmark = pytest.mark.timeout(300)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import json
 
-from common.zsession import make_config
+from common.wire.session import make_config
 
 
 def test_sessions_never_scout_and_do_not_wait_for_scouted_peers():
@@ -23,7 +23,7 @@ def test_a_config_file_keeps_its_own_scouting_delay(tmp_path):
 
 
 def test_a_config_files_mode_is_kept_unless_one_is_asked_for(tmp_path):
-    from common.zsession import config_from_env_and_args
+    from common.wire.session import config_from_env_and_args
     path = tmp_path / "peer.json5"
     path.write_text('{ mode: "peer" }')
     assert json.loads(config_from_env_and_args(None, None, str(path)).get_json("mode")) == "peer"

@@ -19,6 +19,24 @@ class Nearest:
     distance: float
 
 
+def _vertex_tangents(seg: np.ndarray, seglen: np.ndarray) -> np.ndarray:
+    """Unit tangents at the vertices of a polyline of segments `seg` (lengths `seglen` > 0)."""
+    udir = seg / seglen[:, None]
+    tang = np.empty((len(seg) + 1, 2))
+    tang[0] = udir[0]
+    tang[-1] = udir[-1]
+    if len(seg) > 1:
+        # derivative estimate at an uneven vertex: weight each side's direction by the *other*
+        # side's length
+        t = udir[:-1] * seglen[1:, None] + udir[1:] * seglen[:-1, None]
+        nrm = np.hypot(t[:, 0], t[:, 1])
+        bad = nrm < 1e-15
+        t[bad] = udir[1:][bad]
+        nrm[bad] = 1.0
+        tang[1:-1] = t / nrm[:, None]
+    return tang
+
+
 class SampledPath:
     """A planar polyline with arc lengths and a windowed nearest-point search.
 
@@ -69,25 +87,11 @@ class SampledPath:
         self.length = float(s_arr[-1])
         self.jump_tol = float(jump_tol)
         self.window = int(window)
-        # vertex tangents
-        n = len(pts)
         if self.degenerate:
             h = 0.0 if heading is None else float(heading)
-            tang = np.tile([math.cos(h), math.sin(h)], (n, 1))
+            tang = np.tile([math.cos(h), math.sin(h)], (len(pts), 1))
         else:
-            udir = seg / seglen[:, None]
-            tang = np.empty((n, 2))
-            tang[0] = udir[0]
-            tang[-1] = udir[-1]
-            if n > 2:
-                # derivative estimate at an uneven vertex: weight each side's direction by the
-                # *other* side's length
-                t = udir[:-1] * seglen[1:, None] + udir[1:] * seglen[:-1, None]
-                nrm = np.hypot(t[:, 0], t[:, 1])
-                bad = nrm < 1e-15
-                t[bad] = udir[1:][bad]
-                nrm[bad] = 1.0
-                tang[1:-1] = t / nrm[:, None]
+            tang = _vertex_tangents(seg, seglen)
         self.tangents = tang
         self._seg = seg
         self._len2 = seglen ** 2

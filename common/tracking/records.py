@@ -1,12 +1,16 @@
-"""One robot's execution record as plain lists (the `tracked` message), and the merge of the
-robots' records on the common time grid k * dt into one `Execution` for the report's metrics."""
+"""One robot's execution record as plain lists (the `tracked` message, or rebuilt from the
+progress stream of a lost tracker), and the merge of the robots' records on the common time
+grid k * dt into one `Execution` for the report's metrics."""
 from __future__ import annotations
 
 import math
 
 import numpy as np
 
+from .defaults import DEFAULT_LOOKAHEAD
 from .execution import Execution
+from .from_plan import departure
+from .margins import r_control
 
 _ARRAYS = ("poses", "references", "dev_ref", "dev_body", "s_actual", "s_plan", "v_now",
            "parked", "saturated", "plan_time", "held", "progress")
@@ -72,3 +76,46 @@ def merge_records(records: list[dict], fault: dict | None = None) -> Execution:
     scalars = {name: np.array([float(r[name]) for r in records]) for name in _SCALARS}
     return Execution(names=[r["name"] for r in records], times=times, **arrays, **scalars,
                      fault=fault)
+
+
+def record_from_progress(samples: list[dict], robot, entry: dict, options) -> dict:
+    """A lost tracker's record, from the `progress` messages it published (every
+    PROGRESS_EVERY steps; each sample held to the next). `robot`: the scenario's Robot,
+    `entry`: its plan entry, `options`: the TrackOptions of the execution."""
+    samples = samples or [{
+        "k": 0, "t": 0.0, "x": robot.start[0], "y": robot.start[1], "psi": robot.start[2],
+        "progress": departure(entry), "s": 0.0, "dev_ref": 0.0, "dev_body": 0.0,
+        "s_body": 0.0, "parked": False}]
+    k_last = int(samples[-1]["k"])
+    rows = []
+    it = iter(samples)
+    cur = next(it)
+    nxt = next(it, None)
+    for k in range(k_last + 1):
+        while nxt is not None and int(nxt["k"]) <= k:
+            cur, nxt = nxt, next(it, None)
+        rows.append(cur)
+    d = DEFAULT_LOOKAHEAD
+    speed = float(entry["speed"])
+
+    def col(name, default=0.0):
+        return [float(r.get(name, default)) for r in rows]
+    record = {
+        "times": [k * options.dt for k in range(k_last + 1)],
+        "name": robot.id,
+        "poses": [[float(r["x"]), float(r["y"]), float(r["psi"])] for r in rows],
+        "references": [[float(r["x"]) + d * np.cos(r["psi"]),
+                        float(r["y"]) + d * np.sin(r["psi"])] for r in rows],
+        "dev_ref": col("dev_ref"), "dev_body": col("dev_body"), "s_actual": col("s_body"),
+        "s_plan": [min(max(speed * (float(r["s"]) - departure(entry)), 0.0),
+                       float(entry["length"])) for r in rows],
+        "v_now": [speed] * len(rows), "parked": [bool(r.get("parked")) for r in rows],
+        "saturated": [False] * len(rows), "plan_time": col("s"),
+        "held": [False] * len(rows), "progress": col("progress"),
+        "radii": robot.radius, "planned_time": departure(entry) + float(entry["travel_time"]),
+        "tube_radius": r_control(options.k_f, options.disturbance, speed),
+        "saturated_fraction": 0.0,
+    }
+    if options.time_scale > 0:
+        record["wall"] = [float(r.get("w", r["t"])) for r in rows]
+    return record

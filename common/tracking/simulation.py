@@ -20,7 +20,8 @@ def simulate(trackers: Sequence[PathTracker], dt: float = DEFAULT_DT,
     plus 5 s) with step ``dt``, recording every instant ``k dt``.
 
     ``clock(k, t, trackers) -> (s, progress)`` gives the plan time of step ``k`` and every
-    robot's progress (common.tracking.clock); a robot moves in that step only if its progress is below s.
+    robot's progress (common.tracking.clock); a robot moves in that step only if its progress is
+    below s.
     It may raise :class:`ExecutionStop`: every robot then holds, the instant is recorded and
     the execution ends there with ``fault`` set.  Without a clock s = t and nobody is held.
 
@@ -29,18 +30,10 @@ def simulate(trackers: Sequence[PathTracker], dt: float = DEFAULT_DT,
     if dt <= 0:
         raise ValueError("dt must be positive")
     trackers = list(trackers)
-    n = len(trackers)
     if t_max is None:
         t_max = max((tr.planned_time for tr in trackers), default=0.0) + 5.0
     K = int(math.ceil(t_max / dt - 1e-9))
-    times = np.round(np.arange(K + 1) * dt, 12)
-    poses = np.zeros((n, K + 1, 3))
-    refs = np.zeros((n, K + 1, 2))
-    rec = np.zeros((n, K + 1, 7))  # dev_ref, dev_body, s_body, s_plan, v_now, plan time, progress
-    rec[:, :, 6] = np.nan
-    parked = np.zeros((n, K + 1), dtype=bool)
-    saturated = np.zeros((n, K + 1), dtype=bool)
-    held = np.zeros((n, K + 1), dtype=bool)
+    rec = _Record(len(trackers), K)
     fault = None
     last = K
     s_last = 0.0
@@ -63,33 +56,61 @@ def simulate(trackers: Sequence[PathTracker], dt: float = DEFAULT_DT,
             else:
                 o = tr.observe(t, plan_time=s)
                 if k and not all(math.isfinite(c) for c in o.pose):
-                    # a robot whose pose went bad stands where it was last seen
-                    o = Observation(t, tuple(poses[i, k - 1]), tuple(refs[i, k - 1]),
-                                    *rec[i, k - 1, :4], o.parked, 0.0, False, True)
-            poses[i, k] = o.pose
-            refs[i, k] = o.reference
-            rec[i, k, :6] = (o.dev_ref, o.dev_body, o.s_body, o.s_plan,
-                             0.0 if fault is not None else o.v_now, s)
-            if progress is not None:
-                rec[i, k, 6] = progress[i]
-            parked[i, k] = o.parked
-            saturated[i, k] = o.saturated
-            held[i, k] = o.held or (stop and fault is not None)
+                    o = rec.last_seen(i, k, t, o)
+            rec.write(i, k, o, s, None if progress is None else progress[i],
+                      stopped=fault is not None, halted=stop and fault is not None)
         if on_step is not None:
-            on_step(k, t, poses[:, k])
+            on_step(k, t, rec.poses[:, k])
         if stop:
             last = k
             break
-    keep = slice(0, last + 1)
-    names = [tr.name if tr.name is not None else str(i) for i, tr in enumerate(trackers)]
-    return Execution(
-        names=names, times=times[keep], poses=poses[:, keep], references=refs[:, keep],
-        dev_ref=rec[:, keep, 0], dev_body=rec[:, keep, 1], s_actual=rec[:, keep, 2],
-        s_plan=rec[:, keep, 3], v_now=rec[:, keep, 4], parked=parked[:, keep],
-        saturated=saturated[:, keep],
-        radii=np.array([tr.radius for tr in trackers]),
-        planned_time=np.array([tr.planned_time for tr in trackers]),
-        tube_radius=np.array([tr.tube_radius for tr in trackers]),
-        saturated_fraction=np.array([tr.saturated_steps / max(tr.steps, 1) for tr in trackers]),
-        plan_time=rec[:, keep, 5], held=held[:, keep], progress=rec[:, keep, 6], fault=fault,
-    )
+    return rec.execution(trackers, np.round(np.arange(K + 1) * dt, 12), slice(0, last + 1),
+                         fault)
+
+
+class _Record:
+    """The arrays a simulation fills, one row per robot, one column per instant."""
+
+    def __init__(self, n: int, K: int):
+        self.poses = np.zeros((n, K + 1, 3))
+        self.refs = np.zeros((n, K + 1, 2))
+        # dev_ref, dev_body, s_body, s_plan, v_now, plan time, progress
+        self.rec = np.zeros((n, K + 1, 7))
+        self.rec[:, :, 6] = np.nan
+        self.parked = np.zeros((n, K + 1), dtype=bool)
+        self.saturated = np.zeros((n, K + 1), dtype=bool)
+        self.held = np.zeros((n, K + 1), dtype=bool)
+
+    def last_seen(self, i: int, k: int, t: float, o: Observation) -> Observation:
+        """A robot whose pose went bad stands where it was last seen."""
+        return Observation(t, tuple(self.poses[i, k - 1]), tuple(self.refs[i, k - 1]),
+                           *self.rec[i, k - 1, :4], o.parked, 0.0, False, True)
+
+    def write(self, i: int, k: int, o: Observation, s: float, progress: float | None, *,
+              stopped: bool, halted: bool) -> None:
+        self.poses[i, k] = o.pose
+        self.refs[i, k] = o.reference
+        self.rec[i, k, :6] = (o.dev_ref, o.dev_body, o.s_body, o.s_plan,
+                              0.0 if stopped else o.v_now, s)
+        if progress is not None:
+            self.rec[i, k, 6] = progress
+        self.parked[i, k] = o.parked
+        self.saturated[i, k] = o.saturated
+        self.held[i, k] = o.held or halted
+
+    def execution(self, trackers, times: np.ndarray, keep: slice, fault) -> Execution:
+        """The Execution of the instants `keep`."""
+        rec = self.rec
+        names = [tr.name if tr.name is not None else str(i) for i, tr in enumerate(trackers)]
+        return Execution(
+            names=names, times=times[keep], poses=self.poses[:, keep],
+            references=self.refs[:, keep], dev_ref=rec[:, keep, 0], dev_body=rec[:, keep, 1],
+            s_actual=rec[:, keep, 2], s_plan=rec[:, keep, 3], v_now=rec[:, keep, 4],
+            parked=self.parked[:, keep], saturated=self.saturated[:, keep],
+            radii=np.array([tr.radius for tr in trackers]),
+            planned_time=np.array([tr.planned_time for tr in trackers]),
+            tube_radius=np.array([tr.tube_radius for tr in trackers]),
+            saturated_fraction=np.array([tr.saturated_steps / max(tr.steps, 1)
+                                         for tr in trackers]),
+            plan_time=rec[:, keep, 5], held=self.held[:, keep], progress=rec[:, keep, 6],
+            fault=fault)

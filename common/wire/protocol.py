@@ -1,19 +1,23 @@
-"""Wire protocol of a run: key expressions and msgpack messages (docs/protocol.md).
+"""Wire protocol of a run: key expressions, msgpack messages and their codecs (docs/protocol.md).
 
-Pure encoding and validation, no networking: every process decodes with `decode`, which
-returns a valid message dict or raises `BadMessage` (the caller drops and counts it).
+Encoding and validation, no networking: every process decodes with `decode`, which returns a
+valid message dict or raises `BadMessage` (the caller drops and counts it); the evolve request
+and its result are built and read here, at both ends.
 """
 from __future__ import annotations
 
 import math
 import re
-from typing import Any
+from typing import TYPE_CHECKING, Any, Callable
 
 import msgpack
 import numpy as np
 import zenoh
 
-from .encoding import Curve
+from ..encoding import Curve
+
+if TYPE_CHECKING:   # common.coevolution loads numba (0.75 s): trackers never need it
+    from ..coevolution import EvolveRequest, EvolveResult
 
 SCHEMA = 1
 MAX_MESSAGE_BYTES = 4 * 1024 * 1024
@@ -190,3 +194,66 @@ class ReplayGuard:
         if not self.fresh(msg):
             return None, "replayed"
         return msg, None
+
+
+# --- the evolve request and its result ------------------------------------------------------
+def evolve_body(request_id: int, request: "EvolveRequest",
+                inline: tuple[int, int, Curve] | None = None) -> dict:
+    """The `evolve` message's fields; `inline` (robot, version, curve): a shared curve sent
+    along, the one accepted last (docs/protocol.md)."""
+    body = {"request": request_id, "epoch": request.epoch, "robot": request.robot,
+            "reference": request.reference.version,
+            "others": {str(o.robot): o.version for o in request.others}}
+    if inline is not None:
+        robot, version, curve = inline
+        body["inline"] = {"robot": robot, "version": version, "curve": curve.to_wire()}
+    return body
+
+
+def evolve_versions(msg: dict) -> dict[int, int]:
+    """The versions an `evolve` message names: robot -> version of every other robot."""
+    try:
+        return {int(r): int(v) for r, v in msg["others"].items()}
+    except (TypeError, ValueError):
+        raise BadMessage("evolve.others: bad robot or version") from None
+
+
+def inline_from_wire(inline: Any, n_robots: int, n_control: int) -> tuple[int, int, Curve]:
+    """(robot, version, curve) of an `evolve` message's inline curve."""
+    try:
+        robot, version = int(inline["robot"]), int(inline["version"])
+        if not 0 <= robot < n_robots or version < 1:
+            raise BadMessage("inline curve: robot or version out of range")
+        return robot, version, curve_from_wire(inline["curve"], n_control)
+    except (KeyError, TypeError, ValueError):
+        raise BadMessage("inline curve: malformed") from None
+
+
+def evolve_request(msg: dict, versions: dict[int, int],
+                   resolve: Callable[[int, int], Curve]) -> "EvolveRequest":
+    """The request of an `evolve` message; `resolve(robot, version)` gives each curve it names."""
+    from ..coevolution import EvolveRequest, SharedCurve
+    robot = msg["robot"]
+    reference = resolve(robot, msg["reference"])
+    others = tuple(SharedCurve(r, v, resolve(r, v)) for r, v in sorted(versions.items())
+                   if r != robot)
+    return EvolveRequest(msg["epoch"], robot, SharedCurve(robot, msg["reference"], reference),
+                         others)
+
+
+def result_body(request_id: int, result: "EvolveResult", stats: dict) -> dict:
+    """The `result` message's fields (`stats`: what the agent's process sent, its memory)."""
+    return {"request": request_id, "epoch": result.epoch, "robot": result.robot,
+            "curve": result.curve.to_wire(), "cost": result.cost, "violation": result.violation,
+            "evaluations": result.evaluations, "cpu_s": result.cpu_s,
+            "trace": [list(t) for t in result.trace], "stats": stats}
+
+
+def result_from_wire(msg: dict, n_control: int) -> "EvolveResult":
+    """The result of a (decoded) `result` message; BadMessage for a curve of the wrong shape."""
+    from ..coevolution import EvolveResult
+    curve = curve_from_wire(msg["curve"], n_control)
+    trace = tuple((float(c), float(v)) for c, v in msg.get("trace", [])
+                  if isinstance(c, (int, float)) and isinstance(v, (int, float)))
+    return EvolveResult(msg["epoch"], msg["robot"], curve, float(msg["cost"]),
+                        float(msg["violation"]), msg["evaluations"], float(msg["cpu_s"]), trace)

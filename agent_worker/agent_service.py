@@ -14,10 +14,10 @@ import time
 
 import zenoh
 
-from common import protocol as P
-from common.coevolution import AgentCore, EvolveRequest, SharedCurve
+from common.coevolution import AgentCore
 from common.encoding import Curve
 from common.scenario import ScenarioError, scenario_from_dict
+from common.wire import protocol as P
 
 from .worker import Worker, run_worker, worker_arguments
 
@@ -84,7 +84,7 @@ class AgentService(Worker):
         try:
             curve = P.curve_from_wire(msg["curve"], self.core.encoding.n_control)
         except P.BadMessage:
-            self.dropped += 1
+            self.drop("bad curve")
             return
         self._remember(msg["robot"], msg["version"], curve)
 
@@ -100,37 +100,28 @@ class AgentService(Worker):
                                 reason=f"agent {self.id} is not assigned robot {msg['robot']}")
             return
         try:
-            wanted = {int(r): int(v) for r, v in msg["others"].items()}
-        except (TypeError, ValueError):
-            self.dropped += 1
+            wanted = P.evolve_versions(msg)
+        except P.BadMessage as exc:
+            self.drop(str(exc))
             return
         if "inline" in msg:   # the curve accepted last, sent along (see ZenohPool._dispatch)
             self._store_inline(msg["inline"])
         try:
-            reference = self._resolve(self.core.robot, msg["reference"])
-            others = tuple(SharedCurve(r, v, self._resolve(r, v)) for r, v in sorted(wanted.items())
-                           if r != self.core.robot)
+            request = P.evolve_request(msg, wanted, self._resolve)
         except MissingVersion as exc:
             self.to_coordinator("error", request=msg["request"], reason=str(exc))
             return
-        request = EvolveRequest(msg["epoch"], self.core.robot,
-                                SharedCurve(self.core.robot, msg["reference"], reference), others)
         result = self.core.run(request)
         self.candidates = {msg["request"]: result.curve}
-        self.to_coordinator("result", request=msg["request"], epoch=result.epoch,
-                            robot=result.robot, curve=result.curve.to_wire(), cost=result.cost,
-                            violation=result.violation, evaluations=result.evaluations,
-                            cpu_s=result.cpu_s, trace=[list(t) for t in result.trace],
-                            stats=self.process_stats())
+        self.to_coordinator("result", **P.result_body(msg["request"], result,
+                                                      self.process_stats()))
 
     def _store_inline(self, inline) -> None:
         try:
-            robot, version = int(inline["robot"]), int(inline["version"])
-            if not 0 <= robot < len(self.robot_ids) or version < 1:
-                raise P.BadMessage("inline curve: robot or version out of range")
-            curve = P.curve_from_wire(inline["curve"], self.core.encoding.n_control)
-        except (P.BadMessage, KeyError, TypeError, ValueError):
-            self.dropped += 1        # the owner's publication or a fetch still provide it
+            robot, version, curve = P.inline_from_wire(inline, len(self.robot_ids),
+                                                       self.core.encoding.n_control)
+        except P.BadMessage as exc:
+            self.drop(str(exc))        # the owner's publication or a fetch still provide it
             return
         self._remember(robot, version, curve)
 
@@ -174,10 +165,10 @@ class AgentService(Worker):
                 asked = True
                 self._fetch(robot, version, timeout=min(remaining, 2.0))
                 continue
-            item = self.inbox.get(timeout=min(remaining, 0.05))
+            _arrived, item = self.next_item(min(remaining, 0.05))
             if item is None:
                 continue
-            if item[0] == "shared":
+            if item.tag == "shared":
                 self.handle(item)
             else:
                 self.deferred.append(item)  # handled after this request
@@ -187,7 +178,7 @@ class AgentService(Worker):
         for reply in self.session.get(selector, timeout=timeout):
             if reply.ok is None:
                 continue
-            msg = self.decode(reply.ok.payload.to_bytes(), guard=False)  # a reply is fresh
+            msg = self.endpoint.decode_reply(reply.ok.payload.to_bytes())
             if msg is not None and msg["robot"] == robot:
                 self._store_shared(msg)
 

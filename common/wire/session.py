@@ -1,4 +1,4 @@
-"""Opening zenoh sessions the same way in every process (the one networking module in common).
+"""Opening zenoh sessions the same way in every process, and the queue their callbacks fill.
 
 Sessions never scout by multicast: endpoints are always explicit, so tests bind only
 loopback and two runs never find each other by accident.

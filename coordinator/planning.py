@@ -1,0 +1,92 @@
+"""The planning stage: Algorithm 1 driven through an agent pool, in process or over zenoh."""
+from __future__ import annotations
+
+import os
+import time
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Callable, Iterator
+
+import zenoh
+
+from common.coevolution import Coevolution, InProcessPool, run_coevolution
+from common.model import Scenario
+from common.wire import protocol as P
+
+from .checkpoint_writer import CheckpointWriter
+from .pipeline import RunResult, planned
+from .pool import ZenohPool
+from .progress import Progress
+
+
+def plan_inprocess(scenario: Scenario, progress: Progress) -> RunResult:
+    """The reference driver: every agent an object in this process."""
+    cpu0 = time.process_time()
+    coevo = run_coevolution(Coevolution(scenario), InProcessPool(scenario), progress.epoch)
+    agents = [{"id": "inprocess", "pid": os.getpid(), "host": os.uname().nodename,
+               "evaluations": coevo.evaluations, "cpu_s": time.process_time() - cpu0}]
+    return planned(coevo, transport="inprocess", agents=agents)
+
+
+@contextmanager
+def coordinator_presence(session: zenoh.Session, run_id: str):
+    """The coordinator's liveliness token: workers exit when it disappears."""
+    token = session.liveliness().declare_token(P.coordinator_alive(run_id))
+    try:
+        yield
+    finally:
+        token.undeclare()
+
+
+@contextmanager
+def agent_pool(session: zenoh.Session, run_id: str, scenario: Scenario, *,
+               agent_wait: float = 60.0, request_timeout: float = 600.0,
+               on_tick: Callable[[], None] | None = None, on_lost: Callable | None = None,
+               on_event: Callable[[str], None] | None = None) -> Iterator[ZenohPool]:
+    """The run's agents over zenoh; on leaving, every agent is told to stop."""
+    pool = ZenohPool(session, run_id, scenario, agent_wait=agent_wait,
+                     request_timeout=request_timeout, on_event=on_event, on_tick=on_tick,
+                     on_lost=on_lost).open()
+    try:
+        yield pool
+    finally:
+        pool.close()
+
+
+def plan_over_zenoh(pool: ZenohPool, scenario: Scenario, *, progress: Progress,
+                    events: list[str], coevo: Coevolution | None = None,
+                    checkpoint_path: Path | None = None,
+                    on_ready: Callable[[], None] | None = None) -> RunResult:
+    """Give every robot an agent, run Algorithm 1 over the pool, return the planned result.
+
+    `coevo` resumes a checkpointed run; `checkpoint_path` is written (atomically, by a
+    background thread) after every epoch. `on_ready()` runs once every robot has a ready
+    agent, as planning starts. `events`: the pool's events so far (it appends to it).
+    """
+    coevo = coevo or Coevolution(scenario)
+    writer = CheckpointWriter(checkpoint_path) if checkpoint_path is not None else None
+
+    def on_epoch(record) -> None:
+        progress.epoch(record)
+        if writer is not None:
+            writer.save(coevo)
+
+    # A resumed run's accepted curves must be fetchable by agents that never saw them.
+    pool.accepted.update({(s.robot, s.version): s.curve for s in coevo.shared if s.version})
+    try:
+        pool.assign_all()
+        if on_ready is not None:
+            on_ready()
+        run_coevolution(coevo, pool, on_epoch=on_epoch)
+    finally:
+        if writer is not None:
+            writer.close()   # the last checkpoint is on disk when this returns
+    stats = pool.transport_stats()
+    epochs = max(coevo.epoch + 1, 1)
+    messages = {**stats, "epochs_including_init": epochs,
+                "messages_per_epoch": (stats["coordinator_messages_sent"]
+                                       + stats["agent_messages_sent"]) / epochs,
+                "bytes_per_epoch": (stats["coordinator_bytes_sent"]
+                                    + stats["agent_bytes_sent"]) / epochs}
+    return planned(coevo, transport="zenoh", agents=pool.agent_entries(), dropped=pool.dropped,
+                   events=events, messages=messages)
