@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 import re
+import time
 from pathlib import Path
 
 from common.coevolution import Coevolution
@@ -28,11 +29,12 @@ def build_plan(coevo: Coevolution) -> dict:
     return plan
 
 
-def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], wall_s: float,
+def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], started: float,
                  transport: str, dropped: dict | None = None, events: list[str] | None = None,
                  messages: dict | None = None, coordinator: dict | None = None,
                  execution: dict | None = None, extra: dict | None = None) -> dict:
-    """report.json (docs/formats.md) of a finished run."""
+    """report.json (docs/formats.md) of a finished run; `wall_s` is the time from `started`
+    (time.perf_counter) to the report's completion, just before it is written."""
     ids = coevo.scenario.robot_ids
     report = {
         "format": REPORT_FORMAT,
@@ -46,7 +48,7 @@ def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], wall_s: 
         "epochs": coevo.epoch,
         "epochs_to_feasible": coevo.epochs_to_feasible,
         "evaluations": coevo.evaluations,
-        "wall_s": wall_s,
+        "wall_s": None,   # below, once the report is complete
         "sum_length_m": sum(r["length"] for r in plan["robots"]),
         "robots": [{"id": r["id"], "length_m": r["length"], "speed": r["speed"],
                     "travel_time_s": r["travel_time"]} for r in plan["robots"]],
@@ -71,6 +73,7 @@ def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], wall_s: 
     if execution is not None:
         report["execution"] = execution
     report.update(extra or {})
+    report["wall_s"] = time.perf_counter() - started
     return report
 
 

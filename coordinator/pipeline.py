@@ -146,7 +146,7 @@ def finish_run(result: RunResult, scenario: Scenario, out: Path, *, started: flo
     """Build the report once, from the finished result, and write plan.json, report.json and
     the figures."""
     result.report = build_report(
-        result.coevo, result.plan, agents=result.agents, wall_s=time.perf_counter() - started,
+        result.coevo, result.plan, agents=result.agents, started=started,
         transport=result.transport, dropped=result.dropped, events=result.events,
         messages=result.messages, coordinator=result.coordinator,
         execution=result.execution_summary, extra=result.extra)

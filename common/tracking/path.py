@@ -144,15 +144,6 @@ class SampledPath:
         y = np.interp(s, self.s, self.points[:, 1])
         return np.stack([x, y], axis=-1)
 
-    def tangent_at(self, s: float) -> np.ndarray:
-        """Unit tangent at arc length ``s``."""
-        s = min(max(float(s), 0.0), self.length)
-        i = int(np.searchsorted(self.s, s, side="right")) - 1
-        i = min(max(i, 0), self.nseg - 1)
-        ds = self.s[i + 1] - self.s[i]
-        f = 0.0 if ds <= 0 else (s - self.s[i]) / ds
-        return self._tangent(i, f)
-
     def _tangent(self, i: int, f: float) -> np.ndarray:
         tx, ty = self._tangent_xy(i, f)
         return np.array([tx, ty])
