@@ -366,7 +366,7 @@ def warm() -> None:
         x[1, 0:8] = 0.3        # a bend: curvature peaks to refine
         x[2, 8:12] = 5.0
         problem.evaluate(x)
-        from .nearest_segment import warm as warm_tracker
+        from .tracking.nearest_segment import warm as warm_tracker
         warm_tracker()        # the trackers' nearest-segment descent
     except CompiledUnavailable:
         raise

@@ -13,12 +13,16 @@ from hypothesis import strategies as st
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run without installing the package
 
-from common.tracking import (  # noqa: E402
-    DEFAULT_KF, DEFAULT_LOOKAHEAD, ConstantDisturbance, PathFrameDisturbance, PathTracker,
-    RandomDisturbance, RobotModel, SampledPath, Unicycle, WorstCaseDisturbance, check_margin,
-    gain_for_margin, max_safe_disturbance, min_speed_for_margin, r_control, simulate,
-    vector_field,
-)
+from common.tracking.defaults import DEFAULT_KF, DEFAULT_LOOKAHEAD  # noqa: E402
+from common.tracking.disturbances import RandomDisturbance, WorstCaseDisturbance  # noqa: E402
+from common.tracking.field import vector_field  # noqa: E402
+from common.tracking.margins import (  # noqa: E402
+    check_margin, gain_for_margin, max_safe_disturbance, min_speed_for_margin, r_control)
+from common.tracking.path import SampledPath  # noqa: E402
+from common.tracking.robot import RobotModel, Unicycle  # noqa: E402
+from common.tracking.simulation import simulate  # noqa: E402
+from common.tracking.tracker import PathTracker  # noqa: E402
+from disturbances import ConstantDisturbance, PathFrameDisturbance  # noqa: E402
 
 V, RADIUS, RHO, OMEGA = 0.1, 0.055, 0.1075, 0.8
 SIM = settings(max_examples=15, deadline=None, derandomize=True,
@@ -455,7 +459,7 @@ def python_descent(path, px, py, i, w):
 @SIM
 @given(seed=st.integers(0, 10**6), n=st.integers(2, 400), window=st.integers(1, 6))
 def test_compiled_descent_is_bit_identical_to_the_python_loop(seed, n, window):
-    from common.nearest_segment import descend
+    from common.tracking.nearest_segment import descend
     rng = np.random.default_rng(seed)
     pts = np.cumsum(rng.normal(0.0, rng.uniform(1e-4, 0.2), (n, 2)), axis=0)
     pts[rng.random(n) < 0.05] = pts[0]        # repeated points: zero-length segments
