@@ -104,13 +104,14 @@ class AgentCore:
         At epoch 0 (evaluation only) the bends reach `initial_spread` times the displacement
         bound, so that the straight line - which crosses obstacles in scenario 3 - is not the only
         route the first shared curves can take. `planned` (epoch 0, this robot's curve in the
-        `common.seed_plan.SeedPlan`) replaces the last row.
+        `common.seed_plan.SeedPlan`) replaces the last row. A departure time, where the
+        encoding has one, is appended by `_departure_column`.
         """
         cfg = self.scenario.planner
         enc = self.encoding
         n, lo, hi = enc.n_free, enc.lower, enc.upper
         bound = enc.displacement_bound * (cfg.initial_spread if epoch == 0 else 1.0)
-        best = enc.encode_at_reference(reference)
+        best = enc.encode_at_reference(reference)[: enc.speed_index + 1]
         rows = size - 1
         n_detour = int(round(cfg.reinit_uniform * rows))
         n_local = rows - n_detour
@@ -171,8 +172,26 @@ class AgentCore:
                                 - reference.control_points[enc.free_slice]).ravel()
             pop[-1, 2 * n: 3 * n] = planned.weights[enc.free_slice]
             pop[-1, -1] = planned.speed
+        if enc.departs:
+            pop = np.hstack([pop, self._departure_column(reference, rng, size, n_local, planned)])
         lo_b, hi_b = self._bounds(epoch)
         return np.clip(pop, lo_b, hi_b)
+
+    def _departure_column(self, reference: Curve, rng: np.random.Generator, size: int,
+                          n_local: int, planned: Curve | None) -> np.ndarray:
+        """The departure times of an explicit-memory population (size, 1): the best's in row 0
+        and in most rows, a small change of it in the local rows, and a uniform draw over the
+        whole range in a quarter of the rest (waiting long enough to let another robot by is
+        not a small step from leaving at once)."""
+        dmax = self.encoding.departure_max
+        column = np.full(size, min(reference.departure, dmax))
+        scale = np.exp(rng.uniform(np.log(0.01), 0.0, size=n_local))
+        column[1: 1 + n_local] += rng.normal(size=n_local) * 0.1 * dmax * scale
+        far = 1 + n_local + np.flatnonzero(rng.random(size - 1 - n_local) < 0.25)
+        column[far] = rng.uniform(0.0, dmax, size=len(far))
+        if planned is not None:
+            column[-1] = planned.departure
+        return column[:, None]
 
     def epsilon_fraction(self, epoch: int) -> float:
         """The epsilon level of `epoch`, as a fraction of the accepted curve's violation.

@@ -1,9 +1,10 @@
 """A robot's path as control points (eq. 4-5) and its decision vector (eq. 8).
 
-Decision vector x (D = 3 * N_pfree + 1):
-    [dx_1, dy_1, ..., dx_n, dy_n, w_1, ..., w_n, v]
+Decision vector x (D = 3 * N_pfree + 1, or + 2 with a departure time):
+    [dx_1, dy_1, ..., dx_n, dy_n, w_1, ..., w_n, v (, departure)]
 displacements of the free control points from the reference curve of the current epoch, the
-free points' weights (absolute) and the constant speed.
+free points' weights (absolute), the constant speed and, where the scenario lets robots wait
+(`PathEncoding.departure_max`), the time the robot waits at its start.
 """
 from __future__ import annotations
 
@@ -21,13 +22,21 @@ class Curve:
     control_points: np.ndarray  # (Np, 2)
     weights: np.ndarray         # (Np,)
     speed: float
+    departure: float = 0.0      # s the robot waits at its start before it moves
+
+    @property
+    def departs_late(self) -> bool:
+        return self.departure != 0.0
 
     def to_wire(self) -> dict:
-        return {
+        wire = {
             "control_points": self.control_points.tolist(),
             "weights": self.weights.tolist(),
             "speed": float(self.speed),
         }
+        if self.departs_late:        # absent means 0 (messages of runs without waiting unchanged)
+            wire["departure"] = float(self.departure)
+        return wire
 
     @classmethod
     def from_wire(cls, data: dict) -> "Curve":
@@ -35,6 +44,7 @@ class Curve:
             np.asarray(data["control_points"], dtype=float),
             np.asarray(data["weights"], dtype=float),
             float(data["speed"]),
+            float(data.get("departure", 0.0)),
         )
 
 
@@ -42,16 +52,19 @@ class PathEncoding:
     """Maps decision vectors of one robot to control points, weights and speed."""
 
     def __init__(self, robot: Robot, config: PlannerConfig,
-                 lam: tuple[float, float] | None = None):
+                 lam: tuple[float, float] | None = None, departure_max: float = 0.0):
         """`lam`: the distances lambda of the start's and the goal's orientation points
-        (eq. 4); 2 x the robot's radius (the paper's) unless given."""
+        (eq. 4); 2 x the robot's radius (the paper's) unless given. `departure_max` > 0 adds
+        a departure time in [0, departure_max] after the speed."""
         k, n_free = config.degree, config.free_points
         self.robot = robot
         self.config = config
         self.degree = k
         self.n_free = n_free
         self.n_control = 2 * (k + 3) + n_free
-        self.dimension = 3 * n_free + 1
+        self.departure_max = float(departure_max)
+        self.dimension = 3 * n_free + 1 + (1 if self.departs else 0)
+        self.speed_index = 3 * n_free
         self.free_slice = slice(k + 3, k + 3 + n_free)
         lam_s, lam_g = lam if lam is not None else (2.0 * robot.radius, 2.0 * robot.radius)
         sx, sy, sh = robot.start
@@ -70,12 +83,24 @@ class PathEncoding:
         # 4 rho (rho 0.4 m: 1.6 m), the paper's (rho 0.1075 m) keep displacement_bound.
         bound = max(config.displacement_bound, 4.0 * robot.safety_radius)
         self.displacement_bound = bound
+        wait = [0.0] if self.departs else []
         self.lower = np.concatenate(
-            [np.full(2 * n_free, -bound), np.full(n_free, config.weight_min), [robot.v_min]]
+            [np.full(2 * n_free, -bound), np.full(n_free, config.weight_min), [robot.v_min], wait]
         )
         self.upper = np.concatenate(
-            [np.full(2 * n_free, bound), np.full(n_free, config.weight_max), [robot.v_max]]
+            [np.full(2 * n_free, bound), np.full(n_free, config.weight_max), [robot.v_max],
+             [self.departure_max] if self.departs else []]
         )
+
+    @property
+    def departs(self) -> bool:
+        """Whether the decision vector holds a departure time (the last variable)."""
+        return self.departure_max > 0.0
+
+    def departures(self, x: np.ndarray) -> np.ndarray:
+        """The departure times of decision vectors x (P, D): (P,), zeros without the variable."""
+        x = np.atleast_2d(x)
+        return x[:, -1].copy() if self.departs else np.zeros(x.shape[0])
 
     def straight_reference(self) -> Curve:
         """Free points evenly on the segment between the two inner orientation points."""
@@ -95,16 +120,17 @@ class PathEncoding:
         points[:, self.free_slice] += x[:, : 2 * n].reshape(pop, n, 2)
         weights = np.ones((pop, self.n_control))
         weights[:, self.free_slice] = x[:, 2 * n : 3 * n]
-        return points, weights, x[:, -1].copy()
+        return points, weights, x[:, self.speed_index].copy()
 
     def curve(self, x: np.ndarray, reference: Curve) -> Curve:
         points, weights, speed = self.decode(np.asarray(x)[None, :], reference)
-        return Curve(points[0], weights[0], float(speed[0]))
+        return Curve(points[0], weights[0], float(speed[0]), float(self.departures(x)[0]))
 
     def encode_at_reference(self, curve: Curve) -> np.ndarray:
         """The decision vector of `curve` when `curve` itself is the reference (zero displacement)."""
+        wait = [min(curve.departure, self.departure_max)] if self.departs else []
         return np.concatenate(
-            [np.zeros(2 * self.n_free), curve.weights[self.free_slice], [curve.speed]]
+            [np.zeros(2 * self.n_free), curve.weights[self.free_slice], [curve.speed], wait]
         )
 
 

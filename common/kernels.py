@@ -271,10 +271,11 @@ def own_terms(points, weights, first, band, params, fine_first, fine_band, refin
 
 
 @njit(cache=True)
-def temporal_pairs(xs, ys, arc, speed, travel_time, others_x, others_y, needed, others_reach,
-                   dt, horizon, coarse, top):
+def temporal_pairs(xs, ys, arc, speed, departure, arrival, others_x, others_y, needed,
+                   others_reach, dt, horizon, coarse, top):
     """h2 per candidate and other robot (P, J): the excess of `needed` (P, J) over their distance
-    at t_k = k dt for every k until both rest (as RobotProblem._temporal).
+    at t_k = k dt for every k until both rest (as RobotProblem._temporal). Candidate p stands at
+    its start until departure[p] and reaches its goal at arrival[p].
 
     Windows whose ends clear `needed` by the distance both can cover in between (reach: the
     fastest each interpolated position moves) contribute exactly 0 and are skipped: windows of
@@ -286,14 +287,15 @@ def temporal_pairs(xs, ys, arc, speed, travel_time, others_x, others_y, needed, 
     out = np.zeros((pop, nj))
     for p in range(pop):
         v = speed[p]
+        wait = departure[p]
         length = arc[p, n - 1]
-        steps = int(math.ceil(max(travel_time[p], horizon) / dt)) + 1
+        steps = int(math.ceil(max(arrival[p], horizon) / dt)) + 1
         # own positions at every instant (s rises with k, so the segment search walks forward)
         px = np.empty(steps)
         py = np.empty(steps)
         seg = 0
         for k in range(steps):
-            s = min(v * (dt * k), length)
+            s = min(v * max(dt * k - wait, 0.0), length)
             while seg < n - 2 and arc[p, seg + 1] <= s:
                 seg += 1
             g0, g1 = arc[p, seg], arc[p, seg + 1]

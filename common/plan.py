@@ -81,6 +81,8 @@ def robot_entry(robot_id: str, degree: int, curve: Curve, length: float) -> dict
         "speed": float(curve.speed),
         "length": float(length),
         "travel_time": float(length / curve.speed),
+        # optional, absent means 0 (plans without waiting are as they were)
+        **({"departure": float(curve.departure)} if curve.departs_late else {}),
     }
 
 
@@ -151,11 +153,10 @@ def read_plan(path: str | os.PathLike) -> dict:
         for optional in ("length", "travel_time"):
             if r.get(optional) is not None and not np.isfinite(_field(where, r, optional, float)):
                 raise PlanError(f"{where}.{optional}: must be finite")
-        if r.get("departure") not in (None, 0, 0.0):
-            # The trackers honour a departure; the dense check does not model waiting yet, and
-            # a plan it cannot check must not pass as feasible.
-            raise PlanError(f"{where}.departure: a non-zero departure cannot be checked by this "
-                            "version of mapp validate")
+        if r.get("departure") is not None:
+            departure = _field(where, r, "departure", float)
+            if not (np.isfinite(departure) and departure >= 0.0):
+                raise PlanError(f"{where}.departure: must be a finite number >= 0 (seconds)")
         n = len(weights)
         if (weights.ndim != 1 or points.shape != (n, 2) or knots.shape != (n + degree + 1,)
                 or degree >= n or not np.all(np.isfinite(points))

@@ -91,12 +91,14 @@ def interp_pairs(rows: np.ndarray, query: np.ndarray, grid: np.ndarray,
 
 @dataclass(frozen=True)
 class Trajectory:
-    """A robot moving along a sampled curve at constant speed from t = 0, resting at its goal."""
+    """A robot waiting at its start until `departure`, then moving along a sampled curve at
+    constant speed, resting at its goal."""
 
     points: np.ndarray   # (S, 2)
     arc: np.ndarray      # (S,) cumulative arc length
     speed: float
     safety_radius: float
+    departure: float = 0.0
 
     @property
     def length(self) -> float:
@@ -106,6 +108,10 @@ class Trajectory:
     def travel_time(self) -> float:
         return self.length / self.speed
 
+    @property
+    def arrival(self) -> float:
+        return self.departure + self.travel_time
+
     @cached_property
     def reach(self) -> float:
         """Top speed of the interpolated position: speed x the largest chord / arc ratio."""
@@ -113,7 +119,8 @@ class Trajectory:
         return self.speed * max(1.0, float(np.max(chord / np.maximum(np.diff(self.arc), 1e-300))))
 
     def position_at(self, t: np.ndarray) -> np.ndarray:
-        s = np.minimum(self.speed * np.asarray(t), self.length)
+        # (t - 0.0 is t: without a departure the positions are those of before, bit for bit)
+        s = np.minimum(self.speed * np.maximum(np.asarray(t) - self.departure, 0.0), self.length)
         return np.stack(
             [np.interp(s, self.arc, self.points[:, 0]), np.interp(s, self.arc, self.points[:, 1])],
             axis=-1,
@@ -138,8 +145,9 @@ class ScenarioGeometry:
         self.scenario = scenario
         self.config = cfg
         self.field = ObstacleField(scenario.workspace, scenario.obstacles)
-        self.encodings = [PathEncoding(r, cfg, self._orientation_lambdas(r))
-                          for r in scenario.robots]
+        self.encodings = [PathEncoding(r, cfg, self._orientation_lambdas(r),
+                                       self.departure_max(i))
+                          for i, r in enumerate(scenario.robots)]
         self.basis = NurbsBasis.over_moving_domain(
             self.encodings[0].n_control, cfg.degree, cfg.samples
         )
@@ -170,6 +178,23 @@ class ScenarioGeometry:
                 np.ascontiguousarray(f.a), np.ascontiguousarray(f.b), np.ascontiguousarray(f.ab),
                 np.ascontiguousarray(f.inv_ab2), np.ascontiguousarray(f.abx_per_dy), offsets,
                 boxes)
+
+    def departure_max(self, index: int) -> float:
+        """The latest departure robot `index` may choose (0: no departure variable).
+
+        Waiting at the start lets a robot give way where no route and constant speed can (a
+        robot parked in an alcove of a corridor another one drives along). With
+        `departures = "auto"` only scenarios with two or more robots and obstacles get the
+        variable: in an empty room robots can give way by bending, and the paper's
+        scenario1-x plans stay what they were. A robot waits at most about as long as the
+        slowest of the others takes to go 1.5 x its start-goal distance at v_min.
+        """
+        cfg, scenario = self.config, self.scenario
+        mode = cfg.departures
+        if len(scenario.robots) < 2 or mode == "off" or (mode == "auto" and not scenario.obstacles):
+            return 0.0
+        return max(1.5 * float(np.hypot(r.goal[0] - r.start[0], r.goal[1] - r.start[1])) / r.v_min
+                   for j, r in enumerate(scenario.robots) if j != index) + cfg.time_step
 
     def _orientation_lambdas(self, robot: Robot) -> tuple[float, float]:
         """lambda (eq. 4) at the start and at the goal: 2 x the radius (the paper's), cut to
@@ -326,13 +351,14 @@ class ScenarioGeometry:
     def trajectory(self, index: int, curve: Curve) -> Trajectory:
         """The timed path of robot `index` along `curve` (memoised: the coordinator evaluates
         the same shared curves again for every candidate it considers)."""
-        key = (index, curve.speed, curve.control_points.tobytes(), curve.weights.tobytes())
+        key = (index, curve.speed, curve.departure, curve.control_points.tobytes(),
+               curve.weights.tobytes())
         cache = self.__dict__.setdefault("_trajectories", {})
         found = cache.get(key)
         if found is None:
             cs = self.sample(curve)
             found = Trajectory(cs.points[0], cs.arc_length()[0], curve.speed,
-                               self.scenario.robots[index].safety_radius)
+                               self.scenario.robots[index].safety_radius, curve.departure)
             if len(cache) >= _TRAJECTORY_CACHE:
                 cache.pop(next(iter(cache)))  # oldest first
             cache[key] = found
@@ -366,8 +392,9 @@ class Evaluation:
     curvature: np.ndarray  # (P,) h1
     temporal: np.ndarray   # (P,) h2
     length: np.ndarray     # (P,)
-    travel_time: np.ndarray  # (P,)
+    travel_time: np.ndarray  # (P,) length / speed
     pairs: np.ndarray        # (P, J) h2 against each other robot (J in robot order)
+    arrival: np.ndarray | None = None  # (P,) departure + travel time
 
 
 class RobotProblem:
@@ -382,7 +409,7 @@ class RobotProblem:
         self.reference = reference
         self.others = [geometry.trajectory(j, c) for j, c in sorted(others.items()) if j != index]
         self.lower, self.upper = self.encoding.lower, self.encoding.upper
-        self._others_horizon = max((o.travel_time for o in self.others), default=0.0)
+        self._others_horizon = max((o.arrival for o in self.others), default=0.0)
         self._others_radius = np.array([o.safety_radius for o in self.others])
         self._others_speed = np.array([o.speed for o in self.others])
         # Top speed of each other's interpolated position (speed x largest chord/arc ratio).
@@ -397,6 +424,7 @@ class RobotProblem:
         geo = self.geometry
         points, weights, speed = self.encoding.decode(x, self.reference)
         speed = speed.astype(float, copy=False)   # the kernels' argument types, whatever x's
+        departure = self.encoding.departures(x).astype(float, copy=False)
         kappa_max = (1.0 - cfg.curvature_margin) * robot.omega_max / speed
         xs, ys, arc, h0, h1 = kernels.own_terms(
             points, weights, *geo.basis_band, geo.basis.params, *geo.fine_band, _REFINE,
@@ -404,32 +432,36 @@ class RobotProblem:
             robot.safety_radius + cfg.separation_margin, *geo.compiled_field)
         length = arc[:, -1]
         travel_time = length / speed
-        cost = cfg.alpha1 * travel_time + cfg.alpha2 * (speed - robot.v_pref) ** 2
+        arrival = departure + travel_time
+        # the paper's cost with the arrival for the travel time: waiting costs what it delays
+        cost = cfg.alpha1 * arrival + cfg.alpha2 * (speed - robot.v_pref) ** 2
         pop = len(speed)
         if self.others:
             dt = cfg.time_step
-            steps = int(np.ceil(max(travel_time.max(), self._others_horizon) / dt)) + 1
+            steps = int(np.ceil(max(arrival.max(), self._others_horizon) / dt)) + 1
             self._extend_others(steps)
             needed = (self._others_radius + robot.safety_radius + cfg.separation_margin
                       + 0.5 * dt * (speed[:, None] + self._others_speed))            # (P, J)
-            pairs = kernels.temporal_pairs(xs, ys, arc, speed, travel_time, self._others_x,
+            pairs = kernels.temporal_pairs(xs, ys, arc, speed, departure, arrival, self._others_x,
                                            self._others_y, needed, self._others_reach, dt,
                                            self._others_horizon, _COARSE, _COARSE * _TOP)
         else:
             pairs = np.zeros((pop, 0))
         h2 = pairs.sum(axis=1)
-        return Evaluation(cost, h0 + h1 + h2, h0, h1, h2, length, travel_time, pairs)
+        return Evaluation(cost, h0 + h1 + h2, h0, h1, h2, length, travel_time, pairs, arrival)
 
     def evaluate_numpy(self, x: np.ndarray) -> Evaluation:
         """The same evaluation in numpy, batch-wise (the reference of the compiled path)."""
         cfg = self.geometry.config
         robot = self.robot
         points, weights, speed = self.encoding.decode(x, self.reference)
+        departure = self.encoding.departures(x)
         cs = self.geometry.basis.evaluate(points, weights)
         arc = cs.arc_length()
         length = arc[:, -1]
         travel_time = length / speed
-        cost = cfg.alpha1 * travel_time + cfg.alpha2 * (speed - robot.v_pref) ** 2
+        arrival = departure + travel_time
+        cost = cfg.alpha1 * arrival + cfg.alpha2 * (speed - robot.v_pref) ** 2
 
         # h0: clearance rho from walls and obstacles, plus half the gap to the neighbour samples.
         gap = np.diff(arc, axis=1)
@@ -442,9 +474,9 @@ class RobotProblem:
         kappa_max = (1.0 - cfg.curvature_margin) * robot.omega_max / speed
         h1 = self._curvature(cs, points, weights, kappa_max) + _turning(cs, arc, kappa_max)
 
-        pairs = self._temporal(cs.points, arc, speed, travel_time)
+        pairs = self._temporal(cs.points, arc, speed, departure, arrival)
         h2 = pairs.sum(axis=1)
-        return Evaluation(cost, h0 + h1 + h2, h0, h1, h2, length, travel_time, pairs)
+        return Evaluation(cost, h0 + h1 + h2, h0, h1, h2, length, travel_time, pairs, arrival)
 
     def _curvature(self, cs: CurveSamples, points, weights, kappa_max) -> np.ndarray:
         """h1 at the samples, plus the excess of curvature peaks that fall between samples.
@@ -485,8 +517,9 @@ class RobotProblem:
         np.add.at(h1, rows, excess)
         return h1
 
-    def _temporal(self, points, arc, speed, travel_time) -> np.ndarray:
-        """h2 per other robot, (P, J): separation rho_i + rho_j at every instant until both rest.
+    def _temporal(self, points, arc, speed, departure, arrival) -> np.ndarray:
+        """h2 per other robot, (P, J): separation rho_i + rho_j at every instant until both rest
+        (a robot stands at its start until its departure and at its goal after its arrival).
 
         Instants are a fixed grid t_k = k * dt, so the others' positions (fixed during a run)
         are computed once. A coarse pass every _COARSE instants first proves most windows
@@ -501,7 +534,7 @@ class RobotProblem:
             return np.zeros((pop, 0))
         cfg = self.geometry.config
         dt = cfg.time_step
-        steps = int(np.ceil(max(travel_time.max(), self._others_horizon) / dt)) + 1
+        steps = int(np.ceil(max(arrival.max(), self._others_horizon) / dt)) + 1
         self._extend_others(steps)
         # Relative position moves at most (v_i + v_j) * dt between instants: half a step of margin.
         needed = (self._others_radius + self.robot.safety_radius + cfg.separation_margin
@@ -512,7 +545,8 @@ class RobotProblem:
         coarse = np.arange(0, steps, _COARSE)
         if coarse[-1] != steps - 1:
             coarse = np.append(coarse, steps - 1)
-        own_x, own_y = along.rows(np.minimum(speed[:, None] * (dt * coarse), length[:, None]))
+        moved = np.maximum(dt * coarse - departure[:, None], 0.0)     # time on the move (P, C)
+        own_x, own_y = along.rows(np.minimum(speed[:, None] * moved, length[:, None]))
         at_x, at_y = self._others_x[:, coarse], self._others_y[:, coarse]          # (J, C)
         # How fast the interpolated positions can move (a chord may outrun its arc estimate).
         chord = np.hypot(*np.diff(points, axis=1).transpose(2, 0, 1))
@@ -544,14 +578,15 @@ class RobotProblem:
         # Window c holds instants coarse[c] .. coarse[c+1] - 1; the last one also steps - 1.
         # Each candidate is checked only until both it and the others rest, whatever the rest
         # of its batch needs: its h2 must not depend on which batch it came in.
-        own_steps = np.ceil(np.maximum(travel_time, self._others_horizon) / dt) + 1
+        own_steps = np.ceil(np.maximum(arrival, self._others_horizon) / dt) + 1
         end = np.where(c == len(coarse) - 2, steps, coarse[np.minimum(c + 1, len(coarse) - 1)])
         k = coarse[c][:, None] + np.arange(_COARSE + 1)                             # (Q, W)
         inside = k < np.minimum(end, own_steps[p])[:, None]
         k = k[inside]
         p = np.broadcast_to(p[:, None], inside.shape)[inside]
         j = np.broadcast_to(j[:, None], inside.shape)[inside]
-        x, y = along.pairs(p, np.minimum(speed[p] * (dt * k), length[p]))
+        x, y = along.pairs(p, np.minimum(speed[p] * np.maximum(dt * k - departure[p], 0.0),
+                                         length[p]))
         excess = np.maximum(0.0, needed[p, j] - _distance(self._others_x[j, k],
                                                           self._others_y[j, k], x, y))
         return np.bincount(p * nj + j, weights=excess, minlength=pop * nj).reshape(pop, nj)

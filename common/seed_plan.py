@@ -70,7 +70,7 @@ def _make_seed_plan(geometry: ScenarioGeometry) -> SeedPlan | None:
             rows = slice(s * len(speeds), (s + 1) * len(speeds))
             x[rows, :m] = (free - ref.control_points[enc.free_slice]).ravel()
             x[rows, m: m + enc.n_free] = weights
-            x[rows, -1] = speeds
+            x[rows, enc.speed_index] = speeds
         ev = RobotProblem(geometry, i, ref, {}).evaluate(x)
         options.append([enc.curve(row, ref) for row in x])
         costs.append(ev.cost)

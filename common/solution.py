@@ -10,8 +10,9 @@ evaluation, N - 1 pair sums and O(N^2) array arithmetic: O(N^2) per epoch in pai
 The temporal term of a pair is the one `RobotProblem` charges each robot of the pair: the
 excess of rho_i + rho_j + separation margin + dt (v_i + v_j) / 2 over their distance, summed
 over t_k = k dt for k < K, where K = ceil(T_max / dt) + 1 and T_max is the latest arrival of
-the whole solution. Once both robots of a pair rest, its excess is a constant, so the sum
-splits into a cached part up to their own later arrival and that constant times the rest.
+the whole solution (departure + travel time: a robot stands at its start until it departs).
+Once both robots of a pair rest, its excess is a constant, so the sum splits into a cached part
+up to their own later arrival and that constant times the rest.
 """
 from __future__ import annotations
 
@@ -27,14 +28,14 @@ _CACHE = 4096  # entries per table; a run touches a few per robot and epoch
 
 
 def _key(curve: Curve) -> tuple:
-    return (curve.speed, curve.control_points.tobytes(), curve.weights.tobytes())
+    return (curve.speed, curve.departure, curve.control_points.tobytes(), curve.weights.tobytes())
 
 
 @dataclass(frozen=True)
 class _Own:
     cost: float
     violation: float      # h0 + h1
-    travel_time: float
+    arrival: float        # departure + travel time
     positions: np.ndarray  # (K_i, 2): at t_k until the first instant at rest, inclusive
 
 
@@ -92,7 +93,7 @@ class SolutionEvaluator:
                     a, b = min(i, j), max(i, j)
                     head[a, b], rest[a, b], k_both[a, b] = head[b, a], rest[b, a], k_both[b, a] = \
                         self._pair(a, keys[a], own[a], b, keys[b], own[b])
-        steps = math.ceil(max(o.travel_time for o in own) / self.dt) + 1
+        steps = math.ceil(max(o.arrival for o in own) / self.dt) + 1
         # each robot's pair terms summed in robot order (a cumulative sum runs in order; the
         # zero diagonal adds nothing), as the same sum over the pairs one at a time would
         pair_total = np.cumsum(head + (steps - k_both) * rest, axis=1)[:, -1] if n else []
@@ -105,9 +106,9 @@ class SolutionEvaluator:
             problem = RobotProblem(self.geometry, index, curve, {})
             e = problem.evaluate(problem.encoding.encode_at_reference(curve)[None, :])
             trajectory = self.geometry.trajectory(index, curve)
-            k_rest = math.ceil(trajectory.travel_time / self.dt) + 1
+            k_rest = math.ceil(trajectory.arrival / self.dt) + 1
             positions = trajectory.position_at(self.dt * np.arange(k_rest))
-            found = _Own(float(e.cost[0]), float(e.violation[0]), float(e.travel_time[0]),
+            found = _Own(float(e.cost[0]), float(e.violation[0]), float(e.arrival[0]),
                          positions)
             _remember(self._own, (index, key), found)
         return found
@@ -119,7 +120,7 @@ class SolutionEvaluator:
         if found is None:
             robots = self.geometry.scenario.robots
             cfg = self.geometry.config
-            speed_i, speed_j = key_i[0], key_j[0]
+            speed_i, speed_j = key_i[0], key_j[0]   # (a waiting robot moves slower: still safe)
             needed = (robots[i].safety_radius + robots[j].safety_radius + cfg.separation_margin
                       + 0.5 * self.dt * (speed_i + speed_j))
             k_both = max(len(own_i.positions), len(own_j.positions))

@@ -4,6 +4,10 @@ It rebuilds every curve from the plan's own fields (degree, knots, control point
 samples it far more densely than the planner does, and certifies what happens between samples:
 distances are 1-Lipschitz in position, so a sample at distance d certifies d - gap/2 for the
 stretch up to half way to its neighbours. Nothing here reuses the planner's samples.
+
+The motion checked is the plan's promise (docs/formats.md): robot i stands at its start until
+its `departure` (absent: 0), drives its curve at its constant speed, and stands at its goal
+once it arrives; the separation check covers every instant until the last robot arrives.
 """
 from __future__ import annotations
 
@@ -52,6 +56,7 @@ class DenseCurve:
     samples: CurveSamples  # one curve
     arc: np.ndarray
     speed: float
+    departure: float = 0.0   # s standing at the start before moving
 
     @property
     def points(self) -> np.ndarray:
@@ -61,8 +66,12 @@ class DenseCurve:
     def length(self) -> float:
         return float(self.arc[-1])
 
+    @property
+    def arrival(self) -> float:
+        return self.departure + self.length / self.speed
+
     def position_at(self, t: np.ndarray) -> np.ndarray:
-        s = np.minimum(self.speed * t, self.length)
+        s = np.clip(self.speed * (t - self.departure), 0.0, self.length)
         return np.stack([np.interp(s, self.arc, self.points[:, 0]),
                          np.interp(s, self.arc, self.points[:, 1])], axis=-1)
 
@@ -81,7 +90,7 @@ def dense_curve(robot: Robot, entry: dict, n: int = DENSE_SAMPLES) -> DenseCurve
     # Chord lengths of a dense polyline: no assumption on the parametrisation.
     chord = np.hypot(*np.diff(cs.points[0], axis=0).T)
     arc = np.concatenate([[0.0], np.cumsum(chord)])
-    return DenseCurve(robot, cs, arc, float(entry["speed"]))
+    return DenseCurve(robot, cs, arc, float(entry["speed"]), float(entry.get("departure") or 0.0))
 
 
 def _angle_error(direction: np.ndarray, heading: float) -> float:
@@ -102,7 +111,7 @@ def _check_robot(rep: ValidationReport, dc: DenseCurve, entry: dict,
         where = time = None
         if k is not None:
             where = (float(pts[k, 0]), float(pts[k, 1]))
-            time = float(dc.arc[k] / dc.speed) if dc.speed > 0 else None
+            time = float(dc.departure + dc.arc[k] / dc.speed) if dc.speed > 0 else None
         rep.violations.append(Violation(kind, (rid,), f"{rid}: {msg}", where, time, amount))
     pts = dc.points
     speed = dc.samples.speed[0]
@@ -166,7 +175,7 @@ def _check_pairs(rep: ValidationReport, curves: list[DenseCurve]):
     curves = [c for c in curves if _speed_in_bounds(c)]
     if len(curves) < 2:
         return
-    horizon = max(c.length / c.speed for c in curves)
+    horizon = max(c.arrival for c in curves)
     vmax = max(c.speed for c in curves)
     dt = TIME_STEP_MOTION / (2.0 * vmax)
     t = np.arange(0.0, horizon + dt, dt)

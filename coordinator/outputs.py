@@ -47,7 +47,9 @@ def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], wall_s: 
         "wall_s": wall_s,
         "sum_length_m": sum(r["length"] for r in plan["robots"]),
         "robots": [{"id": r["id"], "length_m": r["length"], "speed": r["speed"],
-                    "travel_time_s": r["travel_time"]} for r in plan["robots"]],
+                    "travel_time_s": r["travel_time"],
+                    **({"departure_s": r["departure"]} if "departure" in r else {})}
+                   for r in plan["robots"]],
         "agents": agents,
         "history": [
             {"epoch": h.epoch, "cost": h.cost, "violation": h.violation,

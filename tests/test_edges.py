@@ -55,9 +55,9 @@ def test_a_plan_with_a_non_numeric_travel_time_is_refused(tmp_path):
     assert "travel_time" in proc.stderr + proc.stdout and "Traceback" not in proc.stderr
 
 
-def test_a_plan_with_a_departure_is_refused_not_judged(tmp_path):
-    """The trackers honour a departure; the dense check cannot model waiting yet, so such a
-    plan must not pass as feasible (a departure of 0 is the same as none)."""
+def test_a_departure_is_judged_and_a_malformed_one_refused(tmp_path):
+    """A departure of 0 is the same as none; a positive one is judged (the dense check models
+    the wait: tests/test_departures.py); a negative or non-numeric one is refused (exit 2)."""
     plan = reference_plan("scenario1-2", 1, "ring")
     path = tmp_path / "plan.json"
     plan["robots"][0]["departure"] = 0.0
@@ -65,9 +65,13 @@ def test_a_plan_with_a_departure_is_refused_not_judged(tmp_path):
     assert mapp("validate", str(path)).returncode in (0, 1)
     plan["robots"][0]["departure"] = 2.5
     path.write_text(json.dumps(plan))
-    proc = mapp("validate", str(path))
-    assert proc.returncode == 2
-    assert "robots[0].departure" in proc.stderr + proc.stdout and "Traceback" not in proc.stderr
+    assert mapp("validate", str(path)).returncode in (0, 1)
+    for bad in (-1.0, "soon"):
+        plan["robots"][0]["departure"] = bad
+        path.write_text(json.dumps(plan))
+        proc = mapp("validate", str(path))
+        assert proc.returncode == 2
+        assert "robots[0].departure" in proc.stderr + proc.stdout and "Traceback" not in proc.stderr
 
 
 def test_a_robot_outside_its_speed_bounds_is_reported_not_time_checked():

@@ -84,7 +84,7 @@ def test_scenario3_route_seeds_clear_obstacles():
         free, weights = seeds[0]
         x[: 2 * enc.n_free] = (free - ref.control_points[enc.free_slice]).ravel()
         x[2 * enc.n_free: 3 * enc.n_free] = weights
-        x[-1] = sc.robots[i].v_max
+        x[enc.speed_index] = sc.robots[i].v_max
         ev = problem.evaluate(x[None])
         assert ev.clearance[0] == 0.0 and ev.curvature[0] == 0.0, (i, ev.clearance, ev.curvature)
 

@@ -29,9 +29,9 @@ def test_incremental_solution_matches_from_scratch(name):
         robot = trial % len(curves)
         curves[robot] = _random_solution(geometry, rng)[robot]
         if trial % 4 == 3:  # and sometimes a robot slower than all others (a new latest arrival)
-            c = curves[robot]
+            c, enc = curves[robot], geometry.encodings[robot]
             curves[robot] = Curve(c.control_points, c.weights,
-                                  float(geometry.encodings[robot].lower[-1]))
+                                  float(enc.lower[enc.speed_index]), c.departure)
         scratch = evaluate_solution(geometry, curves)
         terms = evaluator.evaluate(curves)
         expected_v = np.array([float(e.violation[0]) for e in scratch])
@@ -59,7 +59,7 @@ def _pairs_one_at_a_time(evaluator: SolutionEvaluator, curves: list[Curve]) -> l
     import math
     keys = [_key(c) for c in curves]
     own = [evaluator._own_terms(i, keys[i], c) for i, c in enumerate(curves)]
-    steps = math.ceil(max(o.travel_time for o in own) / evaluator.dt) + 1
+    steps = math.ceil(max(o.arrival for o in own) / evaluator.dt) + 1
     total = np.zeros(len(curves))
     for i in range(len(curves)):
         for j in range(i + 1, len(curves)):
@@ -82,8 +82,9 @@ def test_row_updates_equal_full_reevaluation_bit_for_bit():
         robot = int(rng.integers(len(accepted)))
         candidate = _random_solution(geometry, rng)[robot]
         if trial % 5 == 4:
+            enc = geometry.encodings[robot]
             candidate = Curve(candidate.control_points, candidate.weights,
-                              float(geometry.encodings[robot].lower[-1]))
+                              float(enc.lower[enc.speed_index]), candidate.departure)
         curves = list(accepted)
         curves[robot] = candidate
         terms = incremental.evaluate(curves)
