@@ -78,9 +78,8 @@ class PlannerConfig:
     epsilon_cost_cap: float = 2.0    # in those epochs a step may add at most this much cost (s);
     #                                  epsilon_level 0 turns both off
     extra_epochs: int = 0            # epochs run after `epochs` while the plan is infeasible
-    departures: str = "auto"         # a departure time per robot (waiting at its start) as a
-    #                                  decision variable: "on", "off", or "auto" (on with two or
-    #                                  more robots and obstacles; ScenarioGeometry.departure_max)
+    departures: bool = True          # a departure time per robot (waiting at its start) as a
+    #                                  decision variable (ScenarioGeometry.departure_max)
 
     @property
     def dimension(self) -> int:

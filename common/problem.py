@@ -183,15 +183,14 @@ class ScenarioGeometry:
         """The latest departure robot `index` may choose (0: no departure variable).
 
         Waiting at the start lets a robot give way where no route and constant speed can (a
-        robot parked in an alcove of a corridor another one drives along). With
-        `departures = "auto"` only scenarios with two or more robots and obstacles get the
-        variable: in an empty room robots can give way by bending, and the paper's
-        scenario1-x plans stay what they were. A robot waits at most about as long as the
-        slowest of the others takes to go 1.5 x its start-goal distance at v_min.
+        robot parked in an alcove of a corridor another one drives along), and lets robots
+        cross one after the other instead of dodging (docs/quality.md, 2026-12-17). A robot
+        alone never waits; with `departures = false` none does (the paper's model). A robot
+        waits at most about as long as the slowest of the others takes to go 1.5 x its
+        start-goal distance at v_min.
         """
         cfg, scenario = self.config, self.scenario
-        mode = cfg.departures
-        if len(scenario.robots) < 2 or mode == "off" or (mode == "auto" and not scenario.obstacles):
+        if len(scenario.robots) < 2 or not cfg.departures:
             return 0.0
         return max(1.5 * float(np.hypot(r.goal[0] - r.start[0], r.goal[1] - r.start[1])) / r.v_min
                    for j, r in enumerate(scenario.robots) if j != index) + cfg.time_step

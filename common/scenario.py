@@ -45,7 +45,6 @@ _WORKSPACE_KEYS = ("xmin", "ymin", "xmax", "ymax")
 _ROBOT_KEYS = ("id", "start", "goal", *ROBOT_DEFAULT_FIELDS, "ros_namespace")
 _OBSTACLE_KEYS = ("polygon",)
 _SCHEDULES = ("ring", "parallel")
-_DEPARTURES = ("auto", "on", "off")
 # Clearances are compared with this slack (metres) so that a pose placed exactly rho away
 # from a wall is not refused because of floating-point rounding.
 _CLEARANCE_EPS = 1e-9
@@ -264,8 +263,6 @@ _PLANNER_SPECS: dict[str, _Spec] = {
     "epsilon_epochs": _at_least(0),
     "epsilon_cost_cap": _POSITIVE,
     "extra_epochs": _between(0, 100000),
-    "departures": _Spec(_string, lambda v: v in _DEPARTURES,
-                        f"must be one of {', '.join(_DEPARTURES)}"),
 }
 
 

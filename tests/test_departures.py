@@ -84,7 +84,7 @@ def test_mapp_validate_judges_a_departure(tmp_path):
 
 
 def with_departures(name: str) -> Scenario:
-    return load_scenario(name).with_planner(departures="on")
+    return load_scenario(name).with_planner(departures=True)
 
 
 @pytest.mark.parametrize("name", ["scenario1-4", "scenario2"])
@@ -127,9 +127,9 @@ def test_compiled_numpy_and_solution_evaluator_agree_with_departures(name):
 
 
 def test_a_departure_of_zero_changes_nothing():
-    """Without the variable (scenario1-x: no obstacles) a run is what it was: no departure
-    anywhere; with the variable forced on, a curve with departure 0 evaluates as without."""
-    scenario = load_scenario("scenario1-4")
+    """Without the variable (the paper's model) no robot waits; with it, a curve with
+    departure 0 evaluates bit for bit as without."""
+    scenario = load_scenario("scenario1-4").with_planner(departures=False)
     geometry = ScenarioGeometry(scenario)
     assert not any(enc.departs for enc in geometry.encodings)
     on = ScenarioGeometry(with_departures("scenario1-4"))
@@ -160,7 +160,7 @@ ALCOVE = {
 def test_the_planner_lets_a_robot_wait_where_it_must():
     scenario = scenario_from_dict(ALCOVE, file="<alcove>")
     geometry = ScenarioGeometry(scenario)
-    assert all(enc.departs for enc in geometry.encodings)   # "auto": robots and obstacles
+    assert all(enc.departs for enc in geometry.encodings)
     coevo = run_coevolution(Coevolution(scenario), InProcessPool(scenario))
     plan = build_plan(coevo)
     assert plan["feasible"] and plan["dense_check"]["passed"]
