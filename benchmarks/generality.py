@@ -498,7 +498,12 @@ def main(argv: list[str] | None = None) -> int:
                                 description="write the generality instances as TOML files")
     p.add_argument("--quick", action="store_true", help="the first two instances of each family")
     p.add_argument("--out", type=Path, default=Path("out/generality/scenarios"))
+    p.add_argument("--seed-offset", type=int, default=0,
+                   help="add this to every family's seed: fresh instances of the same families, "
+                        "not the repository's (0: the repository's)")
     args = p.parse_args(argv)
+    for family in FAMILIES:
+        FAMILY_SEED[family] += args.seed_offset
     write_instances(args.out, args.quick, log=lambda s: print(s, file=sys.stderr))
     print(f"wrote {args.out}/*.toml and {args.out}/manifest.json")
     return 0
