@@ -10,6 +10,8 @@ from .encoding import Curve
 from .problem import RobotProblem, ScenarioGeometry
 
 _PLAN_SPEEDS = 6           # speeds per route seed, v_max down to v_min
+_PLAN_WAITS = (0.0, 0.5, 1.0)  # departures, in units of the team's typical travel time
+_BENDS = (0.5, 1.0)        # obstacle-free bends to the right, in units of rho_i + rho_max
 _PLAN_EXHAUSTIVE = 1 << 18  # most combinations searched exhaustively (else greedy + descent)
 
 
@@ -52,32 +54,66 @@ def seed_plan(geometry: ScenarioGeometry) -> SeedPlan | None:
     return _SEED_PLANS[geometry]
 
 
+def _right_bends(geometry: ScenarioGeometry, i: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Routes of robot `i` in an obstacle-free room: the straight line and bends to the robot's
+    right (one convention for every robot, so that two robots meeting head-on bend apart and a
+    circle of robots turns into a roundabout)."""
+    enc, robots = geometry.encodings[i], geometry.scenario.robots
+    fixed, k = enc.fixed_points, enc.degree
+    chord = fixed[-(k + 3)] - fixed[k + 2]
+    chord = chord / max(float(np.hypot(*chord)), 1e-12)
+    right = np.array([chord[1], -chord[0]])
+    free0 = enc.straight_reference().control_points[enc.free_slice]
+    t = np.arange(1, enc.n_free + 1) / (enc.n_free + 1)
+    size = robots[i].safety_radius + max(r.safety_radius for r in robots)
+    return [(free0 + a * size * np.sin(np.pi * t)[:, None] * right, np.ones(enc.n_free))
+            for a in (0.0, *_BENDS)]
+
+
+def _waits(geometry: ScenarioGeometry) -> np.ndarray:
+    """Departures the plan may give a robot: 0, and fractions of the team's median straight
+    travel time at v_max (only where the encodings carry a departure)."""
+    enc0, robots = geometry.encodings[0], geometry.scenario.robots
+    if not enc0.departs:
+        return np.zeros(1)
+    typical = float(np.median([np.hypot(r.goal[0] - r.start[0], r.goal[1] - r.start[1]) / r.v_max
+                               for r in robots]))
+    return np.array(_PLAN_WAITS) * typical
+
+
 def _make_seed_plan(geometry: ScenarioGeometry) -> SeedPlan | None:
     scenario, cfg = geometry.scenario, geometry.config
     n = len(scenario.robots)
-    if n < 2 or not scenario.obstacles:
+    if n < 2:
         return None
-    routes = [geometry.guide(i) for i in range(n)]
+    if scenario.obstacles:
+        routes = [geometry.guide(i) for i in range(n)]
+    else:
+        routes = [_right_bends(geometry, i) for i in range(n)]
     if not all(routes):
         return None
+    waits = _waits(geometry)
     options, costs, bad = [], [], []
     for i, seeds in enumerate(routes):
         enc, robot = geometry.encodings[i], scenario.robots[i]
         ref, m = enc.straight_reference(), 2 * enc.n_free
         speeds = np.linspace(robot.v_max, robot.v_min, _PLAN_SPEEDS)
-        x = np.repeat(enc.encode_at_reference(ref)[None, :], len(seeds) * len(speeds), axis=0)
+        per_route = len(speeds) * len(waits)
+        x = np.repeat(enc.encode_at_reference(ref)[None, :], len(seeds) * per_route, axis=0)
         for s, (free, weights) in enumerate(seeds):
-            rows = slice(s * len(speeds), (s + 1) * len(speeds))
+            rows = slice(s * per_route, (s + 1) * per_route)
             x[rows, :m] = (free - ref.control_points[enc.free_slice]).ravel()
             x[rows, m: m + enc.n_free] = weights
-            x[rows, enc.speed_index] = speeds
+            x[rows, enc.speed_index] = np.repeat(speeds, len(waits))
+            if enc.departs:
+                x[rows, -1] = np.tile(np.minimum(waits, enc.departure_max), len(speeds))
         ev = RobotProblem(geometry, i, ref, {}).evaluate(x)
         options.append([enc.curve(row, ref) for row in x])
         costs.append(ev.cost)
         bad.append(ev.clearance + ev.curvature > 0.0)
     trajectories = [[geometry.trajectory(i, c) for c in opts] for i, opts in enumerate(options)]
     dt = cfg.time_step
-    horizon = max(t.travel_time for ts in trajectories for t in ts)
+    horizon = max(t.arrival for ts in trajectories for t in ts)
     times = dt * np.arange(int(np.ceil(horizon / dt)) + 1)
     where = [np.stack([t.position_at(times) for t in ts]) for ts in trajectories]  # (O, K, 2)
     speed = [np.array([c.speed for c in opts]) for opts in options]
