@@ -142,7 +142,24 @@ def test_scenario3_seed_plan_orders_the_single_file_corridor():
     for i, mine, theirs in ((1, r2, r4), (3, r4, r2)):
         ev = _terms(geo, i, mine, {4 - i: theirs})
         assert ev.violation[0] == 0.0, (i, ev.clearance, ev.curvature, ev.temporal)
-    assert seed_plan(ScenarioGeometry(load_scenario("scenario1-4"))) is None  # no obstacles
+
+
+def test_obstacle_free_seed_plan_passes_on_the_right():
+    """scenario1-2: two robots swap places head-on along one line. The seed plan gives them
+    bends to their own right (one convention, so they bend apart, not into each other), speeds
+    and departures that the exact evaluator finds conflict-free."""
+    from common.seed_plan import seed_plan
+    geo = ScenarioGeometry(load_scenario("scenario1-2"))
+    plan = seed_plan(geo)
+    assert plan.resolved[0, 1]
+    for i in (0, 1):
+        ev = _terms(geo, i, plan.curves[i], {1 - i: plan.curves[1 - i]})
+        assert ev.violation[0] == 0.0, (i, ev.clearance, ev.curvature, ev.temporal)
+        robot = geo.scenario.robots[i]
+        chord = np.subtract(robot.goal[:2], robot.start[:2])
+        left = np.array([-chord[1], chord[0]]) / np.hypot(*chord)
+        side = (geo.sample(plan.curves[i]).points[0] - robot.start[:2]) @ left
+        assert side.max() < 0.01        # never left of its own line
 
 
 def test_scenario3_initial_solution_keeps_r2_out_of_r4s_way():
