@@ -17,7 +17,7 @@ _PLAN_EXHAUSTIVE = 1 << 18  # most combinations searched exhaustively (else gree
 
 @dataclass(frozen=True)
 class SeedPlan:
-    """A route seed and a speed per robot, chosen jointly, for initialisation (epoch 0).
+    """A route, a speed and a departure per robot, chosen jointly, for initialisation (epoch 0).
 
     Each robot's initial population used to be judged alone, so in scenario 3 r2 and r4 both
     took the corridor below polygon 8 at full speed, head-on. It is single-file and the only
@@ -26,14 +26,17 @@ class SeedPlan:
     move was the blocked gap between polygons 7 and 8 (h0 ~0.4), and it stayed there, since
     r2's own problem was feasible and no single robot's move lowered the total violation.
 
-    The plan picks, for every robot, one of its route seeds (ScenarioGeometry.guide) and one
-    of `_PLAN_SPEEDS` constant speeds, minimising first the number of conflicting robot pairs
-    plus statically infeasible robots, then the total cost. It is judged on the robots'
+    The plan picks, for every robot, one of its route seeds (ScenarioGeometry.guide; in a room
+    without obstacles the straight line and bends to the robot's right, `_right_bends`), one
+    of `_PLAN_SPEEDS` constant speeds and, where robots may wait, one of `_PLAN_WAITS`
+    departures (robots crossing one after another), minimising first the number of
+    conflicting robot pairs plus statically infeasible robots, then the total cost. It is judged on the robots'
     positions every time_step, like h2. A pair the plan resolves (both statically feasible,
     no conflict) is what epoch 0 evaluates each of the two against; pairs it cannot resolve by
     route and speed alone (r1/r3, who must pass each other side by side) are left to the
     epochs, as before. Deterministic, from the scenario alone: every agent (either transport)
-    computes the same plan. About 0.4 s CPU on top of the route seeds for scenario 3.
+    computes the same plan. About 0.4 s CPU on top of the route seeds for scenario 3, 1 s for
+    the eight robots of scenario1-8.
     """
 
     curves: tuple[Curve, ...]
