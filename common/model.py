@@ -80,6 +80,8 @@ class PlannerConfig:
     extra_epochs: int = 0            # epochs run after `epochs` while the plan is infeasible
     departures: bool = True          # a departure time per robot (waiting at its start) as a
     #                                  decision variable (ScenarioGeometry.departure_max)
+    seed_plan: bool = True           # epoch 0 against a joint route/speed/departure plan
+    #                                  (common.seed_plan); false: each robot alone (the paper's)
 
     @property
     def dimension(self) -> int:

@@ -151,7 +151,8 @@ def test_explicit_memory_keeps_the_best_and_stays_in_bounds():
     agent = AgentCore(sc, 1)
     enc = agent.encoding
     straight = agent.initial_reference().curve
-    shift = np.r_[np.full(2 * enc.n_free, 0.05), np.zeros(enc.n_free), 0.0]
+    shift = np.zeros(enc.dimension)
+    shift[: 2 * enc.n_free] = 0.05
     best = enc.curve(enc.encode_at_reference(straight) + shift, straight)   # an accepted best
     size = sc.planner.population
     pop = agent.explicit_memory(best, agent_rng(2, 1, 5), size, epoch=5)
@@ -270,8 +271,10 @@ def test_in_an_epsilon_epoch_a_step_adds_at_most_the_cost_cap():
 @pytest.mark.parametrize("level, shared", [(0.0, False), (0.5, True)])
 def test_a_head_on_pair_shares_the_dodge_with_an_epsilon_level(level, shared):
     """Without the epsilon level one robot drives straight and the other takes the whole dodge;
-    with it both give way, and the two paths together are shorter."""
-    sc = head_on(seed=1, epochs=3, epsilon_level=level)
+    with it both give way, and the two paths together are shorter. (From the paper's start,
+    each robot initialised alone: the default seed plan already resolves this pair at epoch 0,
+    test_planning_quality.test_obstacle_free_seed_plan_passes_on_the_right.)"""
+    sc = head_on(seed=1, epochs=3, epsilon_level=level, seed_plan=False, departures=False)
     coevo = run_coevolution(Coevolution(sc), InProcessPool(sc))
     assert coevo.feasible
     geo = coevo.geometry
