@@ -114,14 +114,14 @@ class ReferenceProblem:
         for geometry_object in self.polygons + self.boundaries:
             shapely.prepare(geometry_object)
         # the others: sampled once, then their positions at every instant (they rest at the end)
-        self.others = []   # (speed, safety_radius, travel_time, arc, points)
+        self.others = []   # (speed, safety_radius, arrival, arc, points, departure)
         for j, c in sorted(others.items()):
             if j == index:
                 continue
             pos, d1, _ = RationalCurve(c.control_points, c.weights, cfg.degree).at(self.params)
             arc = self._arc(d1)
             self.others.append((float(c.speed), sc.robots[j].safety_radius,
-                                arc[-1] / float(c.speed), arc, pos))
+                                c.departure + arc[-1] / float(c.speed), arc, pos, c.departure))
         self.horizon = max((o[2] for o in self.others), default=0.0)
         self._other_x = self._other_y = np.zeros((len(self.others), 0))
         self._other_speed = np.array([o[0] for o in self.others])
@@ -136,8 +136,8 @@ class ReferenceProblem:
         if self._other_x.shape[1] < steps:
             t = self.cfg.time_step * np.arange(steps)
             xs, ys = [], []
-            for speed, _, _, arc, pos in self.others:
-                s = np.minimum(speed * t, arc[-1])
+            for speed, _, _, arc, pos, departure in self.others:
+                s = np.clip(speed * (t - departure), 0.0, arc[-1])   # waits at its start
                 xs.append(np.interp(s, arc, pos[:, 0]))
                 ys.append(np.interp(s, arc, pos[:, 1]))
             self._other_x, self._other_y = np.array(xs), np.array(ys)
@@ -162,12 +162,13 @@ class ReferenceProblem:
         cfg, robot = self.cfg, self.robot
         points, weights, speed = self.encoding.decode(np.asarray(x, float)[None, :], self.reference)
         v = float(speed[0])
+        departure = float(self.encoding.departures(np.asarray(x, float)[None, :])[0])
         curve = RationalCurve(points[0], weights[0], self.degree)
         pos, d1, d2 = curve.at(self.params)
         arc = self._arc(d1)
         length = float(arc[-1])
-        travel_time = length / v
-        cost = cfg.alpha1 * travel_time + cfg.alpha2 * (v - robot.v_pref) ** 2
+        arrival = departure + length / v
+        cost = cfg.alpha1 * arrival + cfg.alpha2 * (v - robot.v_pref) ** 2
 
         # h0
         gap = np.diff(arc)
@@ -200,9 +201,9 @@ class ReferenceProblem:
         h2 = 0.0
         if self.others:
             dt = cfg.time_step
-            steps = int(math.ceil(max(travel_time, self.horizon) / dt)) + 1
+            steps = int(math.ceil(max(arrival, self.horizon) / dt)) + 1
             self._others_until(steps)
-            s = np.minimum(v * (dt * np.arange(steps)), length)
+            s = np.clip(v * (dt * np.arange(steps) - departure), 0.0, length)
             px, py = np.interp(s, arc, pos[:, 0]), np.interp(s, arc, pos[:, 1])
             need = (self._other_radius + robot.safety_radius + cfg.separation_margin
                     + 0.5 * dt * (v + self._other_speed))
