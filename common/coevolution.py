@@ -249,8 +249,8 @@ class AgentCore:
         if request.epoch == 0:
             # Nothing is shared before the first epoch: initialisation (lines 3-5) evaluates
             # each robot on its own, so the first shared curves are short, not random detours -
-            # except against the others' curves in the seed plan that it resolved (see common.seed_plan;
-            # scenarios with obstacles only). Known to every agent from the scenario alone.
+            # except against the others' curves in the seed plan that it resolved (see
+            # common.seed_plan). Known to every agent from the scenario alone.
             plan = seed_plan(self.geometry) if cfg.seed_plan else None
             others = plan.resolved_others(self.robot) if plan else {}
             planned = plan.curves[self.robot] if others else None

@@ -30,8 +30,8 @@ class SeedPlan:
     without obstacles the straight line and bends to the robot's right, `_right_bends`), one
     of `_PLAN_SPEEDS` constant speeds and, where robots may wait, one of `_PLAN_WAITS`
     departures (robots crossing one after another), minimising first the number of
-    conflicting robot pairs plus statically infeasible robots, then the total cost. It is judged on the robots'
-    positions every time_step, like h2. A pair the plan resolves (both statically feasible,
+    conflicting robot pairs plus statically infeasible robots, then the total cost. It is
+    judged on the robots' positions every time_step, like h2. A pair the plan resolves (both statically feasible,
     no conflict) is what epoch 0 evaluates each of the two against; pairs it cannot resolve by
     route and speed alone (r1/r3, who must pass each other side by side) are left to the
     epochs, as before. Deterministic, from the scenario alone: every agent (either transport)
