@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import signal
-import time
 
 import pytest
 
@@ -48,12 +47,14 @@ def test_progress_lines_and_outputs(tmp_path):
 
 
 def test_ctrl_c_stops_everything(tmp_path):
-    proc = start_mapp("run", "scenario1-4", "--no-track", "--no-figures", "--out",
-                      str(tmp_path / "o"), "--epochs", "200")
+    out = tmp_path / "o"
+    proc = start_mapp("run", "scenario1-4", "--no-track", "--no-figures", "--out", str(out),
+                      "--epochs", "1000")
     run_tag = f"-{proc.pid}-"
     agents = wait_for(lambda: len(processes_with(run_tag)) >= 4 and processes_with(run_tag), 60)
     assert agents, "agents did not start"
-    time.sleep(1.5)
+    # interrupt a run that is planning (its first checkpoint written), however loaded the host
+    assert wait_for(lambda: (out / "checkpoint.json").exists(), 120), "planning did not start"
     proc.send_signal(signal.SIGINT)
     output, _ = proc.communicate(timeout=60)
     assert proc.returncode == 1
