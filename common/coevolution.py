@@ -159,10 +159,13 @@ class AgentCore:
             # perturbations around it.
             m = rows // (2 * len(seeds))
             free0 = reference.control_points[enc.free_slice]
+            speeds = self.geometry.seed_speeds(self.robot)
             for j, (free, weights) in enumerate(seeds):
                 guided = best.copy()
                 guided[: 2 * n] = (free - free0).ravel()
                 guided[2 * n: 3 * n] = weights
+                # at most the speed whose turning radius the seed's tightest turn needs
+                guided[-1] = min(guided[-1], speeds[j])
                 a = 1 + j * m
                 pop[a: a + m] = guided + (pop[a: a + m] - best) * 0.5
                 pop[a] = guided

@@ -18,6 +18,7 @@ from .blas import one_blas_thread
 from . import kernels
 from .encoding import Curve, GridField, PathEncoding, fit_route
 from .geometry import ObstacleField
+from .route_seed import FreeGrid, end_arc, least_squares_free_points
 from .model import Robot, Scenario
 from .nurbs import _STATIONARY_FRACTION, CurveSamples, NurbsBasis
 
@@ -223,6 +224,25 @@ class ScenarioGeometry:
             cache[index] = self._route_seeds(index) or None
         return cache[index]
 
+    def seed_speeds(self, index: int) -> list[float]:
+        """The fastest speed within [v_min, v_max] at which each route seed of robot `index`
+        keeps the curvature bound (v_min where none does)."""
+        cache = self.__dict__.setdefault("_seed_speeds", {})
+        if index not in cache:
+            robot, enc = self.scenario.robots[index], self.encodings[index]
+            omega = (1.0 - self.config.curvature_margin) * robot.omega_max
+            speeds = []
+            for free, weights in self.guide(index) or []:
+                points = enc.fixed_points.copy()
+                points[enc.free_slice] = free
+                w = np.ones(enc.n_control)
+                w[enc.free_slice] = weights
+                peak = float(self.basis.evaluate(points[None], w[None]).curvature().max())
+                v = 0.97 * omega / max(peak, 1e-9)
+                speeds.append(float(np.clip(v, robot.v_min, robot.v_max)))
+            cache[index] = speeds
+        return cache[index]
+
     def _route_seeds(self, index: int) -> list[tuple[np.ndarray, np.ndarray]]:
         from scipy.ndimage import distance_transform_edt
 
@@ -240,7 +260,9 @@ class ScenarioGeometry:
         cfg = self.config
         # seed targets a little stricter than the planner's (the grid's interpolation error)
         need = robot.safety_radius + cfg.separation_margin + 0.4 * h
-        kappa_max = 0.9 * (1.0 - cfg.curvature_margin) * robot.omega_max / robot.v_max
+        # the curvature bound at v_min (the loosest): the seed's speed then follows its
+        # curvature (seed_speeds), instead of every seed being bent for v_max
+        kappa_max = 0.9 * (1.0 - cfg.curvature_margin) * robot.omega_max / robot.v_pref
         seeds, used, dist_prev = [], np.zeros(gx.shape, bool), None
         k = enc.degree
         ends = np.minimum(np.hypot(gx - enc.fixed_points[k + 2, 0], gy - enc.fixed_points[k + 2, 1]),
@@ -261,7 +283,7 @@ class ScenarioGeometry:
             used = (dist_prev < 0.3) & (ends > 0.4)
             seg = np.hypot(*np.diff(route, axis=0).T)
             arc = np.concatenate([[0.0], np.cumsum(seg)])
-            starts = []
+            starts = [least_squares_free_points(enc, self.basis, route)]
             for shift in (0.0, 0.5):
                 t = arc[-1] * (np.arange(1, enc.n_free + 1) - shift * 0.5) / (enc.n_free + 1 - shift)
                 starts.append(np.stack([np.interp(t, arc, route[:, 0]),
@@ -276,48 +298,43 @@ class ScenarioGeometry:
                     avoid: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """Shortest grid path (cells with clearance rho + 3 cm, cost rising near obstacles so the
         route keeps to the middle of passages; cells in `avoid` cost _AVOID times more) from the
-        inner start orientation point to the inner goal one: (polyline, cell ids) or None."""
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import dijkstra
+        inner start orientation point to the inner goal one: (polyline, cell ids) or None.
 
+        Where a pose's heading points away from the route (a robot facing a wall, or its goal
+        behind it), the polyline begins (ends) with a turning arc (`route_seed.end_arc`) so
+        that the curve fitted to it need not double back."""
         robot, enc = self.scenario.robots[index], self.encodings[index]
-        h, hug_cost = self.grid_step, 0.02
-        grid = np.stack([gx, gy], axis=-1).reshape(-1, 2)
+        cfg = self.config
         excess = clearance.ravel() - robot.safety_radius
         penalty = 1.0 + _AVOID * avoid.ravel()
         k = enc.degree
         a, b = enc.fixed_points[k + 2], enc.fixed_points[-(k + 3)]
+        need = robot.safety_radius + cfg.separation_margin + 0.005
+        field = GridField(gx[0, 0], gy[0, 0], self.grid_step, clearance)
+
+        def clear_ok(points):
+            return field.value_and_gradient(points)[0] >= need
+
+        omega = (1.0 - cfg.curvature_margin) * robot.omega_max
+        radii = [1.08 * v / omega for v in (robot.v_pref, robot.v_min)]
+        hs, hg = robot.start[2], robot.goal[2] + np.pi
         for margin in (0.03, 0.015, 0.0):
-            free = excess >= margin
-            if not free.any():
+            grid = FreeGrid(gx, gy, excess, margin, penalty)
+            if not grid.free.any():
                 continue
-            ny, nx = gx.shape
-            ids = np.arange(nx * ny).reshape(ny, nx)
-            src, dst, wgt = [], [], []
-            for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
-                s0 = ids[max(0, -dy): ny - max(0, dy), max(0, -dx): nx - max(0, dx)]
-                s1 = ids[max(0, dy): ny + min(0, dy) or None, max(0, dx): nx + min(0, dx) or None]
-                s0, s1 = s0.ravel(), s1.ravel()
-                ok = free[s0] & free[s1]
-                s0, s1 = s0[ok], s1[ok]
-                near = np.minimum(excess[s0], excess[s1]) - margin
-                w = (h * np.hypot(dx, dy) * (1.0 + hug_cost / (near + 0.01))
-                     * 0.5 * (penalty[s0] + penalty[s1]))
-                src += [s0, s1]; dst += [s1, s0]; wgt += [w, w]
-            n = nx * ny
-            graph = coo_matrix((np.concatenate(wgt), (np.concatenate(src), np.concatenate(dst))),
-                               shape=(n, n)).tocsr()
-            cand = np.flatnonzero(free)
-            i0 = cand[np.argmin(np.hypot(*(grid[cand] - a).T))]
-            i1 = cand[np.argmin(np.hypot(*(grid[cand] - b).T))]
-            dist, pred = dijkstra(graph, indices=i0, return_predecessors=True)
+            i1 = grid.nearest(b)
+            to_goal, _ = grid.search(i1)
+            arc_s = next((arc for arc in (end_arc(a, hs, r, to_goal, grid, clear_ok)
+                                          for r in radii) if arc is not None), a[None])
+            i0 = grid.nearest(arc_s[-1])
+            dist, pred = grid.search(i0)
+            arc_g = next((arc for arc in (end_arc(b, hg, r, dist, grid, clear_ok)
+                                          for r in radii) if arc is not None), b[None])
+            i1 = grid.nearest(arc_g[-1])
             if not np.isfinite(dist[i1]):
                 continue
-            path = [i1]
-            while path[-1] != i0:
-                path.append(pred[path[-1]])
-            cells = np.array(path[::-1])
-            return np.vstack([a, grid[cells], b]), cells
+            cells = grid.cells_to(pred, i0, i1)
+            return np.vstack([arc_s, grid.grid[cells], arc_g[::-1]]), cells
         return None
 
     def sample(self, curve: Curve) -> CurveSamples:
