@@ -16,9 +16,9 @@ import numpy as np
 
 from .blas import one_blas_thread
 from . import kernels
-from .encoding import Curve, GridField, PathEncoding, fit_route
+from .encoding import Curve, PathEncoding
 from .geometry import ObstacleField
-from .route_seed import FreeGrid, end_arc, least_squares_free_points
+from . import route_seed
 from .model import Robot, Scenario
 from .nurbs import _STATIONARY_FRACTION, CurveSamples, NurbsBasis
 
@@ -126,8 +126,6 @@ _REFINE_FROM = 0.8   # refine around local curvature maxima above this fraction 
 _GRID = 0.02         # route seeds: finest grid step (m)
 _GRID_CELLS = 18000  # route seeds: the step grows so that the grid has at most about this many
 #                      cells (the paper's arena at 0.02 m); never beyond a quarter of the smallest rho
-_ROUTES = 2          # route seeds: at most this many routes per robot
-_AVOID = 10.0        # route seeds: extra cost factor near earlier routes
 
 
 class ScenarioGeometry:
@@ -226,116 +224,18 @@ class ScenarioGeometry:
 
     def seed_speeds(self, index: int) -> list[float]:
         """The fastest speed within [v_min, v_max] at which each route seed of robot `index`
-        keeps the curvature bound (v_min where none does)."""
+        keeps the curvature bound (v_min where none does); cached."""
         cache = self.__dict__.setdefault("_seed_speeds", {})
         if index not in cache:
-            robot, enc = self.scenario.robots[index], self.encodings[index]
-            omega = (1.0 - self.config.curvature_margin) * robot.omega_max
-            speeds = []
-            for free, weights in self.guide(index) or []:
-                points = enc.fixed_points.copy()
-                points[enc.free_slice] = free
-                w = np.ones(enc.n_control)
-                w[enc.free_slice] = weights
-                peak = float(self.basis.evaluate(points[None], w[None]).curvature().max())
-                v = 0.97 * omega / max(peak, 1e-9)
-                speeds.append(float(np.clip(v, robot.v_min, robot.v_max)))
-            cache[index] = speeds
+            cache[index] = route_seed.seed_speeds(self, index)
         return cache[index]
 
     def _route_seeds(self, index: int) -> list[tuple[np.ndarray, np.ndarray]]:
-        from scipy.ndimage import distance_transform_edt
-
-        robot, enc, ws = self.scenario.robots[index], self.encodings[index], self.scenario.workspace
-        h = self.grid_step
-        xs = np.arange(ws.xmin, ws.xmax + 1e-9, h)
-        ys = np.arange(ws.ymin, ws.ymax + 1e-9, h)
-        gx, gy = np.meshgrid(xs, ys)
-        clearance = self.__dict__.get("_clearance_grid")
-        if clearance is None:
-            clearance = self.field.clearance(np.stack([gx, gy], -1).reshape(1, -1, 2))[0]
-            clearance = clearance.reshape(gx.shape)
-            self._clearance_grid = clearance
-        clear_fn = GridField(xs[0], ys[0], h, clearance)
-        cfg = self.config
-        # seed targets a little stricter than the planner's (the grid's interpolation error)
-        need = robot.safety_radius + cfg.separation_margin + 0.4 * h
-        # the curvature bound at v_min (the loosest): the seed's speed then follows its
-        # curvature (seed_speeds), instead of every seed being bent for v_max
-        kappa_max = 0.9 * (1.0 - cfg.curvature_margin) * robot.omega_max / robot.v_pref
-        seeds, used, dist_prev = [], np.zeros(gx.shape, bool), None
-        k = enc.degree
-        ends = np.minimum(np.hypot(gx - enc.fixed_points[k + 2, 0], gy - enc.fixed_points[k + 2, 1]),
-                          np.hypot(gx - enc.fixed_points[-(k + 3), 0], gy - enc.fixed_points[-(k + 3), 1]))
-        for _ in range(_ROUTES):
-            found = self._grid_route(index, clearance, gx, gy, used)
-            if found is None:
-                break
-            route, cells = found
-            mask = np.zeros(gx.shape, bool)
-            mask.flat[cells] = True
-            dist = distance_transform_edt(~mask) * h
-            if dist_prev is not None and dist_prev[mask].mean() < 0.1:
-                break                  # the penalty did not move the route: no other class
-            dist_prev = dist if dist_prev is None else np.minimum(dist_prev, dist)
-            # the next route pays _AVOID x within 0.3 m of the earlier ones, except near the
-            # start and goal (which every route shares)
-            used = (dist_prev < 0.3) & (ends > 0.4)
-            seg = np.hypot(*np.diff(route, axis=0).T)
-            arc = np.concatenate([[0.0], np.cumsum(seg)])
-            starts = [least_squares_free_points(enc, self.basis, route)]
-            for shift in (0.0, 0.5):
-                t = arc[-1] * (np.arange(1, enc.n_free + 1) - shift * 0.5) / (enc.n_free + 1 - shift)
-                starts.append(np.stack([np.interp(t, arc, route[:, 0]),
-                                        np.interp(t, arc, route[:, 1])], -1))
-            fitted = fit_route(enc, self.basis, clear_fn, GridField(xs[0], ys[0], h, dist),
-                               need=need, kappa_max=kappa_max, starts=starts)
-            if fitted is not None:
-                seeds.append((fitted, np.ones(enc.n_free)))
-        return seeds
+        return route_seed.route_seeds(self, index)
 
     def _grid_route(self, index: int, clearance: np.ndarray, gx: np.ndarray, gy: np.ndarray,
                     avoid: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """Shortest grid path (cells with clearance rho + 3 cm, cost rising near obstacles so the
-        route keeps to the middle of passages; cells in `avoid` cost _AVOID times more) from the
-        inner start orientation point to the inner goal one: (polyline, cell ids) or None.
-
-        Where a pose's heading points away from the route (a robot facing a wall, or its goal
-        behind it), the polyline begins (ends) with a turning arc (`route_seed.end_arc`) so
-        that the curve fitted to it need not double back."""
-        robot, enc = self.scenario.robots[index], self.encodings[index]
-        cfg = self.config
-        excess = clearance.ravel() - robot.safety_radius
-        penalty = 1.0 + _AVOID * avoid.ravel()
-        k = enc.degree
-        a, b = enc.fixed_points[k + 2], enc.fixed_points[-(k + 3)]
-        need = robot.safety_radius + cfg.separation_margin + 0.005
-        field = GridField(gx[0, 0], gy[0, 0], self.grid_step, clearance)
-
-        def clear_ok(points):
-            return field.value_and_gradient(points)[0] >= need
-
-        omega = (1.0 - cfg.curvature_margin) * robot.omega_max
-        radii = [1.08 * v / omega for v in (robot.v_pref, robot.v_min)]
-        hs, hg = robot.start[2], robot.goal[2] + np.pi
-        for margin in (0.03, 0.015, 0.0):
-            grid = FreeGrid(gx, gy, excess, margin, penalty)
-            if not grid.free.any():
-                continue
-            i1 = grid.nearest(b)
-            to_goal, _ = grid.search(i1)
-            arc_s = next((arc for arc in (end_arc(a, hs, r, to_goal, grid, clear_ok)
-                                          for r in radii) if arc is not None), a[None])
-            i0 = grid.nearest(arc_s[-1])
-            dist, pred = grid.search(i0)
-            arc_g = next((arc for arc in (end_arc(b, hg, r, dist, grid, clear_ok)
-                                          for r in radii) if arc is not None), b[None])
-            i1 = grid.nearest(arc_g[-1])
-            if not np.isfinite(dist[i1]):
-                continue
-            cells = grid.cells_to(pred, i0, i1)
-            return np.vstack([arc_s, grid.grid[cells], arc_g[::-1]]), cells
-        return None
+        return route_seed.grid_route(self, index, clearance, gx, gy, avoid)
 
     def sample(self, curve: Curve) -> CurveSamples:
         return self.basis.evaluate(curve.control_points[None], curve.weights[None])

@@ -1,72 +1,28 @@
-"""From a grid route to free control points that follow it (the route seeds' second half).
+"""Route seeds: a robot's route through the free space, and free points whose curve follows it.
 
-`ScenarioGeometry._grid_route` finds a route through the free space inflated by the safety
-radius; this module turns it into a curve the planner can start from:
+`ScenarioGeometry.guide` (common.problem) caches what `route_seeds` returns:
 
-* `route_turns` counts how often the route changes direction once shortened by line of sight
-  (a measure of how many free points a curve needs to follow it);
-* `least_squares_free_points` puts the free points where the curve follows the route best (with
-  unit weights the curve is linear in the free points, so this is one linear solve);
-* `free_points_for` is the number of free points a scenario's routes need.
+* `grid_route`: a shortest route on a grid of the free space inflated by the safety radius
+  (`FreeGrid`), beginning (ending) with a turning arc where the pose's heading points away from
+  the route (`end_arc`);
+* `least_squares_free_points`: the free points whose curve follows a route best (with unit
+  weights the curve is linear in them), the first start of `encoding.fit_route`, which then
+  makes the curve clear obstacles and keep the curvature bound;
+* `seed_speeds`: the fastest speed each seed's curvature allows.
 """
 from __future__ import annotations
 
 import numpy as np
 
-# Free points per turn of a route: a cubic B-spline follows a corner with about two.
-_PER_TURN = 2
-_MIN_FREE, _MAX_FREE = 4, 16
-_TURN = np.radians(25.0)     # a change of direction at least this large counts as a turn
+from .encoding import GridField, fit_route
 
 
-def arc_points(route: np.ndarray, fractions: np.ndarray, turn_weight: float = 0.0) -> np.ndarray:
-    """Points at the given fractions (0..1) of a polyline's length, where each radian of turning
-    at a vertex counts as `turn_weight` metres (so that turns get a larger share)."""
+def arc_points(route: np.ndarray, fractions: np.ndarray) -> np.ndarray:
+    """Points at the given fractions (0..1) of a polyline's length."""
     seg = np.hypot(*np.diff(route, axis=0).T)
-    if turn_weight > 0.0 and len(seg) > 1:
-        d = np.diff(route, axis=0)
-        ang = np.arctan2(d[:, 1], d[:, 0])
-        turn = np.abs((np.diff(ang) + np.pi) % (2 * np.pi) - np.pi)
-        turn[(seg[1:] < 1e-12) | (seg[:-1] < 1e-12)] = 0.0
-        seg = seg + turn_weight * 0.5 * (np.append(turn, 0.0) + np.insert(turn, 0, 0.0))
     arc = np.concatenate([[0.0], np.cumsum(seg)])
     t = np.clip(fractions, 0.0, 1.0) * arc[-1]
     return np.stack([np.interp(t, arc, route[:, 0]), np.interp(t, arc, route[:, 1])], -1)
-
-
-def shortened(route: np.ndarray, clear_ok) -> np.ndarray:
-    """The route's vertices kept by a greedy line-of-sight pass: from each kept vertex, the
-    farthest later one whose segment `clear_ok(points (M, 2)) -> bool (M,)` accepts."""
-    keep, i, n = [0], 0, len(route)
-    while i < n - 1:
-        j = n - 1
-        while j > i + 1:
-            a, b = route[i], route[j]
-            m = max(2, int(np.ceil(np.hypot(*(b - a)) / 0.01)))
-            pts = a + np.linspace(0.0, 1.0, m)[:, None] * (b - a)
-            if clear_ok(pts).all():
-                break
-            j = max(i + 1, i + (j - i) // 2) if j - i > 8 else j - 1
-        keep.append(j)
-        i = j
-    return route[keep]
-
-
-def route_turns(polyline: np.ndarray) -> int:
-    """How many vertices of a polyline turn by at least _TURN."""
-    d = np.diff(polyline, axis=0)
-    d = d[np.hypot(*d.T) > 1e-9]
-    if len(d) < 2:
-        return 0
-    ang = np.arctan2(d[:, 1], d[:, 0])
-    turn = np.abs((np.diff(ang) + np.pi) % (2 * np.pi) - np.pi)
-    return int(np.count_nonzero(turn >= _TURN))
-
-
-def free_points_for(turns: int) -> int:
-    """Free points a curve needs to follow a route with `turns` turns (4, the paper's, for
-    routes of up to one turn)."""
-    return int(np.clip(2 + _PER_TURN * turns, _MIN_FREE, _MAX_FREE))
 
 
 def least_squares_free_points(encoding, basis, route: np.ndarray, smooth: float = 1e-3,
@@ -200,3 +156,125 @@ def end_arc(inner, heading: float, radius: float, dist: np.ndarray, grid: FreeGr
             if cost < best_cost:
                 best, best_cost = pts, cost
     return best
+
+
+# Route seeds: at most this many routes per robot; each next one pays this factor more near the
+# earlier ones.
+_ROUTES = 2
+_AVOID = 10.0
+
+
+def seed_speeds(geo, index: int) -> list[float]:
+    """The fastest speed within [v_min, v_max] at which each route seed of robot `index`
+    keeps the curvature bound (v_min where none does)."""
+    robot, enc = geo.scenario.robots[index], geo.encodings[index]
+    omega = (1.0 - geo.config.curvature_margin) * robot.omega_max
+    speeds = []
+    for free, weights in geo.guide(index) or []:
+        points = enc.fixed_points.copy()
+        points[enc.free_slice] = free
+        w = np.ones(enc.n_control)
+        w[enc.free_slice] = weights
+        peak = float(geo.basis.evaluate(points[None], w[None]).curvature().max())
+        v = 0.97 * omega / max(peak, 1e-9)
+        speeds.append(float(np.clip(v, robot.v_min, robot.v_max)))
+    return speeds
+
+
+def route_seeds(geo, index: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Up to _ROUTES seeds (free points, free weights) of robot `index` of the
+    ScenarioGeometry `geo` (see its `guide`)."""
+    from scipy.ndimage import distance_transform_edt
+
+    robot, enc, ws = geo.scenario.robots[index], geo.encodings[index], geo.scenario.workspace
+    h = geo.grid_step
+    xs = np.arange(ws.xmin, ws.xmax + 1e-9, h)
+    ys = np.arange(ws.ymin, ws.ymax + 1e-9, h)
+    gx, gy = np.meshgrid(xs, ys)
+    clearance = geo.__dict__.get("_clearance_grid")
+    if clearance is None:
+        clearance = geo.field.clearance(np.stack([gx, gy], -1).reshape(1, -1, 2))[0]
+        clearance = clearance.reshape(gx.shape)
+        geo._clearance_grid = clearance
+    clear_fn = GridField(xs[0], ys[0], h, clearance)
+    cfg = geo.config
+    # seed targets a little stricter than the planner's (the grid's interpolation error)
+    need = robot.safety_radius + cfg.separation_margin + 0.4 * h
+    # bent for the curvature bound at v_pref (v_max bent seeds in clutter into wide swings,
+    # v_min let cusps form; docs/quality.md 2026-12-17): seed_speeds then gives each seed the
+    # speed its curvature allows
+    kappa_max = 0.9 * (1.0 - cfg.curvature_margin) * robot.omega_max / robot.v_pref
+    seeds, used, dist_prev = [], np.zeros(gx.shape, bool), None
+    k = enc.degree
+    ends = np.minimum(np.hypot(gx - enc.fixed_points[k + 2, 0], gy - enc.fixed_points[k + 2, 1]),
+                      np.hypot(gx - enc.fixed_points[-(k + 3), 0], gy - enc.fixed_points[-(k + 3), 1]))
+    for _ in range(_ROUTES):
+        found = geo._grid_route(index, clearance, gx, gy, used)
+        if found is None:
+            break
+        route, cells = found
+        mask = np.zeros(gx.shape, bool)
+        mask.flat[cells] = True
+        dist = distance_transform_edt(~mask) * h
+        if dist_prev is not None and dist_prev[mask].mean() < 0.1:
+            break                  # the penalty did not move the route: no other class
+        dist_prev = dist if dist_prev is None else np.minimum(dist_prev, dist)
+        # the next route pays _AVOID x within 0.3 m of the earlier ones, except near the
+        # start and goal (which every route shares)
+        used = (dist_prev < 0.3) & (ends > 0.4)
+        seg = np.hypot(*np.diff(route, axis=0).T)
+        arc = np.concatenate([[0.0], np.cumsum(seg)])
+        starts = [least_squares_free_points(enc, geo.basis, route)]
+        for shift in (0.0, 0.5):
+            t = arc[-1] * (np.arange(1, enc.n_free + 1) - shift * 0.5) / (enc.n_free + 1 - shift)
+            starts.append(np.stack([np.interp(t, arc, route[:, 0]),
+                                    np.interp(t, arc, route[:, 1])], -1))
+        fitted = fit_route(enc, geo.basis, clear_fn, GridField(xs[0], ys[0], h, dist),
+                           need=need, kappa_max=kappa_max, starts=starts)
+        if fitted is not None:
+            seeds.append((fitted, np.ones(enc.n_free)))
+    return seeds
+
+
+def grid_route(geo, index: int, clearance: np.ndarray, gx: np.ndarray, gy: np.ndarray,
+               avoid: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Shortest grid path (cells with clearance rho + 3 cm, cost rising near obstacles so the
+    route keeps to the middle of passages; cells in `avoid` cost _AVOID times more) from the
+    inner start orientation point to the inner goal one: (polyline, cell ids) or None.
+
+    Where a pose's heading points away from the route (a robot facing a wall, or its goal
+    behind it), the polyline begins (ends) with a turning arc (`route_seed.end_arc`) so
+    that the curve fitted to it need not double back."""
+    robot, enc = geo.scenario.robots[index], geo.encodings[index]
+    cfg = geo.config
+    excess = clearance.ravel() - robot.safety_radius
+    penalty = 1.0 + _AVOID * avoid.ravel()
+    k = enc.degree
+    a, b = enc.fixed_points[k + 2], enc.fixed_points[-(k + 3)]
+    need = robot.safety_radius + cfg.separation_margin + 0.005
+    field = GridField(gx[0, 0], gy[0, 0], geo.grid_step, clearance)
+
+    def clear_ok(points):
+        return field.value_and_gradient(points)[0] >= need
+
+    omega = (1.0 - cfg.curvature_margin) * robot.omega_max
+    radii = [1.08 * v / omega for v in (robot.v_pref, robot.v_min)]
+    hs, hg = robot.start[2], robot.goal[2] + np.pi
+    for margin in (0.03, 0.015, 0.0):
+        grid = FreeGrid(gx, gy, excess, margin, penalty)
+        if not grid.free.any():
+            continue
+        i1 = grid.nearest(b)
+        to_goal, _ = grid.search(i1)
+        arc_s = next((arc for arc in (end_arc(a, hs, r, to_goal, grid, clear_ok)
+                                      for r in radii) if arc is not None), a[None])
+        i0 = grid.nearest(arc_s[-1])
+        dist, pred = grid.search(i0)
+        arc_g = next((arc for arc in (end_arc(b, hg, r, dist, grid, clear_ok)
+                                      for r in radii) if arc is not None), b[None])
+        i1 = grid.nearest(arc_g[-1])
+        if not np.isfinite(dist[i1]):
+            continue
+        cells = grid.cells_to(pred, i0, i1)
+        return np.vstack([arc_s, grid.grid[cells], arc_g[::-1]]), cells
+    return None
