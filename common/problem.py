@@ -16,8 +16,9 @@ import numpy as np
 
 from .blas import one_blas_thread
 from . import kernels
-from .encoding import Curve, GridField, PathEncoding, fit_route
+from .encoding import Curve, PathEncoding
 from .geometry import ObstacleField
+from . import route_seed
 from .model import Robot, Scenario
 from .nurbs import _STATIONARY_FRACTION, CurveSamples, NurbsBasis
 
@@ -132,8 +133,6 @@ _REFINE_FROM = 0.8   # refine around local curvature maxima above this fraction 
 _GRID = 0.02         # route seeds: finest grid step (m)
 _GRID_CELLS = 18000  # route seeds: the step grows so that the grid has at most about this many
 #                      cells (the paper's arena at 0.02 m); never beyond a quarter of the smallest rho
-_ROUTES = 2          # route seeds: at most this many routes per robot
-_AVOID = 10.0        # route seeds: extra cost factor near earlier routes
 
 
 class ScenarioGeometry:
@@ -247,102 +246,20 @@ class ScenarioGeometry:
             cache[index] = self._route_seeds(index) or None
         return cache[index]
 
-    def _route_seeds(self, index: int) -> list[tuple[np.ndarray, np.ndarray]]:
-        from scipy.ndimage import distance_transform_edt
+    def seed_speeds(self, index: int) -> list[float]:
+        """The fastest speed within [v_min, v_max] at which each route seed of robot `index`
+        keeps the curvature bound (v_min where none does); cached."""
+        cache = self.__dict__.setdefault("_seed_speeds", {})
+        if index not in cache:
+            cache[index] = route_seed.seed_speeds(self, index)
+        return cache[index]
 
-        robot, enc, ws = self.scenario.robots[index], self.encodings[index], self.scenario.workspace
-        h = self.grid_step
-        xs = np.arange(ws.xmin, ws.xmax + 1e-9, h)
-        ys = np.arange(ws.ymin, ws.ymax + 1e-9, h)
-        gx, gy = np.meshgrid(xs, ys)
-        clearance = self.__dict__.get("_clearance_grid")
-        if clearance is None:
-            clearance = self.field.clearance(np.stack([gx, gy], -1).reshape(1, -1, 2))[0]
-            clearance = clearance.reshape(gx.shape)
-            self._clearance_grid = clearance
-        clear_fn = GridField(xs[0], ys[0], h, clearance)
-        cfg = self.config
-        # seed targets a little stricter than the planner's (the grid's interpolation error)
-        need = robot.safety_radius + cfg.separation_margin + 0.4 * h
-        kappa_max = 0.9 * (1.0 - cfg.curvature_margin) * robot.omega_max / robot.v_max
-        seeds, used, dist_prev = [], np.zeros(gx.shape, bool), None
-        k = enc.degree
-        ends = np.minimum(np.hypot(gx - enc.fixed_points[k + 2, 0], gy - enc.fixed_points[k + 2, 1]),
-                          np.hypot(gx - enc.fixed_points[-(k + 3), 0], gy - enc.fixed_points[-(k + 3), 1]))
-        for _ in range(_ROUTES):
-            found = self._grid_route(index, clearance, gx, gy, used)
-            if found is None:
-                break
-            route, cells = found
-            mask = np.zeros(gx.shape, bool)
-            mask.flat[cells] = True
-            dist = distance_transform_edt(~mask) * h
-            if dist_prev is not None and dist_prev[mask].mean() < 0.1:
-                break                  # the penalty did not move the route: no other class
-            dist_prev = dist if dist_prev is None else np.minimum(dist_prev, dist)
-            # the next route pays _AVOID x within 0.3 m of the earlier ones, except near the
-            # start and goal (which every route shares)
-            used = (dist_prev < 0.3) & (ends > 0.4)
-            seg = np.hypot(*np.diff(route, axis=0).T)
-            arc = np.concatenate([[0.0], np.cumsum(seg)])
-            starts = []
-            for shift in (0.0, 0.5):
-                t = arc[-1] * (np.arange(1, enc.n_free + 1) - shift * 0.5) / (enc.n_free + 1 - shift)
-                starts.append(np.stack([np.interp(t, arc, route[:, 0]),
-                                        np.interp(t, arc, route[:, 1])], -1))
-            fitted = fit_route(enc, self.basis, clear_fn, GridField(xs[0], ys[0], h, dist),
-                               need=need, kappa_max=kappa_max, starts=starts)
-            if fitted is not None:
-                seeds.append((fitted, np.ones(enc.n_free)))
-        return seeds
+    def _route_seeds(self, index: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        return route_seed.route_seeds(self, index)
 
     def _grid_route(self, index: int, clearance: np.ndarray, gx: np.ndarray, gy: np.ndarray,
                     avoid: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """Shortest grid path (cells with clearance rho + 3 cm, cost rising near obstacles so the
-        route keeps to the middle of passages; cells in `avoid` cost _AVOID times more) from the
-        inner start orientation point to the inner goal one: (polyline, cell ids) or None."""
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import dijkstra
-
-        robot, enc = self.scenario.robots[index], self.encodings[index]
-        h, hug_cost = self.grid_step, 0.02
-        grid = np.stack([gx, gy], axis=-1).reshape(-1, 2)
-        excess = clearance.ravel() - robot.safety_radius
-        penalty = 1.0 + _AVOID * avoid.ravel()
-        k = enc.degree
-        a, b = enc.fixed_points[k + 2], enc.fixed_points[-(k + 3)]
-        for margin in (0.03, 0.015, 0.0):
-            free = excess >= margin
-            if not free.any():
-                continue
-            ny, nx = gx.shape
-            ids = np.arange(nx * ny).reshape(ny, nx)
-            src, dst, wgt = [], [], []
-            for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
-                s0 = ids[max(0, -dy): ny - max(0, dy), max(0, -dx): nx - max(0, dx)]
-                s1 = ids[max(0, dy): ny + min(0, dy) or None, max(0, dx): nx + min(0, dx) or None]
-                s0, s1 = s0.ravel(), s1.ravel()
-                ok = free[s0] & free[s1]
-                s0, s1 = s0[ok], s1[ok]
-                near = np.minimum(excess[s0], excess[s1]) - margin
-                w = (h * np.hypot(dx, dy) * (1.0 + hug_cost / (near + 0.01))
-                     * 0.5 * (penalty[s0] + penalty[s1]))
-                src += [s0, s1]; dst += [s1, s0]; wgt += [w, w]
-            n = nx * ny
-            graph = coo_matrix((np.concatenate(wgt), (np.concatenate(src), np.concatenate(dst))),
-                               shape=(n, n)).tocsr()
-            cand = np.flatnonzero(free)
-            i0 = cand[np.argmin(np.hypot(*(grid[cand] - a).T))]
-            i1 = cand[np.argmin(np.hypot(*(grid[cand] - b).T))]
-            dist, pred = dijkstra(graph, indices=i0, return_predecessors=True)
-            if not np.isfinite(dist[i1]):
-                continue
-            path = [i1]
-            while path[-1] != i0:
-                path.append(pred[path[-1]])
-            cells = np.array(path[::-1])
-            return np.vstack([a, grid[cells], b]), cells
-        return None
+        return route_seed.grid_route(self, index, clearance, gx, gy, avoid)
 
     def sample(self, curve: Curve) -> CurveSamples:
         return self.basis.evaluate(curve.control_points[None], curve.weights[None])
