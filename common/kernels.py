@@ -368,6 +368,9 @@ def warm() -> None:
         x[1, 0:8] = 0.3        # a bend: curvature peaks to refine
         x[2, 8:12] = 5.0
         problem.evaluate(x)
+        from .seed_plan import pair_conflicts
+        a = np.zeros((2, 3))
+        pair_conflicts(a, a, a, a, np.ones((2, 2)))   # the seed plan's conflict table
         from .tracking.nearest_segment import warm as warm_tracker
         warm_tracker()        # the trackers' nearest-segment descent
     except CompiledUnavailable:

@@ -1,12 +1,14 @@
 """Initialisation's joint route-and-speed plan (epoch 0), computed from the scenario alone."""
 from __future__ import annotations
 
+import math
 import weakref
 from dataclasses import dataclass
 
 import numpy as np
 
 from .encoding import Curve
+from .kernels import njit
 from .problem import RobotProblem, ScenarioGeometry
 
 _PLAN_SPEEDS = 6           # speeds per route seed, v_max down to v_min
@@ -84,6 +86,24 @@ def _waits(geometry: ScenarioGeometry) -> np.ndarray:
     return np.array(_PLAN_WAITS) * typical
 
 
+@njit(cache=True, nogil=True)
+def pair_conflicts(xi, yi, xj, yj, need):
+    """(Oi, Oj) bool: option a of robot i and option b of robot j come closer than need[a, b]
+    at some common instant (positions (O, K) per robot, one row per option)."""
+    oi, oj, k = xi.shape[0], xj.shape[0], xi.shape[1]
+    out = np.zeros((oi, oj), dtype=np.bool_)
+    for a in range(oi):
+        for b in range(oj):
+            limit = need[a, b]
+            for t in range(k):
+                gx = xi[a, t] - xj[b, t]
+                gy = yi[a, t] - yj[b, t]
+                if math.sqrt(gx * gx + gy * gy) < limit:
+                    out[a, b] = True
+                    break
+    return out
+
+
 def _make_seed_plan(geometry: ScenarioGeometry) -> SeedPlan | None:
     scenario, cfg = geometry.scenario, geometry.config
     n = len(scenario.robots)
@@ -119,15 +139,15 @@ def _make_seed_plan(geometry: ScenarioGeometry) -> SeedPlan | None:
     horizon = max(t.arrival for ts in trajectories for t in ts)
     times = dt * np.arange(int(np.ceil(horizon / dt)) + 1)
     where = [np.stack([t.position_at(times) for t in ts]) for ts in trajectories]  # (O, K, 2)
+    wx = [np.ascontiguousarray(w[..., 0]) for w in where]                          # (O, K)
+    wy = [np.ascontiguousarray(w[..., 1]) for w in where]
     speed = [np.array([c.speed for c in opts]) for opts in options]
     conflict = {}
     for i in range(n):
         for j in range(i + 1, n):
             need = (scenario.robots[i].safety_radius + scenario.robots[j].safety_radius
                     + cfg.separation_margin + 0.5 * dt * (speed[i][:, None] + speed[j][None, :]))
-            gap = where[i][:, None] - where[j][None, :]                     # (Oi, Oj, K, 2)
-            dist = np.sqrt(gap[..., 0] ** 2 + gap[..., 1] ** 2)
-            conflict[i, j] = (dist < need[..., None]).any(axis=-1)
+            conflict[i, j] = pair_conflicts(wx[i], wy[i], wx[j], wy[j], need)
     sizes = [len(o) for o in options]
     if int(np.prod(sizes, dtype=float)) <= _PLAN_EXHAUSTIVE:
         count, total = np.zeros(sizes), np.zeros(sizes)

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from common import kernels
 from common.coevolution import AgentCore
@@ -171,3 +173,17 @@ def test_mapp_run_without_numba_stops_before_any_agent(monkeypatch, tmp_path, ca
     lines = [l for l in capsys.readouterr().err.splitlines() if l.startswith("mapp run: ")]
     assert lines and "numba" in lines[-1]
     assert not (tmp_path / "out" / "plan.json").exists()
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10**6), oi=st.integers(1, 6), oj=st.integers(1, 6),
+       k=st.integers(1, 50))
+def test_seed_plan_conflict_table_equals_numpy(seed, oi, oj, k):
+    from common.seed_plan import pair_conflicts
+    rng = np.random.default_rng(seed)
+    xi, yi, xj, yj = (rng.uniform(-1.0, 1.0, (o, k)) for o in (oi, oi, oj, oj))
+    need = rng.uniform(0.0, 1.5, (oi, oj))
+    gx = xi[:, None] - xj[None, :]
+    gy = yi[:, None] - yj[None, :]
+    expected = (np.sqrt(gx * gx + gy * gy) < need[..., None]).any(axis=-1)
+    assert np.array_equal(pair_conflicts(xi, yi, xj, yj, need), expected)
