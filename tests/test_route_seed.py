@@ -32,29 +32,25 @@ def _routes(geo, index=0):
     return found
 
 
-def _curve_gap(geo, enc, free, route):
-    points = enc.fixed_points.copy()
-    points[enc.free_slice] = free
-    got = geo.basis.evaluate(points[None], np.ones((1, enc.n_control))).points[0]
-    return np.min(np.hypot(*(got[:, None, :] - route[None, :, :]).transpose(2, 0, 1)), axis=1)
-
-
-@settings(max_examples=20, deadline=None)
-@given(st.lists(st.floats(-0.4, 0.4), min_size=8, max_size=8))
-def test_least_squares_follows_a_route_the_curve_can_follow(offsets):
-    """A route that is itself a curve of the encoding (unit weights, any free points) is fitted
-    back to within 7 cm given 30 rounds of re-matching samples to the route. Not exact: the
-    re-matching by arc length converges slowly (the seeds use 3 rounds, as the first start of
-    the BFGS fit, which does the rest)."""
-    sc = _scenario((-1.2, -0.6, 0.3), (1.2, 0.6, -0.2))
+@settings(max_examples=25, deadline=None)
+@given(st.floats(-1.2, -0.4), st.floats(-0.7, 0.7), st.floats(0.4, 1.2), st.floats(-0.7, 0.7))
+def test_least_squares_puts_a_straight_route_on_its_line(x0, y0, x1, y1):
+    """Poses heading along the chord and a straight route between the inner orientation
+    points: the fitted curve lies on that line (to 1 mm), wherever the poses are."""
+    heading = float(np.arctan2(y1 - y0, x1 - x0))
+    sc = _scenario((x0, y0, heading), (x1, y1, heading))
     geo = ScenarioGeometry(sc)
     enc = geo.encodings[0]
-    free = enc.straight_reference().control_points[enc.free_slice] + np.reshape(offsets, (4, 2))
+    k = enc.degree
+    a, b = enc.fixed_points[k + 2], enc.fixed_points[-(k + 3)]
+    route = a + np.linspace(0.0, 1.0, 50)[:, None] * (b - a)
+    fitted = least_squares_free_points(enc, geo.basis, route)
     points = enc.fixed_points.copy()
-    points[enc.free_slice] = free
-    route = geo.fine.evaluate(points[None], np.ones((1, enc.n_control))).points[0]
-    fitted = least_squares_free_points(enc, geo.basis, route, rounds=30)
-    assert _curve_gap(geo, enc, fitted, route).max() < 0.07
+    points[enc.free_slice] = fitted
+    got = geo.basis.evaluate(points[None], np.ones((1, enc.n_control))).points[0]
+    u = np.array([np.cos(heading), np.sin(heading)])
+    off_line = np.abs((got - a) @ np.array([-u[1], u[0]]))
+    assert off_line.max() < 1e-3
 
 
 def test_a_robot_facing_away_from_its_route_turns_first():
