@@ -11,6 +11,7 @@ import os
 import socket
 import sys
 import time
+from dataclasses import replace
 
 import zenoh
 
@@ -111,6 +112,14 @@ class AgentService(Worker):
         except MissingVersion as exc:
             self.to_coordinator("error", request=msg["request"], reason=str(exc))
             return
+        if "seed" in msg:     # epoch 0: the coordinator's seed plan
+            try:
+                seed = P.seed_from_wire(msg["seed"], len(self.robot_ids),
+                                        self.core.encoding.n_control)
+            except P.BadMessage as exc:
+                self.drop(str(exc))
+                return
+            request = replace(request, seed=seed)
         result = self.core.run(request)
         self.candidates = {msg["request"]: result.curve}
         self.to_coordinator("result", **P.result_body(msg["request"], result,

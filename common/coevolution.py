@@ -23,7 +23,7 @@ from .encoding import Curve
 from .lshade import LshadeCop
 from .model import PlannerConfig, Scenario
 from .problem import Evaluation, RobotProblem, ScenarioGeometry
-from .seed_plan import seed_plan
+from .seed_plan import SeedPlan, seed_plan
 from .solution import SolutionEvaluator, SolutionTerms
 
 _ORDER_STREAM = 0x0DE5  # keeps the coordinator's random stream apart from the agents'
@@ -40,6 +40,15 @@ class SharedCurve:
 
 
 @dataclass(frozen=True)
+class InitialSeed:
+    """Epoch 0's part of the seed plan for one robot: its planned curve, and the other robots'
+    planned curves it is evaluated against (the pairs the plan resolved)."""
+
+    planned: Curve | None
+    others: tuple[tuple[int, Curve], ...]
+
+
+@dataclass(frozen=True)
 class EvolveRequest:
     """Run the subpopulation of `robot` in `epoch` (epoch 0 = initialise and evaluate only)."""
 
@@ -47,6 +56,15 @@ class EvolveRequest:
     robot: int
     reference: SharedCurve          # the accepted best of this robot (version 0 at epoch 0)
     others: tuple[SharedCurve, ...]  # the shared curves to evaluate against
+    # Epoch 0: the coordinator's seed plan, computed once for the team (every agent computing
+    # it needs every robot's route seeds: N x N route searches). None: the agent computes it.
+    seed: InitialSeed | None = None
+
+
+def initial_seed(plan: SeedPlan | None, robot: int) -> InitialSeed:
+    others = plan.resolved_others(robot) if plan else {}
+    planned = plan.curves[robot] if others else None
+    return InitialSeed(planned, tuple(sorted(others.items())))
 
 
 @dataclass(frozen=True)
@@ -253,10 +271,12 @@ class AgentCore:
             # Nothing is shared before the first epoch: initialisation (lines 3-5) evaluates
             # each robot on its own, so the first shared curves are short, not random detours -
             # except against the others' curves in the seed plan that it resolved (see
-            # common.seed_plan). Known to every agent from the scenario alone.
-            plan = seed_plan(self.geometry) if cfg.seed_plan else None
-            others = plan.resolved_others(self.robot) if plan else {}
-            planned = plan.curves[self.robot] if others else None
+            # common.seed_plan), a function of the scenario alone, sent by the coordinator.
+            seed = request.seed
+            if seed is None:
+                seed = initial_seed(seed_plan(self.geometry) if cfg.seed_plan else None,
+                                    self.robot)
+            others, planned = dict(seed.others), seed.planned
         else:
             others = {o.robot: o.curve for o in request.others if o.robot != self.robot}
         problem = RobotProblem(self.geometry, self.robot, reference, others)
@@ -355,8 +375,8 @@ class AgentPool(Protocol):
 class InProcessPool:
     """The reference transport: every agent is an object in this process."""
 
-    def __init__(self, scenario: Scenario):
-        geometry = ScenarioGeometry(scenario)
+    def __init__(self, scenario: Scenario, geometry: ScenarioGeometry | None = None):
+        geometry = geometry or ScenarioGeometry(scenario)   # the coordinator's may be shared
         self.agents = [AgentCore(scenario, i, geometry) for i in range(len(scenario.robots))]
 
     def evolve(self, requests: list[EvolveRequest]) -> list[EvolveResult]:
@@ -403,7 +423,11 @@ class Coevolution:
     # --- requests -------------------------------------------------------------------------
     def request(self, robot: int, epoch: int, snapshot: list[SharedCurve]) -> EvolveRequest:
         others = tuple(s for s in snapshot if s.robot != robot)
-        return EvolveRequest(epoch, robot, self.shared[robot], others)
+        seed = None
+        if epoch == 0:
+            plan = seed_plan(self.geometry) if self.scenario.planner.seed_plan else None
+            seed = initial_seed(plan, robot)
+        return EvolveRequest(epoch, robot, self.shared[robot], others, seed)
 
     def order(self, epoch: int) -> list[int]:
         rng = np.random.default_rng([self.scenario.planner.seed, _ORDER_STREAM, epoch])

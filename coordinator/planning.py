@@ -22,7 +22,8 @@ from .progress import Progress
 def plan_inprocess(scenario: Scenario, progress: Progress) -> RunResult:
     """The reference driver: every agent an object in this process."""
     cpu0 = time.process_time()
-    coevo = run_coevolution(Coevolution(scenario), InProcessPool(scenario), progress.epoch)
+    coevo = Coevolution(scenario)
+    coevo = run_coevolution(coevo, InProcessPool(scenario, coevo.geometry), progress.epoch)
     agents = [{"id": "inprocess", "pid": os.getpid(), "host": os.uname().nodename,
                "evaluations": coevo.evaluations, "cpu_s": time.process_time() - cpu0}]
     return planned(coevo, transport="inprocess", agents=agents)

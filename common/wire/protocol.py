@@ -207,7 +207,26 @@ def evolve_body(request_id: int, request: "EvolveRequest",
     if inline is not None:
         robot, version, curve = inline
         body["inline"] = {"robot": robot, "version": version, "curve": curve.to_wire()}
+    if request.seed is not None:
+        planned = request.seed.planned
+        body["seed"] = {"planned": None if planned is None else planned.to_wire(),
+                        "others": {str(j): c.to_wire() for j, c in request.seed.others}}
     return body
+
+
+def seed_from_wire(seed: Any, n_robots: int, n_control: int) -> "InitialSeed":
+    """The epoch-0 seed of an `evolve` message (its planned curve and the resolved others')."""
+    from ..coevolution import InitialSeed
+    try:
+        planned = (None if seed["planned"] is None
+                   else curve_from_wire(seed["planned"], n_control))
+        others = tuple(sorted((int(j), curve_from_wire(c, n_control))
+                              for j, c in seed["others"].items()))
+    except (KeyError, TypeError, ValueError, AttributeError):
+        raise BadMessage("evolve.seed: malformed") from None
+    if any(not 0 <= j < n_robots for j, _ in others):
+        raise BadMessage("evolve.seed: robot out of range")
+    return InitialSeed(planned, others)
 
 
 def evolve_versions(msg: dict) -> dict[int, int]:
