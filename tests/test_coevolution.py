@@ -309,3 +309,28 @@ def test_a_feasible_run_gets_no_extra_epochs():
     scripted(coevo, pool, lambda tags: (1.0, 0.0))
     run_coevolution(coevo, pool)
     assert [h.epoch for h in coevo.history] == [0, 1, 2]
+
+
+def test_epoch_0_seed_plan_comes_from_the_coordinator_over_the_wire():
+    """The coordinator computes the seed plan once; an agent given its part over the wire
+    plans exactly as one that computes the plan itself, without computing it."""
+    from common import seed_plan
+    from common.wire import protocol as P
+    sc = load_scenario("scenario3").with_planner(seed=2)
+    coevo = Coevolution(sc)
+    request = coevo.request(1, 0, coevo.shared)
+    assert request.seed is not None and request.seed.others   # scenario 3 resolves pairs
+    body = P.evolve_body(7, request)
+    message = P.decode(P.encode("evolve", "run", "coordinator", 1, **body), "run")
+    agent = AgentCore(sc, 1)
+    seed = P.seed_from_wire(message["seed"], len(sc.robots), agent.encoding.n_control)
+    given = agent.run(dataclasses.replace(request, seed=seed))
+    assert agent.geometry not in seed_plan._SEED_PLANS          # it did not plan the team
+    lone = AgentCore(sc, 1)
+    alone = lone.run(dataclasses.replace(request, seed=None))
+    assert lone.geometry in seed_plan._SEED_PLANS                # this one did
+    assert given.curve.to_wire() == alone.curve.to_wire() and given.cost == alone.cost
+    some = next(iter(message["seed"]["others"].values()))
+    with pytest.raises(P.BadMessage):    # a robot the scenario does not have
+        P.seed_from_wire({"planned": None, "others": {"9": some}}, len(sc.robots),
+                         agent.encoding.n_control)
