@@ -440,7 +440,8 @@ def test_planner_like_paths_at_the_curvature_limit():
 def python_descent(path, px, py, i, w):
     """The scalar loop the compiled descent replaced, written out in plain Python."""
     def seg(j):
-        x0, y0, dx, dy, l2 = path._x[j], path._y[j], path._dx[j], path._dy[j], path._l2[j]
+        x0, y0, dx, dy = path._x[j], path._y[j], path._dx[j], path._dy[j]
+        l2 = float(path._len2[j])
         f = 0.0 if l2 <= 0.0 else min(max(((px - x0) * dx + (py - y0) * dy) / l2, 0.0), 1.0)
         ex, ey = x0 + f * dx - px, y0 + f * dy - py
         return f, ex * ex + ey * ey

@@ -97,12 +97,11 @@ class SampledPath:
         self.tangents = tang
         self._seg = seg
         self._len2 = seglen ** 2
-        # python lists for the scalar inner loop
+        # python lists for the scalar per-query lookups (the nearest point, its tangent)
         self._x = pts[:, 0].tolist()
         self._y = pts[:, 1].tolist()
         self._dx = seg[:, 0].tolist()
         self._dy = seg[:, 1].tolist()
-        self._l2 = self._len2.tolist()
         # contiguous float64 copies for the compiled descent
         self._xa = np.ascontiguousarray(pts[:-1, 0])
         self._ya = np.ascontiguousarray(pts[:-1, 1])
