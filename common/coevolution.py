@@ -23,7 +23,7 @@ from .encoding import Curve
 from .lshade import LshadeCop
 from .model import PlannerConfig, Scenario
 from .problem import Evaluation, RobotProblem, ScenarioGeometry
-from .seed_plan import SeedPlan, seed_plan
+from .seed_plan import seed_plan
 from .solution import SolutionEvaluator, SolutionTerms
 
 _ORDER_STREAM = 0x0DE5  # keeps the coordinator's random stream apart from the agents'
@@ -61,7 +61,9 @@ class EvolveRequest:
     seed: InitialSeed | None = None
 
 
-def initial_seed(plan: SeedPlan | None, robot: int) -> InitialSeed:
+def initial_seed(geometry: ScenarioGeometry, robot: int) -> InitialSeed:
+    """`robot`'s part of the scenario's seed plan (nothing where the planner uses none)."""
+    plan = seed_plan(geometry) if geometry.config.seed_plan else None
     others = plan.resolved_others(robot) if plan else {}
     planned = plan.curves[robot] if others else None
     return InitialSeed(planned, tuple(sorted(others.items())))
@@ -272,10 +274,7 @@ class AgentCore:
             # each robot on its own, so the first shared curves are short, not random detours -
             # except against the others' curves in the seed plan that it resolved (see
             # common.seed_plan), a function of the scenario alone, sent by the coordinator.
-            seed = request.seed
-            if seed is None:
-                seed = initial_seed(seed_plan(self.geometry) if cfg.seed_plan else None,
-                                    self.robot)
+            seed = request.seed or initial_seed(self.geometry, self.robot)
             others, planned = dict(seed.others), seed.planned
         else:
             others = {o.robot: o.curve for o in request.others if o.robot != self.robot}
@@ -423,10 +422,7 @@ class Coevolution:
     # --- requests -------------------------------------------------------------------------
     def request(self, robot: int, epoch: int, snapshot: list[SharedCurve]) -> EvolveRequest:
         others = tuple(s for s in snapshot if s.robot != robot)
-        seed = None
-        if epoch == 0:
-            plan = seed_plan(self.geometry) if self.scenario.planner.seed_plan else None
-            seed = initial_seed(plan, robot)
+        seed = initial_seed(self.geometry, robot) if epoch == 0 else None
         return EvolveRequest(epoch, robot, self.shared[robot], others, seed)
 
     def order(self, epoch: int) -> list[int]:

@@ -33,12 +33,13 @@ class SeedPlan:
     of `_PLAN_SPEEDS` constant speeds and, where robots may wait, one of `_PLAN_WAITS`
     departures (robots crossing one after another), minimising first the number of
     conflicting robot pairs plus statically infeasible robots, then the total cost. It is
-    judged on the robots' positions every time_step, like h2. A pair the plan resolves (both statically feasible,
-    no conflict) is what epoch 0 evaluates each of the two against; pairs it cannot resolve by
-    route and speed alone (r1/r3, who must pass each other side by side) are left to the
-    epochs, as before. Deterministic, from the scenario alone: every agent (either transport)
-    computes the same plan. About 0.4 s CPU on top of the route seeds for scenario 3, 1 s for
-    the eight robots of scenario1-8.
+    judged on the robots' positions every time_step, like h2. A pair the plan resolves (both
+    statically feasible, no conflict) is what epoch 0 evaluates each of the two against; pairs
+    it cannot resolve by route and speed alone (r1/r3, who must pass each other side by side)
+    are left to the epochs, as before. Deterministic, from the scenario alone: the coordinator
+    computes it once and sends each robot its part (coevolution.initial_seed); an agent asked
+    without one computes the same plan. About 0.3 s CPU on top of the route seeds for
+    scenario 3 and for the eight robots of scenario1-8.
     """
 
     curves: tuple[Curve, ...]
