@@ -353,7 +353,7 @@ def test_odometry_closes_the_loop_through_a_ros2_robot(tmp_path, odom):
         try:
             run = mapp("run", str(src), "--epochs", "2", "--evaluations", "200", "--no-figures",
                        "--out", str(tmp_path / "out"), "--connect", endpoint, "--ros2",
-                       *(["--ros2-odom"] if odom else []), "--time-scale", "4",
+                       *(["--ros2-odom"] if odom else []), "--time-scale", "2",
                        "--disturbance", "0")
         finally:
             robot.close()
