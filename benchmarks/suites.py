@@ -243,7 +243,9 @@ def _budget(cfg: BenchConfig) -> list[str]:
 
 def e2e(cfg: BenchConfig) -> dict:
     names = ("scenario1-2",) if cfg.quick else PAPER_SCENARIOS
-    configs = [(n, s, "zenoh") for n in names for s in ("ring", "parallel")]
+    # quick (a smoke test of the suite): one zenoh run of each transport
+    schedules = ("ring",) if cfg.quick else ("ring", "parallel")
+    configs = [(n, s, "zenoh") for n in names for s in schedules]
     configs.append(("scenario1-2" if cfg.quick else "scenario1-8", "ring", "inprocess"))
     runs: dict[str, list[dict]] = {}
     for rep in range(cfg.repeats):
@@ -331,7 +333,7 @@ def _fit_slope(ns, ys) -> float | None:
 def scaling(cfg: BenchConfig) -> dict:
     from .scenarios import arena, write_generated
 
-    ns = (2, 3) if cfg.quick else SCALING_N
+    ns = (2,) if cfg.quick else SCALING_N
     folder = cfg.workdir / "scenarios"
     rows = []
     for n in ns:

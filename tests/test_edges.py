@@ -121,7 +121,7 @@ def test_trackers_not_needed_are_ended_at_once(tmp_path, monkeypatch):
 
     monkeypatch.setattr(local.AgentSupervisor, "stop", stop)
     out = tmp_path / "o"
-    code = cli.main(["run", "scenario1-8", "--no-figures", "--out", str(out), "--epochs", "1",
+    code = cli.main(["run", "scenario2", "--no-figures", "--out", str(out), "--epochs", "1",
                      "--evaluations", "20"])
     assert code == 3
     assert "execution" not in read_json(out / "report.json")

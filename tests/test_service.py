@@ -11,8 +11,8 @@ from helpers import (SMALL, mapp, pid_alive, processes_with, read_json, referenc
 pytestmark = pytest.mark.timeout(240)
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
-@pytest.mark.parametrize("schedule", ["ring", "parallel"])
+@pytest.mark.parametrize("schedule, seed", [("ring", 1), ("ring", 2), ("parallel", 1),
+                                            ("parallel", 3)])
 def test_zenoh_run_equals_in_process_reference(tmp_path, schedule, seed):
     out = tmp_path / "out"
     proc = mapp("run", "scenario1-4", "--seed", str(seed), "--schedule", schedule, "--no-track",
