@@ -52,10 +52,13 @@ class PathEncoding:
     """Maps decision vectors of one robot to control points, weights and speed."""
 
     def __init__(self, robot: Robot, config: PlannerConfig,
-                 lam: tuple[float, float] | None = None, departure_max: float = 0.0):
+                 lam: tuple[float, float] | None = None, departure_max: float = 0.0,
+                 orientation: tuple[np.ndarray, np.ndarray] | None = None):
         """`lam`: the distances lambda of the start's and the goal's orientation points
-        (eq. 4); 2 x the robot's radius (the paper's) unless given. `departure_max` > 0 adds
-        a departure time in [0, departure_max] after the speed."""
+        (eq. 4); 2 x the robot's radius (the paper's) unless given. `orientation`, if given,
+        are the points themselves ((2, 2) for the start, inner one last; (2, 2) for the goal,
+        inner one last; `common.pose_ends`). `departure_max` > 0 adds a departure time in
+        [0, departure_max] after the speed."""
         k, n_free = config.degree, config.free_points
         self.robot = robot
         self.config = config
@@ -78,6 +81,9 @@ class PathEncoding:
         fixed[-(k + 1):] = goal
         fixed[-(k + 2)] = goal - (2.0 / 3.0) * lam_g * dg
         fixed[-(k + 3)] = fixed[-(k + 2)] - (1.0 / 3.0) * lam_g * dg
+        if orientation is not None:
+            fixed[k + 1: k + 3] = orientation[0]
+            fixed[-(k + 2)], fixed[-(k + 3)] = orientation[1]
         self.fixed_points = fixed
         # A dodge has to clear the robot's own size: for large robots the bound grows to
         # 4 rho (rho 0.4 m: 1.6 m), the paper's (rho 0.1075 m) keep displacement_bound.
@@ -225,14 +231,21 @@ def fit_route(encoding: PathEncoding, basis, clearance: "GridField", route_dista
 
 
 class GridField:
-    """Bilinear interpolation of a scalar field sampled on a regular grid (values (ny, nx))."""
+    """Bilinear interpolation of a scalar field sampled on a regular grid (values (ny, nx)).
 
-    def __init__(self, x0: float, y0: float, h: float, values: np.ndarray):
+    Beyond the grid the field continues from its border value at `outside_slope` per metre of
+    distance from the grid (0: clamped). A clearance grid spanning the workspace continues at
+    -1 (outside the walls clearance is minus the distance to them), so a fit pulled outside
+    the arena is pulled back in instead of finding a flat field there."""
+
+    def __init__(self, x0: float, y0: float, h: float, values: np.ndarray,
+                 outside_slope: float = 0.0):
         self.x0, self.y0, self.h = x0, y0, h
         self.values = np.asarray(values, float)
+        self.outside_slope = float(outside_slope)
 
     def value_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Values (...) and gradients (..., 2) at points (..., 2); clamped at the border."""
+        """Values (...) and gradients (..., 2) at points (..., 2)."""
         ny, nx = self.values.shape
         fx = np.clip((points[..., 0] - self.x0) / self.h, 0.0, nx - 1.000001)
         fy = np.clip((points[..., 1] - self.y0) / self.h, 0.0, ny - 1.000001)
@@ -243,4 +256,13 @@ class GridField:
         value = (1 - ty) * ((1 - tx) * v00 + tx * v01) + ty * ((1 - tx) * v10 + tx * v11)
         gx = ((1 - ty) * (v01 - v00) + ty * (v11 - v10)) / self.h
         gy = ((1 - tx) * (v10 - v00) + tx * (v11 - v01)) / self.h
+        if self.outside_slope:
+            ox = points[..., 0] - (self.x0 + fx * self.h)      # how far outside, per axis
+            oy = points[..., 1] - (self.y0 + fy * self.h)
+            out = np.hypot(ox, oy)
+            far = out > 1e-12
+            safe = np.where(far, out, 1.0)
+            value = value + self.outside_slope * out
+            gx = np.where(far, self.outside_slope * ox / safe, gx)
+            gy = np.where(far, self.outside_slope * oy / safe, gy)
         return value, np.stack([gx, gy], -1)

@@ -82,6 +82,8 @@ class PlannerConfig:
     #                                  decision variable (ScenarioGeometry.departure_max)
     seed_plan: bool = True           # epoch 0 against a joint route/speed/departure plan
     #                                  (common.seed_plan); false: each robot alone (the paper's)
+    turning_ends: bool = True        # a pose without straight room ahead (behind a goal) gets
+    #                                  orientation points on a quarter turn (common.pose_ends)
 
     @property
     def dimension(self) -> int:

@@ -21,6 +21,7 @@ from .geometry import ObstacleField
 from . import route_seed
 from .model import Robot, Scenario
 from .nurbs import _STATIONARY_FRACTION, CurveSamples, NurbsBasis
+from .pose_ends import orientation_points
 
 
 _COARSE = 8  # fine instants per coarse instant in the temporal check
@@ -144,8 +145,8 @@ class ScenarioGeometry:
         self.scenario = scenario
         self.config = cfg
         self.field = ObstacleField(scenario.workspace, scenario.obstacles)
-        self.encodings = [PathEncoding(r, cfg, self._orientation_lambdas(r),
-                                       self.departure_max(i))
+        self.encodings = [PathEncoding(r, cfg, departure_max=self.departure_max(i),
+                                       orientation=self._orientation_points(r))
                           for i, r in enumerate(scenario.robots)]
         self.basis = NurbsBasis.over_moving_domain(
             self.encodings[0].n_control, cfg.degree, cfg.samples
@@ -194,27 +195,10 @@ class ScenarioGeometry:
         return max(1.5 * float(np.hypot(r.goal[0] - r.start[0], r.goal[1] - r.start[1])) / r.v_min
                    for j, r in enumerate(scenario.robots) if j != index) + cfg.time_step
 
-    def _orientation_lambdas(self, robot: Robot) -> tuple[float, float]:
-        """lambda (eq. 4) at the start and at the goal: 2 x the radius (the paper's), cut to
-        how far the robot can drive straight along its heading (backwards from the goal)
-        keeping rho + separation_margin from walls and obstacles, but not below a tenth of it.
-
-        The orientation points pull the curve that far along the heading before it can turn:
-        a pose facing a wall 5 cm beyond rho (near-wall poses of the generality benchmark, or
-        a 0.3 m robot whose lambda is 0.6 m) was left with no curve clear of the wall.
-        Poses with room ahead (all of the paper's scenarios) keep 2 x the radius.
-        """
-        full = 2.0 * robot.radius
-        need = robot.safety_radius + self.config.separation_margin
-        u = np.linspace(0.0, 1.0, 41)[:, None] * full
-        out = []
-        for (x, y, h), sign in ((robot.start, 1.0), (robot.goal, -1.0)):
-            ray = np.array([x, y]) + sign * u * np.array([np.cos(h), np.sin(h)])
-            clear = self.field.clearance(ray) >= need
-            blocked = np.flatnonzero(~clear[1:])
-            lam = full if blocked.size == 0 else 0.5 * float(u[blocked[0], 0])
-            out.append(max(lam, 0.1 * full))
-        return out[0], out[1]
+    def _orientation_points(self, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+        """The orientation points of both ends (eq. 4 where there is room; common.pose_ends)."""
+        return orientation_points(robot, self.config, self.field.clearance,
+                                  {"start": robot.goal[:2], "goal": robot.start[:2]})
 
     @cached_property
     def grid_step(self) -> float:

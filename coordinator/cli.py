@@ -146,9 +146,12 @@ def run_outcome(result, out: Path, progress, started: float, *, figures: bool) -
     from .pipeline import execution_exit
     feasible = result.feasible
     check = result.plan.get("dense_check") or {}
-    if check.get("violations"):
+    if result.coevo.feasible and check.get("violations"):
         progress.note(f"mapp run: the planner's solution fails the dense check: "
                       f"{check['violations'][0]}")
+    elif feasible and not result.coevo.feasible:
+        progress.note("mapp run: the dense check passes the plan although the planner's own "
+                      "check, with its margins, still counts a violation")
     progress.note(f"{'feasible' if feasible else 'NO feasible plan'}: cost {result.coevo.cost:.3f}, "
                   f"violation {result.coevo.violation:.4g}, first feasible epoch "
                   f"{result.coevo.epochs_to_feasible}; wrote {out}/plan.json, report.json"

@@ -13,19 +13,21 @@ from common.validate import validate_plan
 
 
 def build_plan(coevo: Coevolution) -> dict:
-    """The plan of the accepted complete solution. A solution the planner found feasible is
-    also put through the dense check of `mapp validate` (about 0.06 s for 8 robots): the
-    planner's check is sampled, and a plan the dense check rejects (a path that doubles back
-    where its parametric speed vanishes, say) is not reported feasible."""
+    """The plan of the accepted complete solution, judged by the dense check of `mapp validate`
+    (about 0.06 s for 8 robots), which decides `feasible` either way:
+    - the planner's check is sampled, so a solution it finds feasible can still fail the dense
+      check (a path that doubles back where its parametric speed vanishes, say): not feasible;
+    - the planner keeps margins beyond the bounds (curvature_margin, separation_margin, half a
+      sample gap of clearance), so a solution it still counts a few millimetres short can pass
+      the dense check: feasible, with the planner's `violation` left as it was."""
     curves = [s.curve for s in coevo.shared]
     evals = evaluate_solution(coevo.geometry, curves)
     plan = make_plan(coevo.scenario, curves, [float(e.length[0]) for e in evals],
                      seed=coevo.scenario.planner.seed, feasible=coevo.feasible,
                      cost=coevo.cost, violation=coevo.violation)
-    if coevo.feasible:
-        violations = [v.message for v in validate_plan(plan, coevo.scenario).violations]
-        plan["dense_check"] = {"passed": not violations, "violations": violations}
-        plan["feasible"] = not violations
+    violations = [v.message for v in validate_plan(plan, coevo.scenario).violations]
+    plan["dense_check"] = {"passed": not violations, "violations": violations}
+    plan["feasible"] = not violations
     return plan
 
 

@@ -116,3 +116,28 @@ def test_a_feasible_run_reports_no_failures(tmp_path):
         assert "still failing" not in proc.stderr
     else:
         assert report["failures"]
+
+
+def test_the_dense_check_decides_feasible_when_only_the_planners_margins_are_missed(tmp_path):
+    """A robot driving along a wall 1 mm beyond its safety radius: the planner keeps 5 mm
+    (`separation_margin`), so its own check can never pass, but every bound holds and
+    `mapp validate` accepts the straight path. The run reports that plan feasible (exit 0), with
+    the planner's violation kept in the report, and no failures."""
+    rho = PAPER["safety_radius"]
+    y = -1.0 + rho + 0.001
+    doc = {"name": "along-the-wall",
+           "workspace": {"xmin": -1.6, "ymin": -1.0, "xmax": 1.6, "ymax": 1.0},
+           "robot_defaults": PAPER, "planner": {"separation_margin": 0.005},
+           "robots": [{"id": "a", "start": [-1.2, y, 0.0], "goal": [1.2, y, 0.0]}]}
+    path = tmp_path / "wall.json"
+    path.write_text(json.dumps(doc))
+    out = tmp_path / "out"
+    proc = mapp("run", str(path), "--transport", "inprocess", "--no-track", "--no-figures",
+                "--epochs", "2", "--evaluations", "300", "--out", str(out), timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    report = read_json(out / "report.json")
+    assert report["feasible"] is True and report["violation"] > 0
+    assert report["epochs_to_feasible"] is None and "failures" not in report
+    assert report["dense_check"] == {"passed": True, "violations": []}
+    assert "own check" in proc.stderr
+    assert mapp("validate", str(out / "plan.json")).returncode == 0

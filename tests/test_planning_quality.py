@@ -203,19 +203,52 @@ def _one_robot(start, goal, **robot):
         "robots": [{"id": "a", "start": list(start), "goal": list(goal), **robot}]})
 
 
-def test_orientation_points_stop_short_of_a_wall_the_pose_faces():
-    """lambda (eq. 4) is 2 x radius with room ahead, and half the straight run clear of the
-    wall when the pose faces one (never below a tenth of 2 x radius)."""
-    roomy = ScenarioGeometry(_one_robot((-1.0, 0.0, 0.0), (1.0, 0.0, 0.0)))
-    assert roomy._orientation_lambdas(roomy.scenario.robots[0]) == (0.11, 0.11)
-    # facing the top wall 0.15 m away: 0.15 - rho - margin = 0.0405 m of straight run
-    facing = ScenarioGeometry(_one_robot((0.0, 0.85, np.pi / 2), (1.0, 0.0, 0.0)))
-    lam_start, lam_goal = facing._orientation_lambdas(facing.scenario.robots[0])
-    assert lam_goal == 0.11
-    assert 0.5 * 0.0405 - 0.11 / 40 <= lam_start <= 0.5 * 0.0405
-    enc = facing.encodings[0]
+def _inner_points(geometry):
+    enc = geometry.encodings[0]
     k = enc.degree
-    assert np.hypot(*(enc.fixed_points[k + 2] - enc.fixed_points[0])) == pytest.approx(lam_start)
+    return enc.fixed_points, enc.fixed_points[k + 1], enc.fixed_points[k + 2]
+
+
+def test_orientation_points_stop_short_of_a_wall_the_pose_faces():
+    """Without turning ends, lambda (eq. 4) is 2 x radius with room ahead, and half the
+    straight run clear of the wall when the pose faces one (never below a tenth of 2 x
+    radius)."""
+    roomy = ScenarioGeometry(_one_robot((-1.0, 0.0, 0.0), (1.0, 0.0, 0.0)))
+    fixed, near, inner = _inner_points(roomy)
+    assert np.hypot(*(inner - fixed[0])) == pytest.approx(0.11)
+    assert np.hypot(*(fixed[-6] - fixed[-1])) == pytest.approx(0.11)   # the goal's inner point
+    # facing the top wall 0.15 m away: 0.15 - rho - margin = 0.0405 m of straight run
+    facing = ScenarioGeometry(_one_robot((0.0, 0.85, np.pi / 2), (1.0, 0.0, 0.0))
+                              .with_planner(turning_ends=False))
+    fixed, near, inner = _inner_points(facing)
+    lam_start = float(np.hypot(*(inner - fixed[0])))
+    assert 0.5 * 0.0405 - 0.11 / 40 <= lam_start <= 0.5 * 0.0405
+    assert inner[0] == pytest.approx(0.0)                          # on the heading line
+
+
+def test_a_pose_facing_a_wall_turns_at_once_to_the_side_of_its_goal():
+    """With turning ends (the default) the same pose keeps its heading (the first orientation
+    point on the heading line) and its second orientation point a quarter turn towards the
+    goal's side (right: the goal is at +x); poses with room are the paper's."""
+    from common.validate import validate_plan
+    facing = ScenarioGeometry(_one_robot((0.0, 0.75, np.pi / 2), (1.0, 0.0, 0.0)))
+    fixed, near, inner = _inner_points(facing)
+    assert near[0] == pytest.approx(0.0) and near[1] > 0.75       # along the heading
+    assert inner[0] > 0.05 and inner[1] > near[1]               # ahead, turned to the right
+    assert facing.field.clearance(inner[None])[0] >= 0.1075
+    # the curve through them (the straight reference): the heading kept, and where it turns
+    # (within 0.3 m of the start) clear of the wall and drivable at v_min
+    from common.plan import make_plan
+    curve = facing.encodings[0].straight_reference()
+    curve = type(curve)(curve.control_points, curve.weights, 0.05)
+    plan = make_plan(facing.scenario, [curve], [1.0], seed=1, feasible=True, cost=0.0,
+                     violation=0.0)
+    kinds = {v.kind for v in validate_plan(plan, facing.scenario).violations}
+    assert not kinds & {"heading", "reversal", "clearance"}, kinds
+    smp = facing.basis.evaluate(curve.control_points[None], curve.weights[None])
+    near = np.hypot(smp.points[0, :, 0], smp.points[0, :, 1] - 0.75) < 0.3
+    assert smp.curvature()[0][near].max() <= 0.98 * 0.8 / 0.05
+    assert facing.field.clearance(smp.points[0][near]).min() >= 0.1075
 
 
 def test_displacement_bound_grows_with_the_robot():

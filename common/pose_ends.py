@@ -1,0 +1,126 @@
+"""How a path leaves its start and reaches its goal: the two orientation points of each end.
+
+The paper (eq. 4) puts both orientation points on the pose's heading line, at 2/3 lambda and
+lambda with lambda = 2 x the robot's radius, so the curve drives straight for a while before
+it can turn. That is right where the robot has room ahead of it (every pose of the paper's
+scenarios) and wrong where it has not:
+
+* a pose facing a wall or an obstacle a few centimetres beyond rho: the straight stretch runs
+  at the wall and the turn that must follow brushes it (boxes and near-walls instances ended
+  2-4 mm short of rho there, the free points being half a metre away);
+* a goal with a wall just behind it: the curve must arrive along the heading from behind, so
+  with lambda cut to the room behind the goal it came in from the front and doubled back (a
+  cusp, "the path doubles back", at 2-4 cm from the goal).
+
+Where the straight room along the heading (backwards from a goal) is shorter than lambda plus a
+turn's diameter, the end *turns*: the first orientation point stays on the heading line (the
+heading at the pose is kept exactly) and the second sits on a quarter turn of radius R to the
+side the rest of the path lies on (or the other side, if that one is not clear), R the turning
+radius at v_pref if that arc is clear, else at v_min (with a little slack: the spline cuts
+inside its control points). The two points are those of a quadratic Bezier arc (the tangent
+lines' intersection, then the quarter point). Elsewhere nothing changes.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .model import PlannerConfig, Robot
+
+_ARC_SLACK = 1.25         # R = this x v / (omega_max (1 - curvature_margin))
+_ARC_CLEAR = 0.005        # m beyond rho + separation_margin the turning curve must keep
+# (tangent distance, turn, radius of the second point) in units of R, tried in this order: a
+# quarter turn, then an eighth. Found by evaluating the spline they give (peak curvature about
+# 1.17 / R and 1.02 / R, with the free points continuing along the new heading)
+_TURNS = ((1.0, np.pi / 2, 1.6), (0.5, np.pi / 4, 1.6))
+
+
+def orientation_points(robot: Robot, config: PlannerConfig, clearance, other_end: dict
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """(2, 2) arrays for the start (P_{k+1}, P_{k+2}) and the goal (P_{-(k+2)}, P_{-(k+3)}).
+
+    `clearance(points (M, 2)) -> (M,)` is the obstacle field's distance to walls and obstacles;
+    `other_end` maps "start"/"goal" to the (x, y) the path heads for from that end (the other
+    pose), which picks the side of a turn."""
+    full = 2.0 * robot.radius
+    need = robot.safety_radius + config.separation_margin
+    omega = (1.0 - config.curvature_margin) * robot.omega_max
+    speeds = (robot.v_pref, robot.v_min)
+    radii = [_ARC_SLACK * v / omega for v in speeds]
+    out = []
+    for name, (x, y, h), sign in (("start", robot.start, 1.0), ("goal", robot.goal, -1.0)):
+        p = np.array([x, y])
+        d = sign * np.array([np.cos(h), np.sin(h)])   # the way the path runs from this end
+        turned = None
+        if config.turning_ends and not _clear_ahead(p, d, clearance, need,
+                                                    full + 2.0 * radii[-1]):
+            turned = _turning_points(p, d, radii, speeds, omega, clearance,
+                                     need + _ARC_CLEAR, np.asarray(other_end[name], float),
+                                     config)
+        if turned is None:
+            lam = _straight_lambda(p, d, clearance, need, full)
+            near = p + (2.0 / 3.0) * lam * d
+            turned = np.stack([near, near + (1.0 / 3.0) * lam * d])   # eq. 4's arithmetic
+        out.append(turned)
+    return out[0], out[1]
+
+
+def _clear_ahead(p, d, clearance, need, reach) -> bool:
+    u = np.linspace(0.0, reach, 61)[1:]
+    return bool(np.all(clearance(p + u[:, None] * d) >= need))
+
+
+def _straight_lambda(p, d, clearance, need, full) -> float:
+    """lambda on the heading line: `full`, cut to half of how far the robot can drive straight
+    keeping `need`, but not below a tenth of `full`."""
+    u = np.linspace(0.0, 1.0, 41)[:, None] * full
+    clear = clearance(p + u * d) >= need
+    blocked = np.flatnonzero(~clear[1:])
+    lam = full if blocked.size == 0 else 0.5 * float(u[blocked[0], 0])
+    return max(lam, 0.1 * full)
+
+
+def _turning_points(p, d, radii, speeds, omega, clearance, need, other, config
+                    ) -> np.ndarray | None:
+    """The two orientation points of a turn from p (heading d), or None if no turn of
+    `_TURNS` at the given radii keeps clear and within the curvature bound at its speed on
+    either side. Each candidate is judged on the spline it gives near p (p repeated degree + 1
+    times, the two points, then points continuing along the turned heading, as free points
+    would)."""
+    k = config.degree
+    basis = _basis(k, config.free_points)
+    n_control = basis.B0.shape[1]
+    left = np.array([-d[1], d[0]])
+    sides = (1.0, -1.0) if float(np.dot(other - p, left)) >= 0.0 else (-1.0, 1.0)
+    for radius, v in zip(radii, speeds):
+        for tangent, turn, spread in _TURNS:
+            for s in sides:
+                r = spread * radius
+                corner = p + tangent * radius * d
+                second = p + s * r * left + r * (np.sin(turn) * d - s * np.cos(turn) * left)
+                heading = np.cos(turn) * d + s * np.sin(turn) * left
+                points = np.empty((n_control, 2))
+                points[: k + 1] = p
+                points[k + 1], points[k + 2] = corner, second
+                steps = np.arange(1, n_control - k - 2)[:, None] * 2.0 * radius
+                points[k + 3:] = second + steps * heading
+                smp = basis.evaluate(points[None], np.ones((1, n_control)))
+                xy = smp.points[0]
+                near = np.hypot(*(xy - p).T) <= 1.2 * float(np.hypot(*(second - p)))
+                kappa = smp.curvature()[0][near]
+                if (np.all(clearance(xy[near]) >= need) and kappa.size
+                        and float(kappa.max()) <= omega / v):
+                    return np.stack([corner, second])
+    return None
+
+
+_BASES: dict = {}
+
+
+def _basis(degree: int, n_free: int):
+    """The planner's spline basis for this layout (150 samples), built once per layout."""
+    from .nurbs import NurbsBasis
+
+    key = (degree, n_free)
+    if key not in _BASES:
+        _BASES[key] = NurbsBasis.over_moving_domain(2 * (degree + 3) + n_free, degree, 150)
+    return _BASES[key]
