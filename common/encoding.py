@@ -231,21 +231,14 @@ def fit_route(encoding: PathEncoding, basis, clearance: "GridField", route_dista
 
 
 class GridField:
-    """Bilinear interpolation of a scalar field sampled on a regular grid (values (ny, nx)).
+    """Bilinear interpolation of a scalar field sampled on a regular grid (values (ny, nx))."""
 
-    Beyond the grid the field continues from its border value at `outside_slope` per metre of
-    distance from the grid (0: clamped). A clearance grid spanning the workspace continues at
-    -1 (outside the walls clearance is minus the distance to them), so a fit pulled outside
-    the arena is pulled back in instead of finding a flat field there."""
-
-    def __init__(self, x0: float, y0: float, h: float, values: np.ndarray,
-                 outside_slope: float = 0.0):
+    def __init__(self, x0: float, y0: float, h: float, values: np.ndarray):
         self.x0, self.y0, self.h = x0, y0, h
         self.values = np.asarray(values, float)
-        self.outside_slope = float(outside_slope)
 
     def value_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Values (...) and gradients (..., 2) at points (..., 2)."""
+        """Values (...) and gradients (..., 2) at points (..., 2); clamped at the border."""
         ny, nx = self.values.shape
         fx = np.clip((points[..., 0] - self.x0) / self.h, 0.0, nx - 1.000001)
         fy = np.clip((points[..., 1] - self.y0) / self.h, 0.0, ny - 1.000001)
@@ -256,13 +249,4 @@ class GridField:
         value = (1 - ty) * ((1 - tx) * v00 + tx * v01) + ty * ((1 - tx) * v10 + tx * v11)
         gx = ((1 - ty) * (v01 - v00) + ty * (v11 - v10)) / self.h
         gy = ((1 - tx) * (v10 - v00) + tx * (v11 - v01)) / self.h
-        if self.outside_slope:
-            ox = points[..., 0] - (self.x0 + fx * self.h)      # how far outside, per axis
-            oy = points[..., 1] - (self.y0 + fy * self.h)
-            out = np.hypot(ox, oy)
-            far = out > 1e-12
-            safe = np.where(far, out, 1.0)
-            value = value + self.outside_slope * out
-            gx = np.where(far, self.outside_slope * ox / safe, gx)
-            gy = np.where(far, self.outside_slope * oy / safe, gy)
         return value, np.stack([gx, gy], -1)

@@ -196,7 +196,7 @@ def route_seeds(geo, index: int) -> list[tuple[np.ndarray, np.ndarray]]:
         clearance = geo.field.clearance(np.stack([gx, gy], -1).reshape(1, -1, 2))[0]
         clearance = clearance.reshape(gx.shape)
         geo._clearance_grid = clearance
-    clear_fn = GridField(xs[0], ys[0], h, clearance, outside_slope=-1.0)
+    clear_fn = GridField(xs[0], ys[0], h, clearance)
     cfg = geo.config
     # seed targets a little stricter than the planner's (the grid's interpolation error)
     need = robot.safety_radius + cfg.separation_margin + 0.4 * h
@@ -229,8 +229,7 @@ def route_seeds(geo, index: int) -> list[tuple[np.ndarray, np.ndarray]]:
             t = arc[-1] * (np.arange(1, enc.n_free + 1) - shift * 0.5) / (enc.n_free + 1 - shift)
             starts.append(np.stack([np.interp(t, arc, route[:, 0]),
                                     np.interp(t, arc, route[:, 1])], -1))
-        to_route = GridField(xs[0], ys[0], h, dist, outside_slope=1.0)
-        fitted = fit_route(enc, geo.basis, clear_fn, to_route,
+        fitted = fit_route(enc, geo.basis, clear_fn, GridField(xs[0], ys[0], h, dist),
                            need=need, kappa_max=kappa_max, starts=starts)
         if fitted is not None:
             seeds.append((fitted, np.ones(enc.n_free)))
@@ -253,7 +252,7 @@ def grid_route(geo, index: int, clearance: np.ndarray, gx: np.ndarray, gy: np.nd
     k = enc.degree
     a, b = enc.fixed_points[k + 2], enc.fixed_points[-(k + 3)]
     need = robot.safety_radius + cfg.separation_margin + 0.005
-    field = GridField(gx[0, 0], gy[0, 0], geo.grid_step, clearance, outside_slope=-1.0)
+    field = GridField(gx[0, 0], gy[0, 0], geo.grid_step, clearance)
 
     def clear_ok(points):
         return field.value_and_gradient(points)[0] >= need

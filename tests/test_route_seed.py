@@ -36,9 +36,10 @@ def _routes(geo, index=0):
 @given(st.floats(-1.2, -0.4), st.floats(-0.7, 0.7), st.floats(0.4, 1.2), st.floats(-0.7, 0.7))
 def test_least_squares_puts_a_straight_route_on_its_line(x0, y0, x1, y1):
     """Poses heading along the chord and a straight route between the inner orientation
-    points: the fitted curve lies on that line (to 1 mm), wherever the poses are."""
+    points: the fitted curve lies on that line (to 1 mm), wherever the poses are. (Poses
+    facing the pillar close by would get turning ends, which are not on the line.)"""
     heading = float(np.arctan2(y1 - y0, x1 - x0))
-    sc = _scenario((x0, y0, heading), (x1, y1, heading))
+    sc = _scenario((x0, y0, heading), (x1, y1, heading)).with_planner(turning_ends=False)
     geo = ScenarioGeometry(sc)
     enc = geo.encodings[0]
     k = enc.degree
@@ -94,28 +95,3 @@ def test_seed_speeds_keep_the_curvature_bound():
                 x[2 * enc.n_free: 3 * enc.n_free] = weights
                 x[-1] = v
                 assert problem.evaluate(x[None]).curvature[0] == 0.0, (sc.name, i, v)
-
-
-@settings(max_examples=60, deadline=None)
-@given(x=st.floats(-3.0, 3.0), y=st.floats(-3.0, 3.0))
-def test_clearance_grid_continues_beyond_the_walls(x, y):
-    """Outside the arena the clearance grid falls on at slope -1 (minus the distance to the
-    arena), so a fit that strays out is pulled back; its gradient is the field's."""
-    from common.encoding import GridField
-    h = 0.05
-    xs, ys = np.arange(-1.0, 1.0 + 1e-9, h), np.arange(-0.5, 0.5 + 1e-9, h)
-    gx, gy = np.meshgrid(xs, ys)
-    wall = np.minimum(np.minimum(gx + 1.0, 1.0 - gx), np.minimum(gy + 0.5, 0.5 - gy))
-    field = GridField(xs[0], ys[0], h, wall, outside_slope=-1.0)
-    p = np.array([x, y])
-    value, grad = field.value_and_gradient(p)
-    out = np.hypot(max(0.0, abs(x) - 1.0), max(0.0, abs(y) - 0.5))
-    if out > 0:
-        assert abs(value + out) < 1e-6
-    else:
-        assert abs(value - min(1.0 - abs(x), 0.5 - abs(y))) < h
-    e = 1e-6
-    numeric = [(field.value_and_gradient(p + d)[0] - field.value_and_gradient(p - d)[0]) / (2 * e)
-               for d in (np.array([e, 0.0]), np.array([0.0, e]))]
-    if out > 1e-4:
-        assert np.allclose(grad, numeric, atol=1e-4)
