@@ -56,8 +56,9 @@ def test_least_squares_puts_a_straight_route_on_its_line(x0, y0, x1, y1):
 
 def test_a_robot_facing_away_from_its_route_turns_first():
     """Start facing the near wall, goal behind it: the route begins with a turning arc, clear
-    of the wall, that ends heading away from the wall; facing the goal, no arc."""
-    facing_wall = _scenario((-1.3, 0.0, np.pi), (1.3, 0.0, 0.0))
+    of the wall, that ends heading away from the wall; facing the goal, no arc. (Without
+    turning ends, which would turn the first quarter before the route begins.)"""
+    facing_wall = _scenario((-1.3, 0.0, np.pi), (1.3, 0.0, 0.0)).with_planner(turning_ends=False)
     geo = ScenarioGeometry(facing_wall)
     route = _routes(geo)[0]
     enc = geo.encodings[0]
