@@ -53,11 +53,11 @@ class PathEncoding:
 
     def __init__(self, robot: Robot, config: PlannerConfig,
                  lam: tuple[float, float] | None = None, departure_max: float = 0.0,
-                 orientation: tuple[np.ndarray, np.ndarray] | None = None):
+                 orientation: tuple | None = None):
         """`lam`: the distances lambda of the start's and the goal's orientation points
         (eq. 4); 2 x the robot's radius (the paper's) unless given. `orientation`, if given,
         are the points themselves ((2, 2) for the start, inner one last; (2, 2) for the goal,
-        inner one last; `common.pose_ends`). `departure_max` > 0 adds a departure time in
+        inner one last) and the outward headings at the inner points (`common.pose_ends`). `departure_max` > 0 adds a departure time in
         [0, departure_max] after the speed."""
         k, n_free = config.degree, config.free_points
         self.robot = robot
@@ -81,9 +81,12 @@ class PathEncoding:
         fixed[-(k + 1):] = goal
         fixed[-(k + 2)] = goal - (2.0 / 3.0) * lam_g * dg
         fixed[-(k + 3)] = fixed[-(k + 2)] - (1.0 / 3.0) * lam_g * dg
+        # the way the path runs at the inner orientation points, away from its pose
+        self.outward_headings = (sh, gh + np.pi)
         if orientation is not None:
             fixed[k + 1: k + 3] = orientation[0]
             fixed[-(k + 2)], fixed[-(k + 3)] = orientation[1]
+            self.outward_headings = orientation[2]
         self.fixed_points = fixed
         # A dodge has to clear the robot's own size: for large robots the bound grows to
         # 4 rho (rho 0.4 m: 1.6 m), the paper's (rho 0.1075 m) keep displacement_bound.

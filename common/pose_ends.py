@@ -26,17 +26,21 @@ import numpy as np
 
 from .model import PlannerConfig, Robot
 
-_ARC_SLACK = 1.25         # R = this x v / (omega_max (1 - curvature_margin))
+_ARC_SLACK = (1.25, 1.0)  # R = this x v / (omega_max (1 - curvature_margin)), widest first
 _ARC_CLEAR = 0.005        # m beyond rho + separation_margin the turning curve must keep
-# (tangent distance, turn, radius of the second point) in units of R, tried in this order: a
-# quarter turn, then an eighth. Found by evaluating the spline they give (peak curvature about
-# 1.17 / R and 1.02 / R, with the free points continuing along the new heading)
-_TURNS = ((1.0, np.pi / 2, 1.6), (0.5, np.pi / 4, 1.6))
+# (tangent distance, turn, distance of the second point) in units of R, tried in this order:
+# wide quarter and eighth turns (their splines peak at about 1.17 / R and 1.02 / R), then
+# tighter ones for poses with less room; each is judged on its spline (_turning_points)
+_TURNS = ((1.0, np.pi / 2, 1.6), (0.5, np.pi / 4, 1.6), (0.5, np.pi / 2, 1.0),
+          (0.3, np.pi / 2, 1.0), (0.5, np.pi / 4, 1.0))
 
 
 def orientation_points(robot: Robot, config: PlannerConfig, clearance, other_end: dict
-                       ) -> tuple[np.ndarray, np.ndarray]:
-    """(2, 2) arrays for the start (P_{k+1}, P_{k+2}) and the goal (P_{-(k+2)}, P_{-(k+3)}).
+                       ) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
+    """(2, 2) arrays for the start (P_{k+1}, P_{k+2}) and the goal (P_{-(k+2)}, P_{-(k+3)}),
+    and the two ends' outward headings at their inner points: the direction the path runs
+    there, away from its pose (the start's heading, the goal's heading + pi; along the turn's
+    last leg for a turned end).
 
     `clearance(points (M, 2)) -> (M,)` is the obstacle field's distance to walls and obstacles;
     `other_end` maps "start"/"goal" to the (x, y) the path heads for from that end (the other
@@ -44,15 +48,15 @@ def orientation_points(robot: Robot, config: PlannerConfig, clearance, other_end
     full = 2.0 * robot.radius
     need = robot.safety_radius + config.separation_margin
     omega = (1.0 - config.curvature_margin) * robot.omega_max
-    speeds = (robot.v_pref, robot.v_min)
-    radii = [_ARC_SLACK * v / omega for v in speeds]
-    out = []
+    speeds = [v for v in (robot.v_pref, robot.v_min) for _ in _ARC_SLACK]
+    radii = [slack * v / omega for v, slack in zip(speeds, _ARC_SLACK * 2)]
+    room = full + 2.0 * _ARC_SLACK[0] * robot.v_min / omega   # lambda, then a turn at v_min
+    out, outward = [], []
     for name, (x, y, h), sign in (("start", robot.start, 1.0), ("goal", robot.goal, -1.0)):
         p = np.array([x, y])
         d = sign * np.array([np.cos(h), np.sin(h)])   # the way the path runs from this end
         turned = None
-        if config.turning_ends and not _clear_ahead(p, d, clearance, need,
-                                                    full + 2.0 * radii[-1]):
+        if config.turning_ends and not _clear_ahead(p, d, clearance, need, room):
             turned = _turning_points(p, d, radii, speeds, omega, clearance,
                                      need + _ARC_CLEAR, np.asarray(other_end[name], float),
                                      config)
@@ -60,8 +64,12 @@ def orientation_points(robot: Robot, config: PlannerConfig, clearance, other_end
             lam = _straight_lambda(p, d, clearance, need, full)
             near = p + (2.0 / 3.0) * lam * d
             turned = np.stack([near, near + (1.0 / 3.0) * lam * d])   # eq. 4's arithmetic
+            outward.append(h if sign > 0 else h + np.pi)
+        else:
+            leg = turned[1] - turned[0]
+            outward.append(float(np.arctan2(leg[1], leg[0])))
         out.append(turned)
-    return out[0], out[1]
+    return out[0], out[1], (outward[0], outward[1])
 
 
 def _clear_ahead(p, d, clearance, need, reach) -> bool:

@@ -259,7 +259,7 @@ def grid_route(geo, index: int, clearance: np.ndarray, gx: np.ndarray, gy: np.nd
 
     omega = (1.0 - cfg.curvature_margin) * robot.omega_max
     radii = [1.08 * v / omega for v in (robot.v_pref, robot.v_min)]
-    hs, hg = robot.start[2], robot.goal[2] + np.pi
+    hs, hg = enc.outward_headings   # the pose's headings, or a turned end's
     for margin in (0.03, 0.015, 0.0):
         grid = FreeGrid(gx, gy, excess, margin, penalty)
         if not grid.free.any():
