@@ -51,15 +51,20 @@ def orientation_points(robot: Robot, config: PlannerConfig, clearance, other_end
     speeds = [v for v in (robot.v_pref, robot.v_min) for _ in _ARC_SLACK]
     radii = [slack * v / omega for v, slack in zip(speeds, _ARC_SLACK * 2)]
     room = full + 2.0 * _ARC_SLACK[0] * robot.v_min / omega   # lambda, then a turn at v_min
+    trip = float(np.hypot(robot.goal[0] - robot.start[0], robot.goal[1] - robot.start[1]))
+    short = room > 0.5 * trip     # the straight stretches would take up most of the trip
     out, outward = [], []
     for name, (x, y, h), sign in (("start", robot.start, 1.0), ("goal", robot.goal, -1.0)):
         p = np.array([x, y])
         d = sign * np.array([np.cos(h), np.sin(h)])   # the way the path runs from this end
         turned = None
-        if config.turning_ends and not _clear_ahead(p, d, clearance, need, room):
+        if config.turning_ends and (short or not _clear_ahead(p, d, clearance, need, room)):
+            # a short trip turns to the robot's right at both ends (one rule for everyone, so
+            # that two robots swapping places turn apart: the seed plan's bends do the same)
+            side = (-1.0 if sign > 0 else 1.0) if short else None
             turned = _turning_points(p, d, radii, speeds, omega, clearance,
                                      need + _ARC_CLEAR, np.asarray(other_end[name], float),
-                                     config)
+                                     config, side)
         if turned is None:
             lam = _straight_lambda(p, d, clearance, need, full)
             near = p + (2.0 / 3.0) * lam * d
@@ -87,8 +92,8 @@ def _straight_lambda(p, d, clearance, need, full) -> float:
     return max(lam, 0.1 * full)
 
 
-def _turning_points(p, d, radii, speeds, omega, clearance, need, other, config
-                    ) -> np.ndarray | None:
+def _turning_points(p, d, radii, speeds, omega, clearance, need, other, config,
+                    side: float | None = None) -> np.ndarray | None:
     """The two orientation points of a turn from p (heading d), or None if no turn of
     `_TURNS` at the given radii keeps clear and within the curvature bound at its speed on
     either side. Each candidate is judged on the spline it gives near p (p repeated degree + 1
@@ -98,7 +103,9 @@ def _turning_points(p, d, radii, speeds, omega, clearance, need, other, config
     basis = _basis(k, config.free_points)
     n_control = basis.B0.shape[1]
     left = np.array([-d[1], d[0]])
-    sides = (1.0, -1.0) if float(np.dot(other - p, left)) >= 0.0 else (-1.0, 1.0)
+    if side is None:
+        side = 1.0 if float(np.dot(other - p, left)) >= 0.0 else -1.0
+    sides = (side, -side)
     for radius, v in zip(radii, speeds):
         for tangent, turn, spread in _TURNS:
             for s in sides:
