@@ -12,8 +12,13 @@ scenarios) and wrong where it has not:
   with lambda cut to the room behind the goal it came in from the front and doubled back (a
   cusp, "the path doubles back", at 2-4 cm from the goal).
 
+* a short trip (two large robots swapping over 1.5 m, lambda 0.6 m): the straight stretches
+  take up most of it, leaving no room to bend apart.
+
 Where the straight room along the heading (backwards from a goal) is shorter than lambda plus a
-turn's diameter, the end *turns*: the first orientation point stays on the heading line (the
+turn's diameter at v_min, or that length is more than half the start-goal distance, the end
+*turns* (on a short trip to the robot's right at both ends: one rule for everyone, so robots
+swapping places turn apart, as the seed plan's bends do): the first orientation point stays on the heading line (the
 heading at the pose is kept exactly) and the second sits on a quarter turn of radius R to the
 side the rest of the path lies on (or the other side, if that one is not clear), R the turning
 radius at v_pref if that arc is clear, else at v_min (with a little slack: the spline cuts

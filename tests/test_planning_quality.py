@@ -251,6 +251,34 @@ def test_a_pose_facing_a_wall_turns_at_once_to_the_side_of_its_goal():
     assert facing.field.clearance(smp.points[0][near]).min() >= 0.1075
 
 
+def test_a_short_trip_turns_to_the_robots_right_at_both_ends():
+    """Two large robots swapping over 1.5 m: the paper's straight stretches (lambda = 0.6 m at
+    each end) would take up most of the trip, so both ends turn, to each robot's right: the
+    two turn apart. The headings at the poses are kept; a long trip keeps eq. 4's points."""
+    large = dict(radius=0.3, safety_radius=0.4, omega_max=0.5, v_pref=0.3, v_min=0.1, v_max=0.5)
+    from common.scenario import scenario_from_dict
+    sc = scenario_from_dict({
+        "workspace": {"xmin": -2.0, "ymin": -2.5, "xmax": 2.0, "ymax": 2.5},
+        "robots": [{"id": "a", "start": [-0.75, 0.0, 0.0], "goal": [0.75, 0.0, 0.0], **large},
+                   {"id": "b", "start": [0.75, 0.0, np.pi], "goal": [-0.75, 0.0, np.pi],
+                    **large}]})
+    geo = ScenarioGeometry(sc)
+    for enc, robot in zip(geo.encodings, sc.robots):
+        fixed, k = enc.fixed_points, enc.degree
+        heading = np.array([np.cos(robot.start[2]), np.sin(robot.start[2])])
+        right = np.array([heading[1], -heading[0]])
+        start_near, start_inner = fixed[k + 1], fixed[k + 2]
+        goal_near, goal_inner = fixed[-(k + 2)], fixed[-(k + 3)]
+        for near, pose in ((start_near, fixed[0]), (goal_near, fixed[-1])):   # heading kept
+            off = near - pose
+            assert abs(heading[0] * off[1] - heading[1] * off[0]) < 1e-12
+        assert np.dot(start_inner - fixed[0], right) > 0.1                  # turned right
+        assert np.dot(goal_inner - fixed[-1], right) > 0.1                  # arrives from its right
+    long = ScenarioGeometry(_one_robot((-1.2, 0.0, 0.0), (1.2, 0.0, 0.0)))
+    fixed, _, inner = _inner_points(long)
+    assert inner[1] == 0.0 and inner[0] == pytest.approx(-1.2 + 0.11)
+
+
 def test_displacement_bound_grows_with_the_robot():
     paper = ScenarioGeometry(_one_robot((-1.0, 0.0, 0.0), (1.0, 0.0, 0.0)))
     large = ScenarioGeometry(_one_robot((-1.0, 0.0, 0.0), (1.0, 0.0, 0.0), radius=0.3,
