@@ -10,20 +10,19 @@ scenarios) and wrong where it has not:
   2-4 mm short of rho there, the free points being half a metre away);
 * a goal with a wall just behind it: the curve must arrive along the heading from behind, so
   with lambda cut to the room behind the goal it came in from the front and doubled back (a
-  cusp, "the path doubles back", at 2-4 cm from the goal).
+  cusp, "the path doubles back", 2-4 cm from the goal);
+* a short trip (two large robots swapping over 1.5 m with lambda 0.6 m): the straight
+  stretches take up most of it, leaving no room to bend apart.
 
-* a short trip (two large robots swapping over 1.5 m, lambda 0.6 m): the straight stretches
-  take up most of it, leaving no room to bend apart.
-
-Where the straight room along the heading (backwards from a goal) is shorter than lambda plus a
-turn's diameter at v_min, or that length is more than half the start-goal distance, the end
-*turns* (on a short trip to the robot's right at both ends: one rule for everyone, so robots
-swapping places turn apart, as the seed plan's bends do): the first orientation point stays on the heading line (the
-heading at the pose is kept exactly) and the second sits on a quarter turn of radius R to the
-side the rest of the path lies on (or the other side, if that one is not clear), R the turning
-radius at v_pref if that arc is clear, else at v_min (with a little slack: the spline cuts
-inside its control points). The two points are those of a quadratic Bezier arc (the tangent
-lines' intersection, then the quarter point). Elsewhere nothing changes.
+So where the straight room along the heading (backwards from a goal) is shorter than lambda
+plus a turn's diameter at v_min, or that length exceeds half the start-goal distance, the end
+*turns*: the first orientation point stays on the heading line (the heading at the pose is
+kept exactly) and the second moves onto a turn, to the side the other pose lies on (on a short
+trip to the robot's right at both ends: one rule for everyone, so robots swapping places turn
+apart, as the seed plan's bends do), else to the other side. The turns of `_TURNS` are tried
+at radii from the turning radius at v_pref down to v_min, each judged on the spline it gives
+near the pose (clear of walls and obstacles, curvature within the bound at that speed); if
+none fits, lambda is cut to the straight room as before. Elsewhere nothing changes.
 """
 from __future__ import annotations
 
