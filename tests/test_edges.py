@@ -232,10 +232,12 @@ def test_scaled_knots_give_the_same_verdict():
 
 
 def test_a_path_that_doubles_back_is_not_reported_feasible(tmp_path):
-    """A goal on the start: the path must turn back where its parametric speed vanishes; the
-    run is not reported feasible and names the reversal (the dense check's, or its own)."""
+    """A goal on the start, with the paper's orientation points (turning ends would make it a
+    loop): the path must turn back where its parametric speed vanishes; the run is not
+    reported feasible and names the reversal (the dense check's, or its own)."""
     path = scenario_file(tmp_path, "same", lambda t: t.replace(
-        "goal = [1.3, 0.7, 0.4939413689195812]", "goal = [-1.3, -0.7, 0.4939413689195812]"))
+        "goal = [1.3, 0.7, 0.4939413689195812]", "goal = [-1.3, -0.7, 0.4939413689195812]")
+        + "\n[planner]\nturning_ends = false\n")
     out = tmp_path / "o"
     proc = mapp("run", str(path), "--transport", "inprocess", "--no-track", "--no-figures",
                 "--out", str(out), "--epochs", "1", "--evaluations", "100")
@@ -246,6 +248,13 @@ def test_a_path_that_doubles_back_is_not_reported_feasible(tmp_path):
     assert read_json(out / "report.json")["feasible"] is False
     check = mapp("validate", str(out / "plan.json"))
     assert check.returncode == 1 and "[reversal]" in check.stdout
+    # with turning ends (the default) the same trip is a loop: whatever else fails, no cusp
+    looped = scenario_file(tmp_path, "loop", lambda t: t.replace(
+        "goal = [1.3, 0.7, 0.4939413689195812]", "goal = [-1.3, -0.7, 0.4939413689195812]"))
+    proc = mapp("run", str(looped), "--transport", "inprocess", "--no-track", "--no-figures",
+                "--out", str(tmp_path / "l"), "--epochs", "1", "--evaluations", "100")
+    check = mapp("validate", str(tmp_path / "l" / "plan.json"))
+    assert "[reversal]" not in check.stdout, check.stdout
 
 
 def test_a_byte_order_mark_is_accepted(tmp_path):
