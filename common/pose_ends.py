@@ -28,7 +28,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import PlannerConfig, Robot
+from typing import NamedTuple
+
+from .model import PlannerConfig, Robot, Scenario
 
 _ARC_SLACK = (1.25, 1.0)  # R = this x v / (omega_max (1 - curvature_margin)), widest first
 _ARC_CLEAR = 0.005        # m beyond rho + separation_margin the turning curve must keep
@@ -39,12 +41,20 @@ _TURNS = ((1.0, np.pi / 2, 1.6), (0.5, np.pi / 4, 1.6), (0.5, np.pi / 2, 1.0),
           (0.3, np.pi / 2, 1.0), (0.5, np.pi / 4, 1.0))
 
 
-def orientation_points(robot: Robot, config: PlannerConfig, clearance, other_end: dict
-                       ) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
-    """(2, 2) arrays for the start (P_{k+1}, P_{k+2}) and the goal (P_{-(k+2)}, P_{-(k+3)}),
-    and the two ends' outward headings at their inner points: the direction the path runs
-    there, away from its pose (the start's heading, the goal's heading + pi; along the turn's
-    last leg for a turned end).
+class Ends(NamedTuple):
+    """A robot's orientation points: (2, 2) arrays for the start (P_{k+1}, P_{k+2}) and the
+    goal (P_{-(k+2)}, P_{-(k+3)}); the two ends' outward headings at their inner points (the
+    direction the path runs there, away from its pose: the start's heading, the goal's heading
+    + pi, or along the turn's last leg for a turned end); and the ends ("start", "goal") that
+    needed a turn but had room for none of `_TURNS` (the paper's points there, lambda cut)."""
+    start: np.ndarray
+    goal: np.ndarray
+    outward: tuple[float, float]
+    tight: tuple[str, ...]
+
+
+def orientation_points(robot: Robot, config: PlannerConfig, clearance, other_end: dict) -> Ends:
+    """The orientation points of both ends of a robot's path (`Ends`).
 
     `clearance(points (M, 2)) -> (M,)` is the obstacle field's distance to walls and obstacles;
     `other_end` maps "start"/"goal" to the (x, y) the path heads for from that end (the other
@@ -57,7 +67,7 @@ def orientation_points(robot: Robot, config: PlannerConfig, clearance, other_end
     room = full + 2.0 * _ARC_SLACK[0] * robot.v_min / omega   # lambda, then a turn at v_min
     trip = float(np.hypot(robot.goal[0] - robot.start[0], robot.goal[1] - robot.start[1]))
     short = room > 0.5 * trip     # the straight stretches would take up most of the trip
-    out, outward = [], []
+    out, outward, tight = [], [], []
     for name, (x, y, h), sign in (("start", robot.start, 1.0), ("goal", robot.goal, -1.0)):
         p = np.array([x, y])
         d = sign * np.array([np.cos(h), np.sin(h)])   # the way the path runs from this end
@@ -69,6 +79,8 @@ def orientation_points(robot: Robot, config: PlannerConfig, clearance, other_end
             turned = _turning_points(p, d, radii, speeds, omega, clearance,
                                      need + _ARC_CLEAR, np.asarray(other_end[name], float),
                                      config, side)
+            if turned is None and not short:
+                tight.append(name)
         if turned is None:
             lam = _straight_lambda(p, d, clearance, need, full)
             near = p + (2.0 / 3.0) * lam * d
@@ -78,7 +90,29 @@ def orientation_points(robot: Robot, config: PlannerConfig, clearance, other_end
             leg = turned[1] - turned[0]
             outward.append(float(np.arctan2(leg[1], leg[0])))
         out.append(turned)
-    return out[0], out[1], (outward[0], outward[1])
+    return Ends(out[0], out[1], (outward[0], outward[1]), tuple(tight))
+
+
+def tight_poses(scenario: Scenario) -> list[str]:
+    """One line per pose that needs a turning end but has room for none: `mapp run` says so
+    before planning. Not an error (such a pose is solvable, the certificate of the generality
+    benchmark says as much), but every one measured belonged to a run that found no plan
+    (docs/quality.md, 2026-12-17)."""
+    from .geometry import ObstacleField
+
+    if not scenario.planner.turning_ends:
+        return []
+    field = ObstacleField(scenario.workspace, scenario.obstacles)
+    lines = []
+    for robot in scenario.robots:
+        ends = orientation_points(robot, scenario.planner, field.clearance,
+                                  {"start": robot.goal[:2], "goal": robot.start[:2]})
+        for name in ends.tight:
+            x, y, h = robot.start if name == "start" else robot.goal
+            lines.append(f"{robot.id}'s {name} ({x:.3f}, {y:.3f}, heading "
+                         f"{np.degrees(h):.1f} deg) has less room to turn than the planner's "
+                         f"curves need at v_min = {robot.v_min:g} m/s; plans there may fail")
+    return lines
 
 
 def _clear_ahead(p, d, clearance, need, reach) -> bool:

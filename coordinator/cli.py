@@ -115,6 +115,9 @@ def cmd_run(args) -> int:
                   f"{scenario.planner.seed}, schedule {scenario.planner.schedule}, "
                   f"{scenario.planner.epochs} epochs x {scenario.planner.evaluations} evaluations"
                   f"{_extra(scenario.planner)}, transport {args.transport}")
+    from common.pose_ends import tight_poses
+    for line in tight_poses(scenario):
+        progress.note(f"mapp run: note: {line}")
     problem = compile_evaluator(progress)
     if problem:
         print(f"mapp run: {problem}", file=sys.stderr)

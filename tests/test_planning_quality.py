@@ -279,6 +279,29 @@ def test_a_short_trip_turns_to_the_robots_right_at_both_ends():
     assert inner[1] == 0.0 and inner[0] == pytest.approx(-1.2 + 0.11)
 
 
+def test_mapp_run_notes_a_pose_with_no_room_for_a_turning_end(tmp_path):
+    """Facing the top wall 0.2 m away (0.09 m beyond rho): plannable (a turn at v_min fits),
+    but no turning end fits the spline, and every measured run with such a pose failed to
+    plan, so `mapp run` says so before planning. The paper's scenarios have no such pose."""
+    import json
+
+    from common.pose_ends import tight_poses
+    from helpers import mapp
+    doc = {"workspace": {"xmin": -1.6, "ymin": -1.0, "xmax": 1.6, "ymax": 1.0},
+           "robots": [{"id": "a", "start": [0.0, 0.8, np.pi / 2], "goal": [1.0, 0.0, 0.0]}]}
+    (line,) = tight_poses(_one_robot((0.0, 0.8, np.pi / 2), (1.0, 0.0, 0.0)))
+    assert line.startswith("a's start (0.000, 0.800, heading 90.0 deg)")
+    assert tight_poses(_one_robot((0.0, 0.75, np.pi / 2), (1.0, 0.0, 0.0))) == []
+    for name in ("scenario1-8", "scenario2", "scenario3"):
+        assert tight_poses(load_scenario(name)) == []
+    path = tmp_path / "tight.json"
+    path.write_text(json.dumps(doc))
+    proc = mapp("run", str(path), "--transport", "inprocess", "--no-track", "--no-figures",
+                "--epochs", "1", "--evaluations", "50", "--out", str(tmp_path / "o"))
+    assert proc.returncode in (0, 3), proc.stderr
+    assert "note: a's start (0.000, 0.800" in proc.stderr
+
+
 def test_displacement_bound_grows_with_the_robot():
     paper = ScenarioGeometry(_one_robot((-1.0, 0.0, 0.0), (1.0, 0.0, 0.0)))
     large = ScenarioGeometry(_one_robot((-1.0, 0.0, 0.0), (1.0, 0.0, 0.0), radius=0.3,
