@@ -176,7 +176,6 @@ class LshadeCop:
         self.best_x: np.ndarray | None = None
         self.best_cost = math.inf
         self.best_violation = math.inf
-        self.last_success_rate = math.nan  # fraction of strictly better children, last generation
         self._pending: np.ndarray | None = None
         self._trial_f: np.ndarray | None = None
         self._trial_cr: np.ndarray | None = None
@@ -308,7 +307,6 @@ class LshadeCop:
         success = deb_better(c, vio, pc_m, pv_m)
         replace = ~deb_better(pc_m, pv_m, c, vio)  # child <= parent
         s = np.flatnonzero(success)
-        self.last_success_rate = s.size / m
         if s.size:
             parents = pop[s]  # copies, taken before the replacement
             dv = np.abs(pv_m[s] - vio[s])

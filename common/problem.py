@@ -80,17 +80,6 @@ class ArcLookup:
                 y0 + frac * (self.flat_y.take(idx + 1) - y0))
 
 
-def interp_rows(query: np.ndarray, grid: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Row-wise linear interpolation: query (P, M), grid (P, S) increasing, values (P, S, 2)."""
-    return np.stack(ArcLookup(grid, values).rows(query), axis=-1)
-
-
-def interp_pairs(rows: np.ndarray, query: np.ndarray, grid: np.ndarray,
-                 values: np.ndarray) -> np.ndarray:
-    """Linear interpolation of `query` on the grid of row `rows` (same shapes)."""
-    return np.stack(ArcLookup(grid, values).pairs(rows, query), axis=-1)
-
-
 @dataclass(frozen=True)
 class Trajectory:
     """A robot waiting at its start until `departure`, then moving along a sampled curve at
@@ -508,9 +497,3 @@ def evaluate_solution(geometry: ScenarioGeometry, curves: list[Curve]) -> list[E
         problem = RobotProblem(geometry, i, curve, others)
         out.append(problem.evaluate(problem.encoding.encode_at_reference(curve)[None, :]))
     return out
-
-
-def solution_totals(evaluations: list[Evaluation]) -> tuple[float, float]:
-    """Total cost and total violation of a complete solution."""
-    return (float(sum(e.cost[0] for e in evaluations)),
-            float(sum(e.violation[0] for e in evaluations)))
