@@ -23,6 +23,10 @@ import numpy as np
 
 from . import _numba_cache  # noqa: F401  (NUMBA_CACHE_DIR before numba loads)
 
+# h1 is also refined around local minima of the parametric speed below this fraction of its
+# mean: a near-cusp whose curvature spike is narrower than a sample gap (problem._REFINE_SLOW)
+REFINE_SLOW = 0.25
+
 
 class CompiledUnavailable(RuntimeError):
     """numba cannot be imported, or cannot compile the kernels on this platform."""
@@ -246,9 +250,12 @@ def own_terms(points, weights, first, band, params, fine_first, fine_band, refin
             spd = speed[s]
             kappa[s] = abs(cross[s]) / (spd * spd * spd) if spd > stationary else 0.0
             acc += max(0.0, kappa[s] - km)
+        slow = REFINE_SLOW * total / n     # and around near-cusps (problem._curvature)
         for s in range(1, n - 1):
-            if (kappa[s] >= kappa[s - 1] and kappa[s] >= kappa[s + 1]
-                    and kappa[s] > refine_from * km):
+            if ((kappa[s] >= kappa[s - 1] and kappa[s] >= kappa[s + 1]
+                    and kappa[s] > refine_from * km)
+                    or (speed[s] <= speed[s - 1] and speed[s] <= speed[s + 1]
+                        and speed[s] < slow)):
                 worst = 0.0
                 for r in range(s * refine - refine + 1, s * refine + refine):
                     _, _, d1x, d1y, d2x, d2y = _rational(fine_first, fine_band, hom, r)

@@ -120,6 +120,8 @@ class Trajectory:
 
 _REFINE = 8          # curvature refinement: sub-samples per sample interval
 _REFINE_FROM = 0.8   # refine around local curvature maxima above this fraction of the bound
+_REFINE_SLOW = kernels.REFINE_SLOW  # ... and around local minima of the parametric speed
+#                      below this fraction of its mean (a near-cusp's spike between samples)
 _GRID = 0.02         # route seeds: finest grid step (m)
 _GRID_CELLS = 18000  # route seeds: the step grows so that the grid has at most about this many
 #                      cells (the paper's arena at 0.02 m); never beyond a quarter of the smallest rho
@@ -374,13 +376,20 @@ class RobotProblem:
         samples can miss by several percent (seen: 3.7 % against a 2 % margin, rejected by the
         dense validator). So every local maximum above _REFINE_FROM of the bound is re-sampled
         _REFINE times finer over its two neighbouring intervals; the worst refined excess is
-        added. Only near-critical candidates pay, and h1 stays 0 iff every checked point passes.
+        added. So is every local minimum of the parametric speed below _REFINE_SLOW of its mean:
+        at a near-cusp the curvature spikes between two samples that both look harmless (a plan
+        of the generality benchmark: sampled 1.31 1/m, dense 2.14, bound 1.63). Only
+        near-critical candidates pay, and h1 stays 0 iff every checked point passes.
         """
         kappa = cs.curvature()
         h1 = np.maximum(0.0, kappa - kappa_max[:, None]).sum(axis=1)
         inner = kappa[:, 1:-1]
-        peak = ((inner >= kappa[:, :-2]) & (inner >= kappa[:, 2:])
-                & (inner > _REFINE_FROM * kappa_max[:, None]))
+        speed = cs.speed
+        slow = speed[:, 1:-1]
+        peak = (((inner >= kappa[:, :-2]) & (inner >= kappa[:, 2:])
+                 & (inner > _REFINE_FROM * kappa_max[:, None]))
+                | ((slow <= speed[:, :-2]) & (slow <= speed[:, 2:])
+                   & (slow < _REFINE_SLOW * speed.mean(axis=1)[:, None])))
         rows, cols = np.nonzero(peak)
         if rows.size == 0:
             return h1
