@@ -14,7 +14,7 @@ Per candidate:
 * arc length: the trapezoid rule on the speeds (numpy);
 * h0: walls in numpy; obstacles with shapely's vectorised distance to each polygon's boundary
   and `contains_xy` (signed), against rho + margin + half the gap to the neighbour samples;
-* h1: curvature at the samples (numpy), plus the excess of the curvature peaks re-sampled
+* h1: curvature at the samples (numpy), plus the excess of the curvature peaks (and near-cusps) re-sampled
   8 times finer (geomdl again, on the refined parameters only), as RobotProblem._curvature,
   plus the tangent's turning between samples beyond the bound (problem._turning);
 * h2: the instants t_k = k dt as a numpy grid: the candidate's positions by np.interp along its
@@ -44,7 +44,7 @@ from shapely.geometry import Polygon
 
 from common.encoding import Curve
 from common.nurbs import moving_domain, uniform_knots
-from common.problem import _REFINE, _REFINE_FROM, ScenarioGeometry
+from common.problem import _REFINE, _REFINE_FROM, _REFINE_SLOW, ScenarioGeometry
 
 _STATIONARY_FRACTION = 1e-4  # as common.nurbs
 
@@ -182,8 +182,12 @@ class ReferenceProblem:
         kappa = _curvature(d1, d2, stationary)
         h1 = float(np.maximum(0.0, kappa - kappa_max).sum())
         inner = kappa[1:-1]
-        peaks = np.flatnonzero((inner >= kappa[:-2]) & (inner >= kappa[2:])
-                               & (inner > _REFINE_FROM * kappa_max)) + 1
+        spd = np.hypot(d1[:, 0], d1[:, 1])
+        slow = spd[1:-1]
+        peaks = np.flatnonzero(((inner >= kappa[:-2]) & (inner >= kappa[2:])
+                                & (inner > _REFINE_FROM * kappa_max))
+                               | ((slow <= spd[:-2]) & (slow <= spd[2:])
+                                  & (slow < _REFINE_SLOW * spd.mean()))) + 1
         if peaks.size:
             idx = peaks[:, None] * _REFINE + np.arange(-_REFINE + 1, _REFINE)
             _, f1, f2 = curve.at(self.fine[idx.ravel()].tolist())
