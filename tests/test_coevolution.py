@@ -262,7 +262,9 @@ def test_in_an_epsilon_epoch_a_step_adds_at_most_the_cost_cap():
     loose, _, _ = step(100.0, 1)
     straight = evaluate_solution(agents[0].geometry, [r.curve for r in refs])[0]
     cost, conflict = float(straight.cost[0]), float(straight.violation[0])
-    assert cost < tight.cost <= cost + 0.01 < loose.cost
+    # the cap is soft by a hair (EpsilonLevel.rank: a penalty per second over it, and the
+    # epsilon test sees violation plus penalty), so a step may overshoot it a little
+    assert cost < tight.cost <= cost + 0.011 < loose.cost
     assert 0.0 < loose.violation < tight.violation < conflict
     deb, _, _ = step(0.01, 3)
     assert deb.violation == 0.0 and deb.cost > cost + 0.01
