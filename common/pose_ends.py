@@ -26,9 +26,9 @@ none fits, lambda is cut to the straight room as before. Elsewhere nothing chang
 """
 from __future__ import annotations
 
-import numpy as np
-
 from typing import NamedTuple
+
+import numpy as np
 
 from .model import PlannerConfig, Robot, Scenario
 
@@ -53,12 +53,12 @@ class Ends(NamedTuple):
     tight: tuple[str, ...]
 
 
-def orientation_points(robot: Robot, config: PlannerConfig, clearance, other_end: dict) -> Ends:
+def orientation_points(robot: Robot, config: PlannerConfig, clearance) -> Ends:
     """The orientation points of both ends of a robot's path (`Ends`).
 
-    `clearance(points (M, 2)) -> (M,)` is the obstacle field's distance to walls and obstacles;
-    `other_end` maps "start"/"goal" to the (x, y) the path heads for from that end (the other
-    pose), which picks the side of a turn."""
+    `clearance(points (M, 2)) -> (M,)` is the obstacle field's distance to walls and obstacles.
+    The other pose (the goal seen from the start, and the other way round) picks the side of a
+    turn."""
     full = 2.0 * robot.radius
     need = robot.safety_radius + config.separation_margin
     omega = (1.0 - config.curvature_margin) * robot.omega_max
@@ -68,7 +68,8 @@ def orientation_points(robot: Robot, config: PlannerConfig, clearance, other_end
     trip = float(np.hypot(robot.goal[0] - robot.start[0], robot.goal[1] - robot.start[1]))
     short = room > 0.5 * trip     # the straight stretches would take up most of the trip
     out, outward, tight = [], [], []
-    for name, (x, y, h), sign in (("start", robot.start, 1.0), ("goal", robot.goal, -1.0)):
+    for name, (x, y, h), sign, other in (("start", robot.start, 1.0, robot.goal),
+                                         ("goal", robot.goal, -1.0, robot.start)):
         p = np.array([x, y])
         d = sign * np.array([np.cos(h), np.sin(h)])   # the way the path runs from this end
         turned = None
@@ -77,7 +78,7 @@ def orientation_points(robot: Robot, config: PlannerConfig, clearance, other_end
             # that two robots swapping places turn apart: the seed plan's bends do the same)
             side = (-1.0 if sign > 0 else 1.0) if short else None
             turned = _turning_points(p, d, radii, speeds, omega, clearance,
-                                     need + _ARC_CLEAR, np.asarray(other_end[name], float),
+                                     need + _ARC_CLEAR, np.asarray(other[:2], float),
                                      config, side)
             if turned is None and not short:
                 tight.append(name)
@@ -105,8 +106,7 @@ def tight_poses(scenario: Scenario) -> list[str]:
     field = ObstacleField(scenario.workspace, scenario.obstacles)
     lines = []
     for robot in scenario.robots:
-        ends = orientation_points(robot, scenario.planner, field.clearance,
-                                  {"start": robot.goal[:2], "goal": robot.start[:2]})
+        ends = orientation_points(robot, scenario.planner, field.clearance)
         for name in ends.tight:
             x, y, h = robot.start if name == "start" else robot.goal
             lines.append(f"{robot.id}'s {name} ({x:.3f}, {y:.3f}, heading "

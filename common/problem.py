@@ -21,7 +21,7 @@ from .geometry import ObstacleField
 from . import route_seed
 from .model import Robot, Scenario
 from .nurbs import _STATIONARY_FRACTION, CurveSamples, NurbsBasis
-from .pose_ends import orientation_points
+from .pose_ends import Ends, orientation_points
 
 
 _COARSE = 8  # fine instants per coarse instant in the temporal check
@@ -186,10 +186,9 @@ class ScenarioGeometry:
         return max(1.5 * float(np.hypot(r.goal[0] - r.start[0], r.goal[1] - r.start[1])) / r.v_min
                    for j, r in enumerate(scenario.robots) if j != index) + cfg.time_step
 
-    def _orientation_points(self, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    def _orientation_points(self, robot: Robot) -> Ends:
         """The orientation points of both ends (eq. 4 where there is room; common.pose_ends)."""
-        return orientation_points(robot, self.config, self.field.clearance,
-                                  {"start": robot.goal[:2], "goal": robot.start[:2]})
+        return orientation_points(robot, self.config, self.field.clearance)
 
     @cached_property
     def grid_step(self) -> float:
