@@ -6,7 +6,7 @@ vector per call, no batching across candidates).
 Per candidate:
 
 * the curve: geomdl evaluates the B-spline of the homogeneous control points (x w, y w, w) on
-  the fully uniform knot vector (as `common.nurbs.uniform_knots`) at the sample parameters, and
+  the planner's knot vector (`common.nurbs.knot_vector`) at the sample parameters, and
   its first two hodographs (the derivative B-splines, degree k - 1 and k - 2, whose control
   points are the scaled differences of the curve's), with `evaluate_list`. The rational
   position and derivatives follow by the quotient rule (numpy). This is geomdl's fast path: its
@@ -43,7 +43,7 @@ from geomdl import BSpline
 from shapely.geometry import Polygon
 
 from common.encoding import Curve
-from common.nurbs import moving_domain, uniform_knots
+from common.nurbs import knot_vector, moving_domain
 from common.problem import _REFINE, _REFINE_FROM, _REFINE_SLOW, ScenarioGeometry
 
 _STATIONARY_FRACTION = 1e-4  # as common.nurbs
@@ -67,8 +67,9 @@ def _bspline(ctrl: np.ndarray, knots: np.ndarray, degree: int) -> BSpline.Curve:
 class RationalCurve:
     """One NURBS curve as geomdl B-splines of its homogeneous coordinates and two hodographs."""
 
-    def __init__(self, control_points: np.ndarray, weights: np.ndarray, degree: int):
-        knots = uniform_knots(len(weights), degree)
+    def __init__(self, control_points: np.ndarray, weights: np.ndarray, degree: int,
+                 clamped: bool = True):
+        knots = knot_vector(len(weights), degree, clamped)
         h0 = np.column_stack([control_points * weights[:, None], weights])
         h1, k1 = _hodograph(h0, knots, degree)
         h2, k2 = _hodograph(h1, k1, degree - 1)
@@ -105,7 +106,7 @@ class ReferenceProblem:
         self.reference = reference
         self.degree = cfg.degree
         n_control = self.encoding.n_control
-        lo, hi = moving_domain(uniform_knots(n_control, cfg.degree), cfg.degree)
+        lo, hi = moving_domain(knot_vector(n_control, cfg.degree, cfg.clamped_knots), cfg.degree)
         self.params_array = np.linspace(lo, hi, cfg.samples)
         self.params = self.params_array.tolist()
         self.fine = np.linspace(lo, hi, (cfg.samples - 1) * _REFINE + 1)
@@ -118,7 +119,8 @@ class ReferenceProblem:
         for j, c in sorted(others.items()):
             if j == index:
                 continue
-            pos, d1, _ = RationalCurve(c.control_points, c.weights, cfg.degree).at(self.params)
+            pos, d1, _ = RationalCurve(c.control_points, c.weights, cfg.degree,
+                                       cfg.clamped_knots).at(self.params)
             arc = self._arc(d1)
             self.others.append((float(c.speed), sc.robots[j].safety_radius,
                                 c.departure + arc[-1] / float(c.speed), arc, pos, c.departure))
@@ -163,7 +165,7 @@ class ReferenceProblem:
         points, weights, speed = self.encoding.decode(np.asarray(x, float)[None, :], self.reference)
         v = float(speed[0])
         departure = float(self.encoding.departures(np.asarray(x, float)[None, :])[0])
-        curve = RationalCurve(points[0], weights[0], self.degree)
+        curve = RationalCurve(points[0], weights[0], self.degree, self.cfg.clamped_knots)
         pos, d1, d2 = curve.at(self.params)
         arc = self._arc(d1)
         length = float(arc[-1])

@@ -99,8 +99,8 @@ class AgentCore:
 
     def _lateral(self) -> np.ndarray:
         """Unit normal of the robot's straight chord (between its inner orientation points)."""
-        fixed, k = self.encoding.fixed_points, self.encoding.degree
-        chord = fixed[-(k + 3)] - fixed[k + 2]
+        enc = self.encoding
+        chord = enc.fixed_points[enc.inner_goal] - enc.fixed_points[enc.inner_start]
         chord = chord / max(float(np.hypot(*chord)), 1e-12)
         return np.array([-chord[1], chord[0]])
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .model import PlannerConfig, Robot
+from .nurbs import knot_vector
 
 
 @dataclass(frozen=True)
@@ -64,28 +65,33 @@ class PathEncoding:
         self.config = config
         self.degree = k
         self.n_free = n_free
-        self.n_control = 2 * (k + 3) + n_free
+        c = config.pose_copies
+        self.pose_copies = c
+        self.n_control = config.n_control
+        self.knots = knot_vector(self.n_control, k, config.clamped_knots)
         self.departure_max = float(departure_max)
         self.dimension = 3 * n_free + 1 + (1 if self.departs else 0)
         self.speed_index = 3 * n_free
-        self.free_slice = slice(k + 3, k + 3 + n_free)
+        self.free_slice = slice(c + 2, c + 2 + n_free)
+        # the inner orientation points (next to the free points) of the start and the goal
+        self.inner_start, self.inner_goal = c + 1, self.n_control - c - 2
         lam_s, lam_g = lam if lam is not None else (2.0 * robot.radius, 2.0 * robot.radius)
         sx, sy, sh = robot.start
         gx, gy, gh = robot.goal
         start, goal = np.array([sx, sy]), np.array([gx, gy])
         ds, dg = np.array([np.cos(sh), np.sin(sh)]), np.array([np.cos(gh), np.sin(gh)])
         fixed = np.zeros((self.n_control, 2))
-        fixed[: k + 1] = start
-        fixed[k + 1] = start + (2.0 / 3.0) * lam_s * ds
-        fixed[k + 2] = fixed[k + 1] + (1.0 / 3.0) * lam_s * ds
-        fixed[-(k + 1):] = goal
-        fixed[-(k + 2)] = goal - (2.0 / 3.0) * lam_g * dg
-        fixed[-(k + 3)] = fixed[-(k + 2)] - (1.0 / 3.0) * lam_g * dg
+        fixed[:c] = start
+        fixed[c] = start + (2.0 / 3.0) * lam_s * ds
+        fixed[c + 1] = fixed[c] + (1.0 / 3.0) * lam_s * ds
+        fixed[-c:] = goal
+        fixed[-(c + 1)] = goal - (2.0 / 3.0) * lam_g * dg
+        fixed[-(c + 2)] = fixed[-(c + 1)] - (1.0 / 3.0) * lam_g * dg
         # the way the path runs at the inner orientation points, away from its pose
         self.outward_headings = (sh, gh + np.pi)
         if orientation is not None:
-            fixed[k + 1: k + 3] = orientation[0]
-            fixed[-(k + 2)], fixed[-(k + 3)] = orientation[1]
+            fixed[c: c + 2] = orientation[0]
+            fixed[-(c + 1)], fixed[-(c + 2)] = orientation[1]
             self.outward_headings = orientation[2]
         self.fixed_points = fixed
         # A dodge has to clear the robot's own size: for large robots the bound grows to
@@ -113,7 +119,7 @@ class PathEncoding:
 
     def straight_reference(self) -> Curve:
         """Free points evenly on the segment between the two inner orientation points."""
-        a, b = self.fixed_points[self.degree + 2], self.fixed_points[-(self.degree + 3)]
+        a, b = self.fixed_points[self.inner_start], self.fixed_points[self.inner_goal]
         t = np.arange(1, self.n_free + 1) / (self.n_free + 1)
         points = self.fixed_points.copy()
         points[self.free_slice] = a + t[:, None] * (b - a)

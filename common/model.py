@@ -84,10 +84,25 @@ class PlannerConfig:
     #                                  (common.seed_plan); false: each robot alone (the paper's)
     turning_ends: bool = True        # a pose without straight room ahead (behind a goal) gets
     #                                  orientation points on a quarter turn (common.pose_ends)
+    clamped_knots: bool = True       # one copy of each pose and a clamped knot vector, so that a
+    #                                  path can turn from its first point; false: the paper's
+    #                                  k + 1 copies on fully uniform knots (common.nurbs)
 
     @property
     def dimension(self) -> int:
         return 3 * self.free_points + 1
+
+    @property
+    def pose_copies(self) -> int:
+        """Copies of each pose among a path's control points: 1 on clamped knots, k + 1 on the
+        fully uniform ones (the paper's eq. 4)."""
+        return 1 if self.clamped_knots else self.degree + 1
+
+    @property
+    def n_control(self) -> int:
+        """Control points per path: the poses' copies, two orientation points per end, the
+        free points."""
+        return 2 * (self.pose_copies + 2) + self.free_points
 
     @property
     def population(self) -> int:

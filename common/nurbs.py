@@ -23,6 +23,23 @@ def uniform_knots(n_control: int, degree: int) -> np.ndarray:
     return np.arange(m + 1, dtype=float) / m
 
 
+def clamped_knots(n_control: int, degree: int) -> np.ndarray:
+    """Clamped (open) uniform knot vector: k + 1 zeros, uniform interior knots, k + 1 ones.
+
+    The curve then starts at its first control point, tangent to the first leg of the control
+    polygon, with a curvature set by the second leg: it can turn from its very first point,
+    which the fully uniform vector with k + 1 copies of the start cannot (its first spans are
+    straight)."""
+    spans = n_control - degree
+    inner = np.arange(1, spans, dtype=float) / spans
+    return np.concatenate([np.zeros(degree + 1), inner, np.ones(degree + 1)])
+
+
+def knot_vector(n_control: int, degree: int, clamped: bool) -> np.ndarray:
+    """The planner's knot vector: clamped (`PlannerConfig.clamped_knots`) or fully uniform."""
+    return clamped_knots(n_control, degree) if clamped else uniform_knots(n_control, degree)
+
+
 def valid_domain(knots: np.ndarray, degree: int) -> tuple[float, float]:
     """The domain over which the curve is defined, [h_k, h_{-k-1}] (as geomdl evaluates it)."""
     return float(knots[degree]), float(knots[-degree - 1])
@@ -31,9 +48,12 @@ def valid_domain(knots: np.ndarray, degree: int) -> tuple[float, float]:
 def moving_domain(knots: np.ndarray, degree: int) -> tuple[float, float]:
     """The part of the valid domain where the robot actually moves.
 
-    With k+1 repeated control points at each end, the first and last knot spans of the valid
-    domain map to a single point (start, goal); sampling them wastes samples.
+    With fully uniform knots and k+1 repeated control points at each end, the first and last
+    knot spans of the valid domain map to a single point (start, goal); sampling them wastes
+    samples. Clamped knots (one copy of each pose) move over the whole valid domain.
     """
+    if knots[0] == knots[degree]:
+        return valid_domain(knots, degree)
     return float(knots[degree + 1]), float(knots[-degree - 2])
 
 
@@ -135,9 +155,11 @@ class NurbsBasis:
         self.by_sample = self.stacked.transpose(1, 0, 2).copy()           # (S, 3, Np)
 
     @classmethod
-    def over_moving_domain(cls, n_control: int, degree: int, samples: int) -> "NurbsBasis":
-        lo, hi = moving_domain(uniform_knots(n_control, degree), degree)
-        return cls(n_control, degree, np.linspace(lo, hi, samples))
+    def over_moving_domain(cls, n_control: int, degree: int, samples: int,
+                           clamped: bool = False) -> "NurbsBasis":
+        knots = knot_vector(n_control, degree, clamped)
+        lo, hi = moving_domain(knots, degree)
+        return cls(n_control, degree, np.linspace(lo, hi, samples), knots=knots)
 
     def evaluate(self, control_points: np.ndarray, weights: np.ndarray) -> CurveSamples:
         """Evaluate P rational curves: control_points (P, Np, 2), weights (P, Np)."""

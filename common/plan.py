@@ -12,7 +12,7 @@ import numpy as np
 
 from .encoding import Curve
 from .model import Scenario
-from .nurbs import uniform_knots
+from .nurbs import knot_vector
 
 PLAN_FORMAT = "mapp-plan/1"
 REPORT_FORMAT = "mapp-report/1"
@@ -71,11 +71,12 @@ def write_json(path: str | os.PathLike, data: dict) -> None:
     atomic_write_text(path, json_text(data))
 
 
-def robot_entry(robot_id: str, degree: int, curve: Curve, length: float) -> dict:
+def robot_entry(robot_id: str, degree: int, curve: Curve, length: float,
+                clamped: bool = True) -> dict:
     return {
         "id": robot_id,
         "degree": degree,
-        "knots": uniform_knots(len(curve.weights), degree).tolist(),
+        "knots": knot_vector(len(curve.weights), degree, clamped).tolist(),
         "control_points": curve.control_points.tolist(),
         "weights": curve.weights.tolist(),
         "speed": float(curve.speed),
@@ -95,7 +96,8 @@ def make_plan(scenario: Scenario, curves: list[Curve], lengths: list[float], *, 
         "feasible": bool(feasible),
         "cost": float(cost),
         "violation": float(violation),
-        "robots": [robot_entry(r.id, scenario.planner.degree, c, L)
+        "robots": [robot_entry(r.id, scenario.planner.degree, c, L,
+                              scenario.planner.clamped_knots)
                    for r, c, L in zip(scenario.robots, curves, lengths)],
     }
 

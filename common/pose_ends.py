@@ -42,8 +42,8 @@ _TURNS = ((1.0, np.pi / 2, 1.6), (0.5, np.pi / 4, 1.6), (0.5, np.pi / 2, 1.0),
 
 
 class Ends(NamedTuple):
-    """A robot's orientation points: (2, 2) arrays for the start (P_{k+1}, P_{k+2}) and the
-    goal (P_{-(k+2)}, P_{-(k+3)}); the two ends' outward headings at their inner points (the
+    """A robot's orientation points: (2, 2) arrays for the start and the goal, inner point
+    (next to the free points) last; the two ends' outward headings at their inner points (the
     direction the path runs there, away from its pose: the start's heading, the goal's heading
     + pi, or along the turn's last leg for a turned end); and the ends ("start", "goal") that
     needed a turn but had room for none of `_TURNS` (the paper's points there, lambda cut)."""
@@ -134,12 +134,11 @@ def _turning_points(p, d, radii, speeds, omega, clearance, need, other, config,
                     side: float | None = None) -> np.ndarray | None:
     """The two orientation points of a turn from p (heading d), or None if no turn of
     `_TURNS` at the given radii keeps clear and within the curvature bound at its speed on
-    either side. Each candidate is judged on the spline it gives near p (p repeated degree + 1
-    times, the two points, then points continuing along the turned heading, as free points
-    would)."""
-    k = config.degree
-    basis = _basis(k, config.free_points)
-    n_control = basis.B0.shape[1]
+    either side. Each candidate is judged on the spline it gives near p (p, as many copies as
+    the encoding has, the two points, then points continuing along the turned heading, as free
+    points would)."""
+    basis = _basis(config)
+    n_control, c = config.n_control, config.pose_copies
     left = np.array([-d[1], d[0]])
     if side is None:
         side = 1.0 if float(np.dot(other - p, left)) >= 0.0 else -1.0
@@ -152,10 +151,10 @@ def _turning_points(p, d, radii, speeds, omega, clearance, need, other, config,
                 second = p + s * r * left + r * (np.sin(turn) * d - s * np.cos(turn) * left)
                 heading = np.cos(turn) * d + s * np.sin(turn) * left
                 points = np.empty((n_control, 2))
-                points[: k + 1] = p
-                points[k + 1], points[k + 2] = corner, second
-                steps = np.arange(1, n_control - k - 2)[:, None] * 2.0 * radius
-                points[k + 3:] = second + steps * heading
+                points[:c] = p
+                points[c], points[c + 1] = corner, second
+                steps = np.arange(1, n_control - c - 1)[:, None] * 2.0 * radius
+                points[c + 2:] = second + steps * heading
                 smp = basis.evaluate(points[None], np.ones((1, n_control)))
                 xy = smp.points[0]
                 near = np.hypot(*(xy - p).T) <= 1.2 * float(np.hypot(*(second - p)))
@@ -169,11 +168,12 @@ def _turning_points(p, d, radii, speeds, omega, clearance, need, other, config,
 _BASES: dict = {}
 
 
-def _basis(degree: int, n_free: int):
+def _basis(config: PlannerConfig):
     """The planner's spline basis for this layout (150 samples), built once per layout."""
     from .nurbs import NurbsBasis
 
-    key = (degree, n_free)
+    key = (config.degree, config.n_control, config.clamped_knots)
     if key not in _BASES:
-        _BASES[key] = NurbsBasis.over_moving_domain(2 * (degree + 3) + n_free, degree, 150)
+        _BASES[key] = NurbsBasis.over_moving_domain(config.n_control, config.degree, 150,
+                                                    config.clamped_knots)
     return _BASES[key]

@@ -140,13 +140,14 @@ class ScenarioGeometry:
                                        orientation=self._orientation_points(r))
                           for i, r in enumerate(scenario.robots)]
         self.basis = NurbsBasis.over_moving_domain(
-            self.encodings[0].n_control, cfg.degree, cfg.samples
+            self.encodings[0].n_control, cfg.degree, cfg.samples, clamped=cfg.clamped_knots
         )
         # The same parameters refined _REFINE times: sample j of `basis` is row j * _REFINE
         # here. Used only around curvature peaks (see RobotProblem._curvature).
         lo, hi = self.basis.params[0], self.basis.params[-1]
         fine = np.linspace(lo, hi, (cfg.samples - 1) * _REFINE + 1)
-        self.fine = NurbsBasis(self.encodings[0].n_control, cfg.degree, fine)
+        self.fine = NurbsBasis(self.encodings[0].n_control, cfg.degree, fine,
+                               knots=self.basis.knots)
         self.basis_band = kernels.compact_basis(self.basis.stacked)
         self.fine_band = kernels.compact_basis(self.fine.stacked)
 

@@ -33,7 +33,6 @@ def least_squares_free_points(encoding, basis, route: np.ndarray, smooth: float 
     posed when samples crowd). The fractions are re-matched to the fitted curve `rounds` times."""
     n, sl = encoding.n_free, encoding.free_slice
     fixed = encoding.fixed_points
-    k = encoding.degree
     B0 = basis.B0
     F = B0[:, sl]                                   # (S, n)
     rest = fixed.copy()
@@ -41,8 +40,9 @@ def least_squares_free_points(encoding, basis, route: np.ndarray, smooth: float 
     c_fix = B0 @ rest                               # (S, 2)
     # a route that begins (ends) with a turning arc starts at the pose itself, not beyond the
     # orientation points
-    head = fixed[: k + 1] if np.allclose(route[0], fixed[0]) else fixed[: k + 3]
-    tail = fixed[-(k + 1):] if np.allclose(route[-1], fixed[-1]) else fixed[-(k + 3):]
+    c, i_s, i_g = encoding.pose_copies, encoding.inner_start, encoding.inner_goal
+    head = fixed[:c] if np.allclose(route[0], fixed[0]) else fixed[: i_s + 1]
+    tail = fixed[-c:] if np.allclose(route[-1], fixed[-1]) else fixed[i_g:]
     full = np.vstack([head, route, tail])
     s = len(B0)
     frac = np.linspace(0.0, 1.0, s)
@@ -205,9 +205,8 @@ def route_seeds(geo, index: int) -> list[tuple[np.ndarray, np.ndarray]]:
     # speed its curvature allows
     kappa_max = 0.9 * (1.0 - cfg.curvature_margin) * robot.omega_max / robot.v_pref
     seeds, used, dist_prev = [], np.zeros(gx.shape, bool), None
-    k = enc.degree
-    ends = np.minimum(np.hypot(gx - enc.fixed_points[k + 2, 0], gy - enc.fixed_points[k + 2, 1]),
-                      np.hypot(gx - enc.fixed_points[-(k + 3), 0], gy - enc.fixed_points[-(k + 3), 1]))
+    a, b = enc.fixed_points[enc.inner_start], enc.fixed_points[enc.inner_goal]
+    ends = np.minimum(np.hypot(gx - a[0], gy - a[1]), np.hypot(gx - b[0], gy - b[1]))
     for _ in range(_ROUTES):
         found = geo._grid_route(index, clearance, gx, gy, used)
         if found is None:
@@ -249,8 +248,7 @@ def grid_route(geo, index: int, clearance: np.ndarray, gx: np.ndarray, gy: np.nd
     cfg = geo.config
     excess = clearance.ravel() - robot.safety_radius
     penalty = 1.0 + _AVOID * avoid.ravel()
-    k = enc.degree
-    a, b = enc.fixed_points[k + 2], enc.fixed_points[-(k + 3)]
+    a, b = enc.fixed_points[enc.inner_start], enc.fixed_points[enc.inner_goal]
     need = robot.safety_radius + cfg.separation_margin + 0.005
     field = GridField(gx[0, 0], gy[0, 0], geo.grid_step, clearance)
 

@@ -65,8 +65,7 @@ def _right_bends(geometry: ScenarioGeometry, i: int) -> list[tuple[np.ndarray, n
     right (one convention for every robot, so that two robots meeting head-on bend apart and a
     circle of robots turns into a roundabout)."""
     enc, robots = geometry.encodings[i], geometry.scenario.robots
-    fixed, k = enc.fixed_points, enc.degree
-    chord = fixed[-(k + 3)] - fixed[k + 2]
+    chord = enc.fixed_points[enc.inner_goal] - enc.fixed_points[enc.inner_start]
     chord = chord / max(float(np.hypot(*chord)), 1e-12)
     right = np.array([chord[1], -chord[0]])
     free0 = enc.straight_reference().control_points[enc.free_slice]

@@ -58,7 +58,7 @@ class ZenohPool:
         self.session = session
         self.run = run
         self.scenario = scenario
-        self.n_control = 2 * (scenario.planner.degree + 3) + scenario.planner.free_points
+        self.n_control = scenario.planner.n_control
         self.request_timeout = request_timeout
         self.agent_wait = agent_wait
         self.on_event = on_event or (lambda text: None)

@@ -5,30 +5,32 @@ from hypothesis import given, settings, strategies as st
 
 from common.encoding import PathEncoding
 from common.model import PlannerConfig, Robot
-from common.nurbs import NurbsBasis, uniform_knots, valid_domain
+from common.nurbs import NurbsBasis, knot_vector, uniform_knots, valid_domain
 
 
-def geomdl_curve(points, weights, degree):
+def geomdl_curve(points, weights, degree, knots=None):
     curve = NURBS.Curve()
     curve.degree = degree
     curve.ctrlptsw = [[x * w, y * w, w] for (x, y), w in zip(points, weights)]
-    curve.knotvector = list(uniform_knots(len(points), degree))
+    curve.knotvector = list(uniform_knots(len(points), degree) if knots is None else knots)
     return curve
 
 
 @settings(max_examples=25, deadline=None)
-@given(degree=st.integers(2, 5), n_extra=st.integers(0, 6), seed=st.integers(0, 2**31))
-def test_batched_evaluation_matches_geomdl(degree, n_extra, seed):
+@given(degree=st.integers(2, 5), n_extra=st.integers(0, 6), seed=st.integers(0, 2**31),
+       clamped=st.booleans())
+def test_batched_evaluation_matches_geomdl(degree, n_extra, seed, clamped):
     rng = np.random.default_rng(seed)
     n_control = degree + 1 + n_extra
     pop = 3
     points = rng.uniform(-1, 1, (pop, n_control, 2))
     weights = rng.uniform(0.2, 5.0, (pop, n_control))
-    lo, hi = valid_domain(uniform_knots(n_control, degree), degree)
+    knots = knot_vector(n_control, degree, clamped)
+    lo, hi = valid_domain(knots, degree)
     params = np.linspace(lo, hi, 17)
-    cs = NurbsBasis(n_control, degree, params).evaluate(points, weights)
+    cs = NurbsBasis(n_control, degree, params, knots=knots).evaluate(points, weights)
     for p in range(pop):
-        ref = geomdl_curve(points[p], weights[p], degree)
+        ref = geomdl_curve(points[p], weights[p], degree, knots)
         for j, s in enumerate(params):
             d = ref.derivatives(float(s), order=2)
             np.testing.assert_allclose(cs.points[p, j], d[0], atol=1e-9)
@@ -55,33 +57,52 @@ coord = st.floats(-1.5, 1.5)
 
 @settings(max_examples=40, deadline=None)
 @given(sx=coord, sy=coord, sh=heading, gx=coord, gy=coord, gh=heading,
-       degree=st.integers(2, 5), free=st.integers(1, 6), seed=st.integers(0, 2**31))
-def test_start_and_goal_poses_are_reached_exactly(sx, sy, sh, gx, gy, gh, degree, free, seed):
+       degree=st.integers(2, 5), free=st.integers(1, 6), seed=st.integers(0, 2**31),
+       clamped=st.booleans())
+def test_start_and_goal_poses_are_reached_exactly(sx, sy, sh, gx, gy, gh, degree, free, seed,
+                                                  clamped):
     robot = Robot("r", (sx, sy, sh), (gx, gy, gh))
-    enc = PathEncoding(robot, PlannerConfig(degree=degree, free_points=free))
+    enc = PathEncoding(robot, PlannerConfig(degree=degree, free_points=free,
+                                            clamped_knots=clamped))
     rng = np.random.default_rng(seed)
     x = enc.lower + rng.random((4, enc.dimension)) * (enc.upper - enc.lower)
     points, weights, _ = enc.decode(x, enc.straight_reference())
-    knots = uniform_knots(enc.n_control, degree)
+    knots = enc.knots
     lo, hi = valid_domain(knots, degree)
-    basis = NurbsBasis(enc.n_control, degree, np.linspace(lo, hi, 400))
+    basis = NurbsBasis(enc.n_control, degree, np.linspace(lo, hi, 400), knots=knots)
     cs = basis.evaluate(points, weights)
     np.testing.assert_allclose(cs.points[:, 0], np.broadcast_to([sx, sy], (4, 2)), atol=1e-12)
     np.testing.assert_allclose(cs.points[:, -1], np.broadcast_to([gx, gy], (4, 2)), atol=1e-12)
-    # Headings: the first and last motion go along the start and goal headings.
+    # Headings: the first and last motion go along the start and goal headings (clamped: at
+    # the poses themselves; uniform: inside the first and last moving spans).
     lam = 2 * robot.radius
-    a = knots[degree + 1] + 0.5 * (knots[degree + 2] - knots[degree + 1])
-    b = knots[-degree - 2] - 0.5 * (knots[-degree - 2] - knots[-degree - 3])
-    tan = NurbsBasis(enc.n_control, degree, np.array([a, b])).evaluate(points, weights).d1
+    if clamped:
+        a, b = lo, hi
+    else:
+        a = knots[degree + 1] + 0.5 * (knots[degree + 2] - knots[degree + 1])
+        b = knots[-degree - 2] - 0.5 * (knots[-degree - 2] - knots[-degree - 3])
+    tan = NurbsBasis(enc.n_control, degree, np.array([a, b]), knots=knots).evaluate(
+        points, weights).d1
     for t, h in ((tan[:, 0], sh), (tan[:, 1], gh)):
         unit = t / np.linalg.norm(t, axis=1, keepdims=True)
         np.testing.assert_allclose(unit, np.broadcast_to([np.cos(h), np.sin(h)], (4, 2)), atol=1e-9)
     assert lam > 0
 
 
-def test_stationary_end_spans_give_no_nan_or_spurious_curvature():
+def test_clamped_ends_move_from_the_first_sample():
     robot = Robot("r", (-1.0, 0.0, 0.3), (1.0, 0.5, -0.2))
     enc = PathEncoding(robot, PlannerConfig())
+    assert enc.pose_copies == 1 and enc.n_control == 6 + enc.n_free
+    basis = NurbsBasis.over_moving_domain(enc.n_control, enc.degree, 150, clamped=True)
+    ref = enc.straight_reference()
+    cs = basis.evaluate(ref.control_points[None], ref.weights[None])
+    assert np.all(cs.speed > 0.1 * cs.speed.mean())      # no stationary spans to waste samples
+    np.testing.assert_allclose(cs.points[0, [0, -1]], [[-1.0, 0.0], [1.0, 0.5]], atol=1e-12)
+
+
+def test_stationary_end_spans_give_no_nan_or_spurious_curvature():
+    robot = Robot("r", (-1.0, 0.0, 0.3), (1.0, 0.5, -0.2))
+    enc = PathEncoding(robot, PlannerConfig(clamped_knots=False))
     knots = uniform_knots(enc.n_control, enc.degree)
     lo, hi = valid_domain(knots, enc.degree)
     ref = enc.straight_reference()

@@ -205,8 +205,7 @@ def _one_robot(start, goal, **robot):
 
 def _inner_points(geometry):
     enc = geometry.encodings[0]
-    k = enc.degree
-    return enc.fixed_points, enc.fixed_points[k + 1], enc.fixed_points[k + 2]
+    return enc.fixed_points, enc.fixed_points[enc.inner_start - 1], enc.fixed_points[enc.inner_start]
 
 
 def test_orientation_points_stop_short_of_a_wall_the_pose_faces():
@@ -216,7 +215,7 @@ def test_orientation_points_stop_short_of_a_wall_the_pose_faces():
     roomy = ScenarioGeometry(_one_robot((-1.0, 0.0, 0.0), (1.0, 0.0, 0.0)))
     fixed, near, inner = _inner_points(roomy)
     assert np.hypot(*(inner - fixed[0])) == pytest.approx(0.11)
-    assert np.hypot(*(fixed[-6] - fixed[-1])) == pytest.approx(0.11)   # the goal's inner point
+    assert np.hypot(*(fixed[roomy.encodings[0].inner_goal] - fixed[-1])) == pytest.approx(0.11)   # the goal's inner point
     # facing the top wall 0.15 m away: 0.15 - rho - margin = 0.0405 m of straight run
     facing = ScenarioGeometry(_one_robot((0.0, 0.85, np.pi / 2), (1.0, 0.0, 0.0))
                               .with_planner(turning_ends=False))
@@ -264,11 +263,11 @@ def test_a_short_trip_turns_to_the_robots_right_at_both_ends():
                     **large}]})
     geo = ScenarioGeometry(sc)
     for enc, robot in zip(geo.encodings, sc.robots):
-        fixed, k = enc.fixed_points, enc.degree
+        fixed, i, j = enc.fixed_points, enc.inner_start, enc.inner_goal
         heading = np.array([np.cos(robot.start[2]), np.sin(robot.start[2])])
         right = np.array([heading[1], -heading[0]])
-        start_near, start_inner = fixed[k + 1], fixed[k + 2]
-        goal_near, goal_inner = fixed[-(k + 2)], fixed[-(k + 3)]
+        start_near, start_inner = fixed[i - 1], fixed[i]
+        goal_near, goal_inner = fixed[j + 1], fixed[j]
         for near, pose in ((start_near, fixed[0]), (goal_near, fixed[-1])):   # heading kept
             off = near - pose
             assert abs(heading[0] * off[1] - heading[1] * off[0]) < 1e-12
@@ -280,18 +279,18 @@ def test_a_short_trip_turns_to_the_robots_right_at_both_ends():
 
 
 def test_mapp_run_notes_a_pose_with_no_room_for_a_turning_end(tmp_path):
-    """Facing the top wall 0.2 m away (0.09 m beyond rho): plannable (a turn at v_min fits),
-    but no turning end fits the spline, and every measured run with such a pose failed to
-    plan, so `mapp run` says so before planning. The paper's scenarios have no such pose."""
+    """Facing the top wall 0.19 m away (0.08 m beyond rho): plannable (a turn at v_min fits,
+    the generality benchmark's certificate says so), but no turning end fits the spline, and
+    every measured run with such a pose failed to plan, so `mapp run` says so before planning. The paper's scenarios have no such pose."""
     import json
 
     from common.pose_ends import tight_poses
     from helpers import mapp
     doc = {"workspace": {"xmin": -1.6, "ymin": -1.0, "xmax": 1.6, "ymax": 1.0},
-           "robots": [{"id": "a", "start": [0.0, 0.8, np.pi / 2], "goal": [1.0, 0.0, 0.0]}]}
-    (line,) = tight_poses(_one_robot((0.0, 0.8, np.pi / 2), (1.0, 0.0, 0.0)))
-    assert line.startswith("a's start (0.000, 0.800, heading 90.0 deg)")
-    assert tight_poses(_one_robot((0.0, 0.75, np.pi / 2), (1.0, 0.0, 0.0))) == []
+           "robots": [{"id": "a", "start": [0.0, 0.81, np.pi / 2], "goal": [1.0, 0.0, 0.0]}]}
+    (line,) = tight_poses(_one_robot((0.0, 0.81, np.pi / 2), (1.0, 0.0, 0.0)))
+    assert line.startswith("a's start (0.000, 0.810, heading 90.0 deg)")
+    assert tight_poses(_one_robot((0.0, 0.8, np.pi / 2), (1.0, 0.0, 0.0))) == []
     for name in ("scenario1-8", "scenario2", "scenario3"):
         assert tight_poses(load_scenario(name)) == []
     path = tmp_path / "tight.json"
@@ -299,7 +298,7 @@ def test_mapp_run_notes_a_pose_with_no_room_for_a_turning_end(tmp_path):
     proc = mapp("run", str(path), "--transport", "inprocess", "--no-track", "--no-figures",
                 "--epochs", "1", "--evaluations", "50", "--out", str(tmp_path / "o"))
     assert proc.returncode in (0, 3), proc.stderr
-    assert "note: a's start (0.000, 0.800" in proc.stderr
+    assert "note: a's start (0.000, 0.810" in proc.stderr
 
 
 def test_displacement_bound_grows_with_the_robot():

@@ -42,8 +42,7 @@ def test_least_squares_puts_a_straight_route_on_its_line(x0, y0, x1, y1):
     sc = _scenario((x0, y0, heading), (x1, y1, heading)).with_planner(turning_ends=False)
     geo = ScenarioGeometry(sc)
     enc = geo.encodings[0]
-    k = enc.degree
-    a, b = enc.fixed_points[k + 2], enc.fixed_points[-(k + 3)]
+    a, b = enc.fixed_points[enc.inner_start], enc.fixed_points[enc.inner_goal]
     route = a + np.linspace(0.0, 1.0, 50)[:, None] * (b - a)
     fitted = least_squares_free_points(enc, geo.basis, route)
     points = enc.fixed_points.copy()
@@ -62,7 +61,7 @@ def test_a_robot_facing_away_from_its_route_turns_first():
     geo = ScenarioGeometry(facing_wall)
     route = _routes(geo)[0]
     enc = geo.encodings[0]
-    a = enc.fixed_points[enc.degree + 2]
+    a = enc.fixed_points[enc.inner_start]
     assert np.allclose(route[0], a)
     first = route[:40]
     assert geo.field.clearance(first).min() >= facing_wall.robots[0].safety_radius
@@ -73,7 +72,7 @@ def test_a_robot_facing_away_from_its_route_turns_first():
     facing_goal = _scenario((-1.3, 0.0, 0.0), (1.3, 0.0, 0.0))
     geo = ScenarioGeometry(facing_goal)
     route = _routes(geo)[0]
-    a = geo.encodings[0].fixed_points[geo.encodings[0].degree + 2]
+    a = geo.encodings[0].fixed_points[geo.encodings[0].inner_start]
     ahead = route[min(10, len(route) - 1)] - route[0]
     assert np.allclose(route[0], a) and ahead[0] > 0         # straight on, no arc
 
