@@ -22,7 +22,7 @@ from .blas import one_blas_thread
 from .encoding import Curve
 from .lshade import LshadeCop
 from .model import PlannerConfig, Scenario
-from .problem import Evaluation, RobotProblem, ScenarioGeometry
+from .problem import Evaluation, RobotProblem, ScenarioGeometry, geometry_of
 from .seed_plan import seed_plan
 from .solution import SolutionEvaluator, SolutionTerms
 
@@ -91,7 +91,7 @@ class AgentCore:
     def __init__(self, scenario: Scenario, robot: int, geometry: ScenarioGeometry | None = None):
         self.scenario = scenario
         self.robot = robot
-        self.geometry = geometry or ScenarioGeometry(scenario)
+        self.geometry = geometry or geometry_of(scenario)
         self.encoding = self.geometry.encodings[robot]
 
     def initial_reference(self) -> SharedCurve:
@@ -375,7 +375,7 @@ class InProcessPool:
     """The reference transport: every agent is an object in this process."""
 
     def __init__(self, scenario: Scenario, geometry: ScenarioGeometry | None = None):
-        geometry = geometry or ScenarioGeometry(scenario)   # the coordinator's may be shared
+        geometry = geometry or geometry_of(scenario)
         self.agents = [AgentCore(scenario, i, geometry) for i in range(len(scenario.robots))]
 
     def evolve(self, requests: list[EvolveRequest]) -> list[EvolveResult]:
@@ -408,7 +408,7 @@ class Coevolution:
         self.schedule = schedule or scenario.planner.schedule
         if self.schedule not in ("ring", "parallel"):
             raise ValueError(f"unknown schedule {self.schedule!r}")
-        self.geometry = ScenarioGeometry(scenario)
+        self.geometry = geometry_of(scenario)
         self.solutions = SolutionEvaluator(self.geometry)
         self.n = len(scenario.robots)
         self.shared = [SharedCurve(i, 0, enc.straight_reference())

@@ -10,7 +10,7 @@ passes at the samples also passes the dense check of `common.validate`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -273,6 +273,15 @@ def _turning(cs: CurveSamples, arc: np.ndarray, kappa_max: np.ndarray) -> np.nda
     turn = np.where(moving[:, 1:] & moving[:, :-1], np.arccos(cos), 0.0)
     allowed = 1.05 * kappa_max[:, None] * np.diff(arc, axis=1) + 1e-9
     return np.maximum(0.0, turn - allowed).sum(axis=1)
+
+
+@lru_cache(maxsize=4)
+def geometry_of(scenario: Scenario) -> ScenarioGeometry:
+    """The scenario's ScenarioGeometry, shared by everything in this process that plans it
+    (the coordinator, an in-process pool's agents, a service's next run of the same scenario):
+    its route seeds and clearance grid are computed once. A geometry depends on the scenario
+    alone (the seed is part of it), so sharing changes no plan."""
+    return ScenarioGeometry(scenario)
 
 
 @dataclass(frozen=True)

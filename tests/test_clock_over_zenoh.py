@@ -1,6 +1,7 @@
 """The shared clock through real tracker processes over zenoh: the worst admissible push on the
-8-robot scenario, no two bodies ever closer than the sum of their radii, while the router replays
-the trackers' own progress messages and forges progress far ahead."""
+4-robot scenario, no two bodies ever closer than the sum of their radii, while the router replays
+the trackers' own progress messages and forges progress far ahead. (The 8-robot scenario under
+the same push runs in-process in test_tracked_runs.)"""
 from __future__ import annotations
 
 import os
@@ -20,8 +21,8 @@ from test_tracked_runs import planned
 pytestmark = pytest.mark.timeout(600)
 
 
-def test_worst_case_on_scenario1_8_through_tracker_processes_keeps_bodies_apart(tmp_path):
-    scenario, plan = planned("scenario1-8", 4)
+def test_worst_case_on_scenario1_4_through_tracker_processes_keeps_bodies_apart(tmp_path):
+    scenario, plan = planned("scenario1-4", 3)
     options = track_options(plan, scenario, None, mode="worst")   # the largest accepted Du
     assert options.disturbance > 0.01 and options.time_scale == 0
     endpoint = f"tcp/127.0.0.1:{free_port()}"

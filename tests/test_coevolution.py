@@ -15,7 +15,7 @@ import pytest
 from common.coevolution import (AgentCore, Coevolution, EpsilonLevel, EvolveRequest, EvolveResult,
                                 InProcessPool, agent_rng, run_coevolution, run_epoch)
 from common.model import PlannerConfig
-from common.problem import Evaluation, evaluate_solution
+from common.problem import Evaluation, ScenarioGeometry, evaluate_solution
 from common.scenario import load_scenario
 from common.solution import SolutionTerms
 
@@ -324,11 +324,12 @@ def test_epoch_0_seed_plan_comes_from_the_coordinator_over_the_wire():
     assert request.seed is not None and request.seed.others   # scenario 3 resolves pairs
     body = P.evolve_body(7, request)
     message = P.decode(P.encode("evolve", "run", "coordinator", 1, **body), "run")
-    agent = AgentCore(sc, 1)
+    # each agent with a geometry of its own, as in an agent process (this one's is shared)
+    agent = AgentCore(sc, 1, ScenarioGeometry(sc))
     seed = P.seed_from_wire(message["seed"], len(sc.robots), agent.encoding.n_control)
     given = agent.run(dataclasses.replace(request, seed=seed))
     assert agent.geometry not in seed_plan._SEED_PLANS          # it did not plan the team
-    lone = AgentCore(sc, 1)
+    lone = AgentCore(sc, 1, ScenarioGeometry(sc))
     alone = lone.run(dataclasses.replace(request, seed=None))
     assert lone.geometry in seed_plan._SEED_PLANS                # this one did
     assert given.curve.to_wire() == alone.curve.to_wire() and given.cost == alone.cost

@@ -10,7 +10,7 @@ import pytest
 
 from common.coevolution import Coevolution, InProcessPool, run_coevolution
 from common.plan import make_plan
-from common.problem import RobotProblem, ScenarioGeometry, evaluate_solution
+from common.problem import RobotProblem, ScenarioGeometry, evaluate_solution, geometry_of
 from common.scenario import load_scenario
 from common.validate import validate_plan
 
@@ -56,7 +56,7 @@ def test_same_seed_same_plan():
 def test_curvature_peak_between_samples_is_caught():
     """A sharp peak (large weight) between the 150 samples still counts as a violation."""
     sc = load_scenario("scenario1-2")
-    geo = ScenarioGeometry(sc)
+    geo = geometry_of(sc)
     enc = geo.encodings[0]
     ref = enc.straight_reference()
     x = enc.encode_at_reference(ref)
@@ -74,7 +74,7 @@ def test_scenario3_route_seeds_clear_obstacles():
     """Every robot of scenario 3 gets a route seed whose curve is obstacle- and curvature-
     feasible at v_max (r2/r4 had none before, and ended in a passage narrower than 2 rho)."""
     sc = load_scenario("scenario3")
-    geo = ScenarioGeometry(sc)
+    geo = geometry_of(sc)
     for i, enc in enumerate(geo.encodings):
         seeds = geo.guide(i)
         assert seeds, f"no route seed for robot {i}"
@@ -133,7 +133,7 @@ def test_scenario3_seed_plan_orders_the_single_file_corridor():
     them routes and speeds that the exact evaluator finds conflict-free and obstacle-free."""
     from common.seed_plan import seed_plan
     sc = load_scenario("scenario3")
-    geo = ScenarioGeometry(sc)
+    geo = geometry_of(sc)
     fast = [_seed_curve(geo, i) for i in range(4)]
     assert _terms(geo, 1, fast[1], {3: fast[3]}).temporal[0] > 0.0   # the conflict it solves
     plan = seed_plan(geo)
