@@ -20,7 +20,8 @@ plus a turn's diameter at v_min, or that length exceeds half the start-goal dist
 kept exactly) and the second moves onto a turn, to the side the other pose lies on (on a short
 trip to the robot's right at both ends: one rule for everyone, so robots swapping places turn
 apart, as the seed plan's bends do), else to the other side. The turns of `_TURNS` are tried
-at radii from the turning radius at v_pref down to v_min, each judged on the spline it gives
+at radii from the turning radius at v_pref down to v_min (on a short trip from v_min up, so
+that the turn stays on the robot's side of the trip), each judged on the spline it gives
 near the pose (clear of walls and obstacles, curvature within the bound at that speed); if
 none fits, lambda is cut to the straight room as before. Elsewhere nothing changes.
 """
@@ -77,7 +78,10 @@ def orientation_points(robot: Robot, config: PlannerConfig, clearance) -> Ends:
             # a short trip turns to the robot's right at both ends (one rule for everyone, so
             # that two robots swapping places turn apart: the seed plan's bends do the same)
             side = (-1.0 if sign > 0 else 1.0) if short else None
-            turned = _turning_points(p, d, radii, speeds, omega, clearance,
+            # ... and tries the tightest turns first: a wide one reaches past the middle of
+            # the trip, into the other end's (and a swapping partner's) way
+            order = slice(None, None, -1) if short else slice(None)
+            turned = _turning_points(p, d, radii[order], speeds[order], omega, clearance,
                                      need + _ARC_CLEAR, np.asarray(other[:2], float),
                                      config, side)
             if turned is None and not short:

@@ -253,7 +253,8 @@ def test_a_pose_facing_a_wall_turns_at_once_to_the_side_of_its_goal():
 def test_a_short_trip_turns_to_the_robots_right_at_both_ends():
     """Two large robots swapping over 1.5 m: the paper's straight stretches (lambda = 0.6 m at
     each end) would take up most of the trip, so both ends turn, to each robot's right: the
-    two turn apart. The headings at the poses are kept; a long trip keeps eq. 4's points."""
+    two turn apart, each end on its own half of the trip. The headings at the poses are kept;
+    a long trip keeps eq. 4's points."""
     large = dict(radius=0.3, safety_radius=0.4, omega_max=0.5, v_pref=0.3, v_min=0.1, v_max=0.5)
     from common.scenario import scenario_from_dict
     sc = scenario_from_dict({
@@ -273,6 +274,9 @@ def test_a_short_trip_turns_to_the_robots_right_at_both_ends():
             assert abs(heading[0] * off[1] - heading[1] * off[0]) < 1e-12
         assert np.dot(start_inner - fixed[0], right) > 0.1                  # turned right
         assert np.dot(goal_inner - fixed[-1], right) > 0.1                  # arrives from its right
+        # the tightest turns first: each end's turn stays on its own half of the trip
+        middle = 0.5 * (fixed[0] + fixed[-1])
+        assert np.dot(start_inner - middle, heading) < 0 < np.dot(goal_inner - middle, heading)
     long = ScenarioGeometry(_one_robot((-1.2, 0.0, 0.0), (1.2, 0.0, 0.0)))
     fixed, _, inner = _inner_points(long)
     assert inner[1] == 0.0 and inner[0] == pytest.approx(-1.2 + 0.11)
