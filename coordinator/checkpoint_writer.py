@@ -43,6 +43,17 @@ class CheckpointWriter:
         if self._error is not None:
             raise self._error
 
+    def abandon(self, timeout: float = 5.0) -> None:
+        """close() for a run that is being interrupted or has failed: the last write gets a few
+        seconds, and nothing raised here replaces the exception under way. (A Ctrl-C between
+        the main thread's taking the lock in save() and its `with` block can leave the lock
+        held, so the writer thread may never get it back; close() would wait its full
+        timeout for that.)"""
+        try:
+            self.close(timeout)
+        except OSError:
+            pass
+
     def _run(self) -> None:
         while True:
             with self._cond:

@@ -79,9 +79,12 @@ def plan_over_zenoh(pool: ZenohPool, scenario: Scenario, *, progress: Progress,
         if on_ready is not None:
             on_ready()
         run_coevolution(coevo, pool, on_epoch=on_epoch)
-    finally:
+    except BaseException:
         if writer is not None:
-            writer.close()   # the last checkpoint is on disk when this returns
+            writer.abandon()
+        raise
+    if writer is not None:
+        writer.close()   # the last checkpoint is on disk when this returns
     stats = pool.transport_stats()
     epochs = max(coevo.epoch + 1, 1)
     messages = {**stats, "epochs_including_init": epochs,

@@ -30,3 +30,21 @@ def test_a_failed_write_is_raised_by_close(tmp_path):
     writer.save(Coevolution(load_scenario("scenario1-2")))
     with pytest.raises(OSError):
         writer.close()
+
+
+def test_an_interrupted_run_does_not_wait_out_a_stuck_writer(tmp_path):
+    """A Ctrl-C right after save() took the writer's lock can leave the lock held: the writer
+    thread then never writes again. close() waits its full timeout and raises; abandon(), what
+    an interrupted run calls, gives up after its short one and raises nothing over the
+    interrupt."""
+    import time
+    writer = CheckpointWriter(tmp_path / "checkpoint.json")
+    writer._cond.acquire()                 # the lock a cut-short `with` block leaves behind
+    try:
+        started = time.monotonic()
+        writer.abandon(timeout=0.3)
+        assert time.monotonic() - started < 2.0
+        with pytest.raises(OSError, match="still not written"):
+            writer.close(timeout=0.1)
+    finally:
+        writer._cond.release()
