@@ -48,8 +48,12 @@ def test_progress_lines_and_outputs(tmp_path):
 
 def test_ctrl_c_stops_everything(tmp_path):
     out = tmp_path / "o"
+    # Ctrl-C as a terminal sends it. A job started in the background by a non-interactive
+    # shell inherits SIGINT ignored, and Python then installs no handler: run from such a job,
+    # this test hung 60 s (the run rightly ignored the signal). The run gets the default.
     proc = start_mapp("run", "scenario1-4", "--no-track", "--no-figures", "--out", str(out),
-                      "--epochs", "1000")
+                      "--epochs", "1000",
+                      preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     run_tag = f"-{proc.pid}-"
     agents = wait_for(lambda: len(processes_with(run_tag)) >= 4 and processes_with(run_tag), 60)
     assert agents, "agents did not start"
