@@ -68,7 +68,7 @@ class RationalCurve:
     """One NURBS curve as geomdl B-splines of its homogeneous coordinates and two hodographs."""
 
     def __init__(self, control_points: np.ndarray, weights: np.ndarray, degree: int,
-                 clamped: bool = True):
+                 clamped: bool):
         knots = knot_vector(len(weights), degree, clamped)
         h0 = np.column_stack([control_points * weights[:, None], weights])
         h1, k1 = _hodograph(h0, knots, degree)

@@ -156,7 +156,7 @@ class NurbsBasis:
 
     @classmethod
     def over_moving_domain(cls, n_control: int, degree: int, samples: int,
-                           clamped: bool = False) -> "NurbsBasis":
+                           clamped: bool) -> "NurbsBasis":
         knots = knot_vector(n_control, degree, clamped)
         lo, hi = moving_domain(knots, degree)
         return cls(n_control, degree, np.linspace(lo, hi, samples), knots=knots)

@@ -72,7 +72,7 @@ def write_json(path: str | os.PathLike, data: dict) -> None:
 
 
 def robot_entry(robot_id: str, degree: int, curve: Curve, length: float,
-                clamped: bool = True) -> dict:
+                clamped: bool) -> dict:
     return {
         "id": robot_id,
         "degree": degree,

@@ -102,15 +102,14 @@ def tight_poses(scenario: Scenario) -> list[str]:
     """One line per pose that needs a turning end but has room for none: `mapp run` says so
     before planning. Not an error (such a pose is solvable, the certificate of the generality
     benchmark says as much), but every one measured belonged to a run that found no plan
-    (docs/quality.md, 2026-12-17)."""
-    from .geometry import ObstacleField
+    (docs/quality.md, 2026-12-17). The points come from the scenario's shared geometry, so the
+    planner that follows does not compute them again."""
+    from .problem import geometry_of   # problem imports this module
 
     if not scenario.planner.turning_ends:
         return []
-    field = ObstacleField(scenario.workspace, scenario.obstacles)
     lines = []
-    for robot in scenario.robots:
-        ends = orientation_points(robot, scenario.planner, field.clearance)
+    for robot, ends in zip(scenario.robots, geometry_of(scenario).ends):
         for name in ends.tight:
             x, y, h = robot.start if name == "start" else robot.goal
             lines.append(f"{robot.id}'s {name} ({x:.3f}, {y:.3f}, heading "

@@ -136,9 +136,11 @@ class ScenarioGeometry:
         self.scenario = scenario
         self.config = cfg
         self.field = ObstacleField(scenario.workspace, scenario.obstacles)
+        # each robot's orientation points (`Ends`: also the poses with no room for a turn)
+        self.ends = [self._orientation_points(r) for r in scenario.robots]
         self.encodings = [PathEncoding(r, cfg, departure_max=self.departure_max(i),
-                                       orientation=self._orientation_points(r))
-                          for i, r in enumerate(scenario.robots)]
+                                       orientation=ends)
+                          for i, (r, ends) in enumerate(zip(scenario.robots, self.ends))]
         self.basis = NurbsBasis.over_moving_domain(
             self.encodings[0].n_control, cfg.degree, cfg.samples, clamped=cfg.clamped_knots
         )
