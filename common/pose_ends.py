@@ -22,8 +22,9 @@ trip to the robot's right at both ends: one rule for everyone, so robots swappin
 apart, as the seed plan's bends do), else to the other side. The turns of `_TURNS` are tried
 at radii from the turning radius at v_pref down to v_min (on a short trip from v_min up, so
 that the turn stays on the robot's side of the trip), each judged on the spline it gives
-near the pose (clear of walls and obstacles, curvature within the bound at that speed); if
-none fits, lambda is cut to the straight room as before. Elsewhere nothing changes.
+near the pose (clear of walls and obstacles, curvature within the bound at that speed). A pose
+with room for none of them tries tighter radii at v_min, then a grid of turns (`_grid_turn`);
+if none fits, lambda is cut to the straight room as before. Elsewhere nothing changes.
 """
 from __future__ import annotations
 
@@ -34,6 +35,10 @@ import numpy as np
 from .model import PlannerConfig, Robot, Scenario
 
 _ARC_SLACK = (1.25, 1.0)  # R = this x v / (omega_max (1 - curvature_margin)), widest first
+# A pose with room for none of those tries these radii at v_min (x v_min / omega) last: every
+# candidate is judged on its own spline's curvature, so R is only where the search looks, and
+# the splines of a tighter R still keep the bound on the wide turns of `_TURNS`
+_LAST_SLACK = (0.9, 0.8, 0.7)
 _ARC_CLEAR = 0.005        # m beyond rho + separation_margin the turning curve must keep
 # (tangent distance, turn, distance of the second point) in units of R, tried in this order:
 # wide quarter and eighth turns (their splines peak at about 1.17 / R and 1.02 / R), then
@@ -84,6 +89,13 @@ def orientation_points(robot: Robot, config: PlannerConfig, clearance) -> Ends:
             turned = _turning_points(p, d, radii[order], speeds[order], omega, clearance,
                                      need + _ARC_CLEAR, np.asarray(other[:2], float),
                                      config, side)
+            if turned is None and not short:   # the last resorts: tighter radii, the grid
+                turned = _turning_points(p, d, [k * robot.v_min / omega for k in _LAST_SLACK],
+                                         [robot.v_min] * len(_LAST_SLACK), omega, clearance,
+                                         need + _ARC_CLEAR, np.asarray(other[:2], float),
+                                         config, side)
+                if turned is None:
+                    turned = _grid_turn(p, d, robot, omega, clearance, need + _ARC_CLEAR, config)
             if turned is None and not short:
                 tight.append(name)
         if turned is None:
@@ -137,34 +149,69 @@ def _turning_points(p, d, radii, speeds, omega, clearance, need, other, config,
                     side: float | None = None) -> np.ndarray | None:
     """The two orientation points of a turn from p (heading d), or None if no turn of
     `_TURNS` at the given radii keeps clear and within the curvature bound at its speed on
-    either side. Each candidate is judged on the spline it gives near p (p, as many copies as
-    the encoding has, the two points, then points continuing along the turned heading, as free
-    points would)."""
-    basis = _basis(config)
-    n_control, c = config.n_control, config.pose_copies
+    either side (`_judge_turn`)."""
     left = np.array([-d[1], d[0]])
     if side is None:
         side = 1.0 if float(np.dot(other - p, left)) >= 0.0 else -1.0
-    sides = (side, -side)
     for radius, v in zip(radii, speeds):
         for tangent, turn, spread in _TURNS:
-            for s in sides:
-                r = spread * radius
-                corner = p + tangent * radius * d
-                second = p + s * r * left + r * (np.sin(turn) * d - s * np.cos(turn) * left)
-                heading = np.cos(turn) * d + s * np.sin(turn) * left
-                points = np.empty((n_control, 2))
-                points[:c] = p
-                points[c], points[c + 1] = corner, second
-                steps = np.arange(1, n_control - c - 1)[:, None] * 2.0 * radius
-                points[c + 2:] = second + steps * heading
-                smp = basis.evaluate(points[None], np.ones((1, n_control)))
-                xy = smp.points[0]
-                near = np.hypot(*(xy - p).T) <= 1.2 * float(np.hypot(*(second - p)))
-                kappa = smp.curvature()[0][near]
-                if (np.all(clearance(xy[near]) >= need) and kappa.size
-                        and float(kappa.max()) <= omega / v):
-                    return np.stack([corner, second])
+            for s in (side, -side):
+                found = _judge_turn(p, d, radius, tangent, turn, spread, s, clearance, need,
+                                    omega / v, config)
+                if found is not None:
+                    return found[0]
+    return None
+
+
+# The last resort's grid (units of R at v_min): tangent distance, turn, distance of the second
+# point; judged on the spline within 2 R of the pose at least, the most clearance wins
+_GRID = (np.arange(0.1, 1.61, 0.1), np.radians(np.arange(15.0, 181.0, 15.0)),
+         np.arange(0.4, 2.41, 0.2))
+
+
+def _grid_turn(p, d, robot: Robot, omega, clearance, need, config) -> np.ndarray | None:
+    """A turn for a pose with room for none of `_TURNS`: the candidate of `_GRID` (both
+    sides) that keeps the curvature bound at v_min with the most clearance, or None."""
+    radius = robot.v_min / omega
+    best, best_margin = None, -np.inf
+    for tangent in _GRID[0]:
+        for turn in _GRID[1]:
+            for spread in _GRID[2]:
+                for s in (1.0, -1.0):
+                    found = _judge_turn(p, d, radius, tangent, turn, spread, s, clearance, need,
+                                        omega / robot.v_min, config, window=2.0 * radius)
+                    if found is not None and found[1] > best_margin:
+                        best, best_margin = found
+    return best
+
+
+def _judge_turn(p, d, radius, tangent, turn, spread, side, clearance, need, kappa_max, config,
+                window: float = 0.0) -> tuple[np.ndarray, float] | None:
+    """One candidate turn: the orientation points (corner on the heading line, then the
+    second point `spread` R along a turn of `turn` to `side`) and the clearance they keep
+    beyond `need`, or None if the spline they give near p (p, as many copies as the encoding
+    has, the two points, then points continuing along the turned heading, as free points
+    would) comes closer than `need` to walls and obstacles or bends more than `kappa_max`.
+    Near p: within 1.2 x the second point's distance, and at least `window`."""
+    basis = _basis(config)
+    n_control, c = config.n_control, config.pose_copies
+    left = np.array([-d[1], d[0]])
+    r = spread * radius
+    corner = p + tangent * radius * d
+    second = p + side * r * left + r * (np.sin(turn) * d - side * np.cos(turn) * left)
+    heading = np.cos(turn) * d + side * np.sin(turn) * left
+    points = np.empty((n_control, 2))
+    points[:c] = p
+    points[c], points[c + 1] = corner, second
+    steps = np.arange(1, n_control - c - 1)[:, None] * 2.0 * radius
+    points[c + 2:] = second + steps * heading
+    smp = basis.evaluate(points[None], np.ones((1, n_control)))
+    xy = smp.points[0]
+    near = np.hypot(*(xy - p).T) <= max(1.2 * float(np.hypot(*(second - p))), window)
+    kappa = smp.curvature()[0][near]
+    margin = float(np.min(clearance(xy[near]) - need)) if kappa.size else -np.inf
+    if margin >= 0.0 and float(kappa.max()) <= kappa_max:
+        return np.stack([corner, second]), margin
     return None
 
 

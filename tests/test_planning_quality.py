@@ -283,18 +283,17 @@ def test_a_short_trip_turns_to_the_robots_right_at_both_ends():
 
 
 def test_mapp_run_notes_a_pose_with_no_room_for_a_turning_end(tmp_path):
-    """Facing the top wall 0.19 m away (0.08 m beyond rho): plannable (a turn at v_min fits,
-    the generality benchmark's certificate says so), but no turning end fits the spline, and
-    every measured run with such a pose failed to plan, so `mapp run` says so before planning. The paper's scenarios have no such pose."""
+    """Facing the top wall 0.17 m away (0.06 m beyond rho): no turning end fits the spline,
+    not even the last resorts', and every measured run with such a pose failed to plan, so
+    `mapp run` says so before planning. The paper's scenarios have no such pose."""
     import json
 
     from common.pose_ends import tight_poses
     from helpers import mapp
     doc = {"workspace": {"xmin": -1.6, "ymin": -1.0, "xmax": 1.6, "ymax": 1.0},
-           "robots": [{"id": "a", "start": [0.0, 0.81, np.pi / 2], "goal": [1.0, 0.0, 0.0]}]}
-    (line,) = tight_poses(_one_robot((0.0, 0.81, np.pi / 2), (1.0, 0.0, 0.0)))
-    assert line.startswith("a's start (0.000, 0.810, heading 90.0 deg)")
-    assert tight_poses(_one_robot((0.0, 0.8, np.pi / 2), (1.0, 0.0, 0.0))) == []
+           "robots": [{"id": "a", "start": [0.0, 0.83, np.pi / 2], "goal": [1.0, 0.0, 0.0]}]}
+    (line,) = tight_poses(_one_robot((0.0, 0.83, np.pi / 2), (1.0, 0.0, 0.0)))
+    assert line.startswith("a's start (0.000, 0.830, heading 90.0 deg)")
     for name in ("scenario1-8", "scenario2", "scenario3"):
         assert tight_poses(load_scenario(name)) == []
     path = tmp_path / "tight.json"
@@ -302,7 +301,36 @@ def test_mapp_run_notes_a_pose_with_no_room_for_a_turning_end(tmp_path):
     proc = mapp("run", str(path), "--transport", "inprocess", "--no-track", "--no-figures",
                 "--epochs", "1", "--evaluations", "50", "--out", str(tmp_path / "o"))
     assert proc.returncode in (0, 3), proc.stderr
-    assert "note: a's start (0.000, 0.810" in proc.stderr
+    assert "note: a's start (0.000, 0.830" in proc.stderr
+
+
+def test_a_pose_with_room_for_no_usual_turn_gets_a_tighter_one_and_plans():
+    """Facing the wall 0.19 m away, none of the wide turns fits (the spline brushes the
+    wall or bends too much); the last resorts (tighter radii, then a grid of turns judged on
+    the spline) find one that keeps clear at v_min, and the planner then finds a plan the
+    dense check accepts. Before them the pose was tight and every such run failed."""
+    from common.pose_ends import _TURNS, _judge_turn
+    from common.validate import validate_plan
+    sc = _one_robot((0.0, 0.81, np.pi / 2), (1.0, 0.0, 0.0))
+    geo = ScenarioGeometry(sc)
+    robot, cfg = sc.robots[0], sc.planner
+    omega = (1.0 - cfg.curvature_margin) * robot.omega_max
+    need = robot.safety_radius + cfg.separation_margin + 0.005
+    clearance = geo.field.clearance
+    p, d = np.array([0.0, 0.81]), np.array([0.0, 1.0])
+    for v in (robot.v_pref, robot.v_min):
+        for slack in (1.25, 1.0):
+            for turn in _TURNS:
+                for side in (1.0, -1.0):
+                    assert _judge_turn(p, d, slack * v / omega, *turn, side, clearance, need,
+                                       omega / v, cfg) is None
+    assert geo.ends[0].tight == ()
+    fixed, near, inner = _inner_points(geo)
+    assert near[0] == pytest.approx(0.0) and inner[0] != pytest.approx(0.0)   # a turn
+    from coordinator.outputs import build_plan
+    sc = sc.with_planner(epochs=8)
+    plan = build_plan(run_coevolution(Coevolution(sc), InProcessPool(sc)))
+    assert plan["feasible"] and validate_plan(plan, sc).feasible
 
 
 def test_displacement_bound_grows_with_the_robot():
