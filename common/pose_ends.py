@@ -159,7 +159,7 @@ def _turning_points(p, d, radii, speeds, omega, clearance, need, other, config,
                 found = _judge_turn(p, d, radius, tangent, turn, spread, s, clearance, need,
                                     omega / v, config)
                 if found is not None:
-                    return found[0]
+                    return found
     return None
 
 
@@ -171,47 +171,62 @@ _GRID = (np.arange(0.1, 1.61, 0.1), np.radians(np.arange(15.0, 181.0, 15.0)),
 
 def _grid_turn(p, d, robot: Robot, omega, clearance, need, config) -> np.ndarray | None:
     """A turn for a pose with room for none of `_TURNS`: the candidate of `_GRID` (both
-    sides) that keeps the curvature bound at v_min with the most clearance, or None."""
+    sides) that keeps the curvature bound at v_min with the most clearance, or None. The same
+    judgement as `_judge_turn`'s with a window of 2 R, for all candidates in one batch."""
     radius = robot.v_min / omega
-    best, best_margin = None, -np.inf
-    for tangent in _GRID[0]:
-        for turn in _GRID[1]:
-            for spread in _GRID[2]:
-                for s in (1.0, -1.0):
-                    found = _judge_turn(p, d, radius, tangent, turn, spread, s, clearance, need,
-                                        omega / robot.v_min, config, window=2.0 * radius)
-                    if found is not None and found[1] > best_margin:
-                        best, best_margin = found
-    return best
+    tangent, turn, spread, side = (a.ravel() for a in np.meshgrid(*_GRID, (1.0, -1.0),
+                                                                   indexing="ij"))
+    corner, second, points = _turn_points(p, d, radius, tangent, turn, spread, side, config)
+    smp = _basis(config).evaluate(points, np.ones(points.shape[:2]))
+    xy = smp.points                                                   # (K, S, 2)
+    reach = np.maximum(1.2 * np.hypot(*(second - p).T), 2.0 * radius)
+    near = np.hypot(xy[..., 0] - p[0], xy[..., 1] - p[1]) <= reach[:, None]
+    margin = np.full(near.shape, np.inf)
+    margin[near] = clearance(xy[near]) - need
+    kappa = np.where(near, smp.curvature(), 0.0)
+    margin = margin.min(axis=1)
+    ok = (margin >= 0.0) & (kappa.max(axis=1) <= omega / robot.v_min)
+    if not ok.any():
+        return None
+    k = int(np.argmax(np.where(ok, margin, -np.inf)))
+    return np.stack([corner[k], second[k]])
 
 
-def _judge_turn(p, d, radius, tangent, turn, spread, side, clearance, need, kappa_max, config,
-                window: float = 0.0) -> tuple[np.ndarray, float] | None:
-    """One candidate turn: the orientation points (corner on the heading line, then the
-    second point `spread` R along a turn of `turn` to `side`) and the clearance they keep
-    beyond `need`, or None if the spline they give near p (p, as many copies as the encoding
-    has, the two points, then points continuing along the turned heading, as free points
-    would) comes closer than `need` to walls and obstacles or bends more than `kappa_max`.
-    Near p: within 1.2 x the second point's distance, and at least `window`."""
-    basis = _basis(config)
+def _turn_points(p, d, radius, tangent, turn, spread, side, config):
+    """Candidate turns (arrays of K values each, or scalars): the corner on the heading line,
+    the second point `spread` R along a turn of `turn` to `side`, and the control points
+    (K, Np, 2) of the spline they give near p (p, as many copies as the encoding has, the two
+    points, then points continuing along the turned heading, as free points would)."""
+    tangent, turn, spread, side = np.broadcast_arrays(*(np.atleast_1d(np.asarray(a, float))
+                                                        for a in (tangent, turn, spread, side)))
     n_control, c = config.n_control, config.pose_copies
     left = np.array([-d[1], d[0]])
-    r = spread * radius
-    corner = p + tangent * radius * d
-    second = p + side * r * left + r * (np.sin(turn) * d - side * np.cos(turn) * left)
-    heading = np.cos(turn) * d + side * np.sin(turn) * left
-    points = np.empty((n_control, 2))
-    points[:c] = p
-    points[c], points[c + 1] = corner, second
-    steps = np.arange(1, n_control - c - 1)[:, None] * 2.0 * radius
-    points[c + 2:] = second + steps * heading
-    smp = basis.evaluate(points[None], np.ones((1, n_control)))
+    r = (spread * radius)[:, None]
+    sn, cs, sd = np.sin(turn)[:, None], np.cos(turn)[:, None], side[:, None]
+    corner = p + (tangent * radius)[:, None] * d
+    second = p + sd * r * left + r * (sn * d - sd * cs * left)
+    heading = cs * d + sd * sn * left
+    points = np.empty((len(turn), n_control, 2))
+    points[:, :c] = p
+    points[:, c], points[:, c + 1] = corner, second
+    steps = np.arange(1, n_control - c - 1)[None, :, None] * 2.0 * radius
+    points[:, c + 2:] = second[:, None] + steps * heading[:, None]
+    return corner, second, points
+
+
+def _judge_turn(p, d, radius, tangent, turn, spread, side, clearance, need, kappa_max,
+                config) -> np.ndarray | None:
+    """One candidate turn (`_turn_points`): its orientation points, or None if the spline
+    they give near p (within 1.2 x the second point's distance) comes closer than `need` to
+    walls and obstacles or bends more than `kappa_max`."""
+    corner, second, points = _turn_points(p, d, radius, tangent, turn, spread, side, config)
+    smp = _basis(config).evaluate(points, np.ones(points.shape[:2]))
     xy = smp.points[0]
-    near = np.hypot(*(xy - p).T) <= max(1.2 * float(np.hypot(*(second - p))), window)
+    near = np.hypot(*(xy - p).T) <= 1.2 * float(np.hypot(*(second[0] - p)))
     kappa = smp.curvature()[0][near]
-    margin = float(np.min(clearance(xy[near]) - need)) if kappa.size else -np.inf
-    if margin >= 0.0 and float(kappa.max()) <= kappa_max:
-        return np.stack([corner, second]), margin
+    if (np.all(clearance(xy[near]) >= need) and kappa.size
+            and float(kappa.max()) <= kappa_max):
+        return np.stack([corner[0], second[0]])
     return None
 
 
