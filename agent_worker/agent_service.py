@@ -15,9 +15,9 @@ from dataclasses import replace
 
 import zenoh
 
-from common.coevolution import AgentCore
-from common.encoding import Curve
-from common.scenario import ScenarioError, scenario_from_dict
+from common.planner.agent import AgentCore
+from common.curves.encoding import Curve
+from common.world.scenario import ScenarioError, scenario_from_dict
 from common.wire import protocol as P
 
 from .worker import Worker, run_worker, worker_arguments
@@ -194,7 +194,7 @@ class AgentService(Worker):
 
 def main(argv: list[str] | None = None) -> int:
     args = worker_arguments("mapp-agent", __doc__.splitlines()[0]).parse_args(argv)
-    from common.kernels import CompiledUnavailable, warm
+    from common.planner.kernels import CompiledUnavailable, warm
     try:
         warm()   # fail here, not inside the first request
     except CompiledUnavailable as exc:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.model import Robot
+from common.world.model import Robot
 from common.ros2 import messages
 from common.ros2.cdr import CdrError
 from common.ros2.names import RosNameError, check_namespace

@@ -16,7 +16,7 @@ import time
 
 import zenoh
 
-from common.scenario import ScenarioError, scenario_from_dict
+from common.world.scenario import ScenarioError, scenario_from_dict
 from common.tracking.clock import PROGRESS_EVERY, ProgressMonitor, SharedClock, monitored_progress
 from common.tracking.execution import ExecutionStop
 from common.tracking.from_plan import TrackOptions, load_model_factory, make_tracker
@@ -318,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         log(f"mapp-tracker: {exc}")
         return 2
-    from common.kernels import CompiledUnavailable
+    from common.planner.kernels import CompiledUnavailable
     from common.tracking.nearest_segment import warm
     try:
         warm()   # fail here, not at the first control step

@@ -41,8 +41,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
-from common.geometry import ObstacleField
-from common.model import Robot, Scenario
+from common.world.obstacle_field import ObstacleField
+from common.world.model import Robot, Scenario
 
 SLACK = 1e-6          # m, kept beyond every clearance the certificate relies on
 POSE_MARGIN = 0.05    # m: starts (and goals) pairwise at least rho_i + rho_j + this apart

@@ -16,8 +16,8 @@ from dataclasses import replace
 from pathlib import Path
 
 import common.blas  # noqa: F401  (one BLAS thread)
-from common.coevolution import Coevolution, InProcessPool, run_coevolution
-from common.scenario import load_scenario
+from common.planner.coevolution import Coevolution, InProcessPool, run_coevolution
+from common.world.scenario import load_scenario
 from common.tracking.margins import max_safe_disturbance
 from coordinator.outputs import build_plan
 from coordinator.pipeline import track_options

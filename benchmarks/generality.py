@@ -21,7 +21,7 @@ same recipes, so its instances are new ones of the same families; `--run` plans 
 Robot models run from the paper's (rho 0.1075 m, omega_max 0.8 rad/s, v 0.05-0.1 m/s) to large,
 slow-turning ones (rho 0.4 m, omega_max 0.5 rad/s, v 0.1-0.5 m/s); some teams mix models.
 
-Every instance passes `common.scenario.scenario_from_dict` and `benchmarks.certificate.certify`
+Every instance passes `common.world.scenario.scenario_from_dict` and `benchmarks.certificate.certify`
 (a constructive proof that it is solvable under the planner's model); a draw that fails either
 is thrown away and drawn again from the next attempt number, so the files are a fixed function
 of the seeds.
@@ -40,7 +40,7 @@ import numpy as np
 from shapely.geometry import MultiPoint, Polygon, box
 from shapely.ops import unary_union
 
-from common.scenario import ScenarioError, scenario_from_dict
+from common.world.scenario import ScenarioError, scenario_from_dict
 
 from .certificate import (CLEARANCE_MARGIN, TURN_FACTOR, certify, circle_centres,
                           turning_radius)
@@ -124,8 +124,8 @@ def _random_poses(rng, n, models, ws, obstacles, *, near: float | None = None,
     by at most rho + near), starts (and goals) rho_i + rho_j + 0.05 m apart, and a turning
     circle free at each (headings that have none are drawn again, as the certificate would
     refuse them)."""
-    from common.geometry import ObstacleField
-    from common.model import Workspace
+    from common.world.obstacle_field import ObstacleField
+    from common.world.model import Workspace
     field_ = ObstacleField(Workspace(**ws), tuple(tuple(map(tuple, o["polygon"]))
                                                    for o in obstacles))
     placed = {"start": [], "goal": []}

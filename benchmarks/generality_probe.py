@@ -18,11 +18,11 @@ import time
 import numpy as np
 from shapely.geometry import Point, Polygon, box
 
-from common.coevolution import Coevolution, InProcessPool, run_coevolution
-from common.plan import make_plan
-from common.problem import evaluate_solution
-from common.scenario import scenario_from_dict
-from common.validate import validate_plan
+from common.planner.coevolution import Coevolution, InProcessPool, run_coevolution
+from common.plans.plan import make_plan
+from common.planner.problem import evaluate_solution
+from common.world.scenario import scenario_from_dict
+from common.plans.validate import validate_plan
 
 LARGE = dict(radius=0.3, safety_radius=0.4, omega_max=0.5, v_pref=0.3, v_min=0.1, v_max=0.5)
 PAPER = dict(radius=0.055, safety_radius=0.1075, omega_max=0.8, v_pref=0.1, v_min=0.05, v_max=0.1)
@@ -160,7 +160,7 @@ FAMILIES = {
 
 def run_one(doc, seed: int, overrides: dict) -> dict:
     if isinstance(doc, str):   # a built-in scenario
-        from common.scenario import load_scenario
+        from common.world.scenario import load_scenario
         sc = load_scenario(doc).with_planner(seed=seed, **overrides)
     else:
         sc = scenario_from_dict(doc, doc["name"]).with_planner(seed=seed, **overrides)

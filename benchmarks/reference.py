@@ -1,12 +1,12 @@
 """The per-candidate reference evaluator: the same cost and constraints as
-`common.problem.RobotProblem.evaluate`, computed one candidate at a time as a careful
+`common.planner.problem.RobotProblem.evaluate`, computed one candidate at a time as a careful
 implementation with the usual libraries would, the way the paper's code works (one decision
 vector per call, no batching across candidates).
 
 Per candidate:
 
 * the curve: geomdl evaluates the B-spline of the homogeneous control points (x w, y w, w) on
-  the planner's knot vector (`common.nurbs.knot_vector`) at the sample parameters, and
+  the planner's knot vector (`common.curves.nurbs.knot_vector`) at the sample parameters, and
   its first two hodographs (the derivative B-splines, degree k - 1 and k - 2, whose control
   points are the scaled differences of the curve's), with `evaluate_list`. The rational
   position and derivatives follow by the quotient rule (numpy). This is geomdl's fast path: its
@@ -42,11 +42,13 @@ import shapely
 from geomdl import BSpline
 from shapely.geometry import Polygon
 
-from common.encoding import Curve
-from common.nurbs import knot_vector, moving_domain
-from common.problem import _REFINE, _REFINE_FROM, _REFINE_SLOW, ScenarioGeometry
+from common.curves.encoding import Curve
+from common.curves.nurbs import knot_vector, moving_domain
+from common.planner.scenario_geometry import REFINE as _REFINE
+from common.planner.scenario_geometry import ScenarioGeometry
+from common.planner.problem import _REFINE_FROM, _REFINE_SLOW
 
-_STATIONARY_FRACTION = 1e-4  # as common.nurbs
+_STATIONARY_FRACTION = 1e-4  # as common.curves.nurbs
 
 
 def _hodograph(ctrl: np.ndarray, knots: np.ndarray, degree: int) -> tuple[np.ndarray, np.ndarray]:

@@ -6,7 +6,7 @@ uniformly at least `wall_margin` from the walls; starts are pairwise at least `m
 apart, and so are goals; every robot travels at least `min_travel` of the arena's width; the
 heading points roughly at the goal (within +-0.4 rad), so the orientation control points do not
 force a U-turn at the start. The draw is a fixed function of (seed, N), and the result is
-validated by `common.scenario.scenario_from_dict` like any scenario file.
+validated by `common.world.scenario.scenario_from_dict` like any scenario file.
 """
 from __future__ import annotations
 
@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from common.model import Scenario
-from common.scenario import scenario_from_dict
+from common.world.model import Scenario
+from common.world.scenario import scenario_from_dict
 
 AREA_PER_ROBOT = 0.8   # m^2, as the paper's scenario1-8 (3.2 x 2.0 m, 8 robots)
 ASPECT = 1.6           # width / height, as the Robotarium

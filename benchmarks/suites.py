@@ -55,9 +55,10 @@ def _cpu_rate(fn, count: int, min_cpu: float, min_reps: int = 1) -> tuple[float,
 
 def evaluator_setup(name: str, quick: bool = False):
     """Robot 0 of `name` against the others' straight references, a population around it."""
-    from common.coevolution import AgentCore
-    from common.problem import RobotProblem, ScenarioGeometry
-    from common.scenario import load_scenario
+    from common.planner.agent import AgentCore
+    from common.planner.problem import RobotProblem
+    from common.planner.scenario_geometry import ScenarioGeometry
+    from common.world.scenario import load_scenario
 
     from .reference import ReferenceProblem
 
@@ -76,7 +77,7 @@ def evaluator_setup(name: str, quick: bool = False):
 
 
 def throughput(cfg: BenchConfig) -> dict:
-    from common.coevolution import EvolveRequest, SharedCurve
+    from common.planner.messages import EvolveRequest, SharedCurve
 
     names = ("scenario1-2",) if cfg.quick else ("scenario1-8", "scenario3")
     n_ref = 2 if cfg.quick else 20
@@ -84,7 +85,7 @@ def throughput(cfg: BenchConfig) -> dict:
     out = {"scenarios": {}, "method": (
         "Robot 0 of the scenario against the other robots' straight references; one population "
         "of the planner's initial size P drawn by AgentCore.explicit_memory (epoch 1, fixed "
-        "seed). batched: RobotProblem.evaluate (the compiled kernels of common.kernels) on the "
+        "seed). batched: RobotProblem.evaluate (the compiled kernels of common.planner.kernels) on the "
         f"whole population, repeated for at least {min_cpu:g} CPU s; batched_p1: the same "
         "evaluator one candidate per call; numpy: RobotProblem.evaluate_numpy (the numpy "
         "evaluator the kernels replaced) on the whole population; reference: "

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import argparse
 
-from common.feasibility import Unplannable, check_plannable
-from common.model import Scenario
-from common.scenario import ScenarioError, load_scenario
+from common.world.feasibility import Unplannable, check_plannable
+from common.world.model import Scenario
+from common.world.scenario import ScenarioError, load_scenario
 
 
 def add_planner_arguments(p: argparse.ArgumentParser) -> None:

@@ -10,9 +10,9 @@ from __future__ import annotations
 import threading
 from pathlib import Path
 
-from common import checkpoint
-from common.coevolution import Coevolution
-from common.plan import atomic_write_text, json_text
+from common.plans import checkpoint
+from common.planner.coevolution import Coevolution
+from common.plans.plan import atomic_write_text, json_text
 
 
 class CheckpointWriter:

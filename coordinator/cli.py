@@ -8,8 +8,8 @@ import sys
 import time
 from pathlib import Path
 
-from common.plan import PlanError, read_plan
-from common.scenario import ScenarioError, builtin_names, load_scenario, scenario_from_dict
+from common.plans.plan import PlanError, read_plan
+from common.world.scenario import ScenarioError, builtin_names, load_scenario, scenario_from_dict
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INFEASIBLE = 0, 1, 2, 3
 EXIT_EXECUTION = 4   # tracked, and the execution failed: body overlap, outside a tube, fault stop
@@ -67,7 +67,7 @@ def cmd_scenarios() -> int:
 
 
 def cmd_validate(args) -> int:
-    from common.validate import validate_plan
+    from common.plans.validate import validate_plan
     try:
         plan = read_plan(args.plan)
         if args.scenario:
@@ -115,7 +115,7 @@ def cmd_run(args) -> int:
                   f"{scenario.planner.seed}, schedule {scenario.planner.schedule}, "
                   f"{scenario.planner.epochs} epochs x {scenario.planner.evaluations} evaluations"
                   f"{_extra(scenario.planner)}, transport {args.transport}")
-    from common.pose_ends import tight_poses
+    from common.planner.pose_ends import tight_poses
     for line in tight_poses(scenario):
         progress.note(f"mapp run: note: {line}")
     problem = compile_evaluator(progress)
@@ -176,7 +176,7 @@ def run_outcome(result, out: Path, progress, started: float, *, figures: bool) -
 def compile_evaluator(progress) -> str | None:
     """Compile the evaluator (or load it from numba's cache) before any agent starts, so that
     the agents load it instead of each compiling it; a reason where it cannot run here."""
-    from common.kernels import CompiledUnavailable, warm
+    from common.planner.kernels import CompiledUnavailable, warm
     began = time.perf_counter()
     try:
         warm()

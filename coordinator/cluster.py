@@ -15,10 +15,10 @@ from pathlib import Path
 
 import zenoh
 
-from common import checkpoint
-from common.coevolution import Coevolution
-from common.model import Scenario
-from common.scenario import ScenarioError
+from common.plans import checkpoint
+from common.planner.coevolution import Coevolution
+from common.world.model import Scenario
+from common.world.scenario import ScenarioError
 from common.wire import protocol as P
 from common.wire.session import config_from_env_and_args, open_session
 
@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     if problem:
         print(f"mapp-coordinator: {problem}", file=sys.stderr)
         return 2
-    from common.kernels import CompiledUnavailable, warm
+    from common.planner.kernels import CompiledUnavailable, warm
     try:
         warm()   # the coordinator evaluates complete solutions with the same kernels
     except CompiledUnavailable as exc:

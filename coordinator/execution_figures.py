@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from common.model import Scenario
-from common.validate import dense_curve
+from common.world.model import Scenario
+from common.plans.validate import dense_curve
 
 from .execution_report import held_share
 from .figures import _save, draw_workspace, plt, robot_colours

@@ -12,8 +12,8 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon as PolygonPatch  # noqa: E402
 from shapely.geometry import LineString  # noqa: E402
 
-from common.model import Scenario  # noqa: E402
-from common.validate import dense_curve  # noqa: E402
+from common.world.model import Scenario  # noqa: E402
+from common.plans.validate import dense_curve  # noqa: E402
 
 
 def robot_colours(n: int) -> list:

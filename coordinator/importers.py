@@ -7,8 +7,8 @@ from pathlib import Path
 
 from common.importers import ImportFormatError
 from common.importers.toml_out import toml_text
-from common.plan import atomic_write_text
-from common.scenario import ScenarioError, scenario_from_dict
+from common.plans.plan import atomic_write_text
+from common.world.scenario import ScenarioError, scenario_from_dict
 
 EXIT_OK, EXIT_USAGE = 0, 2
 

@@ -6,10 +6,10 @@ import re
 import time
 from pathlib import Path
 
-from common.coevolution import Coevolution
-from common.plan import REPORT_FORMAT, make_plan, write_json
-from common.problem import evaluate_solution
-from common.validate import validate_plan
+from common.planner.coevolution import Coevolution
+from common.plans.plan import REPORT_FORMAT, make_plan, write_json
+from common.planner.problem import evaluate_solution
+from common.plans.validate import validate_plan
 
 
 def build_plan(coevo: Coevolution) -> dict:

@@ -8,10 +8,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from common.coevolution import Coevolution
-from common.model import Scenario
+from common.planner.coevolution import Coevolution
+from common.world.model import Scenario
 from common.process import peak_rss_mb
-from common.scenario import ScenarioError
+from common.world.scenario import ScenarioError
 from common.tracking.execution import Execution
 from common.tracking.from_plan import (TrackOptions, departure, margin_problems,
                                        safe_disturbance)

@@ -9,8 +9,8 @@ from typing import Callable, Iterator
 
 import zenoh
 
-from common.coevolution import Coevolution, InProcessPool, run_coevolution
-from common.model import Scenario
+from common.planner.coevolution import Coevolution, InProcessPool, run_coevolution
+from common.world.model import Scenario
 from common.wire import protocol as P
 
 from .checkpoint_writer import CheckpointWriter

@@ -14,9 +14,10 @@ from typing import Callable
 
 import zenoh
 
-from common.coevolution import EpochRecord, EvolveRequest, EvolveResult
-from common.encoding import Curve
-from common.model import Scenario
+from common.planner.coevolution import EpochRecord
+from common.planner.messages import EvolveRequest, EvolveResult
+from common.curves.encoding import Curve
+from common.world.model import Scenario
 from common.wire import protocol as P
 from common.wire.endpoint import Endpoint
 

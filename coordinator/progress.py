@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 import time
 
-from common.coevolution import EpochRecord
+from common.planner.coevolution import EpochRecord
 
 
 class Progress:

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 from agent_worker.ros2_output import (Ros2Settings, add_ros2_arguments, robot_namespace,
                                       ros2_settings)
-from common.model import Scenario
+from common.world.model import Scenario
 from common.ros2.names import RosNameError
-from common.scenario import ScenarioError
+from common.world.scenario import ScenarioError
 
 
 def add_run_arguments(p) -> None:

@@ -10,7 +10,7 @@ from typing import Callable, Protocol
 
 import zenoh
 
-from common.model import Scenario
+from common.world.model import Scenario
 from common.tracking.clock import LockstepClock
 from common.tracking.execution import Execution
 from common.tracking.from_plan import TrackOptions, make_tracker

@@ -8,8 +8,8 @@ import sys
 import time
 from pathlib import Path
 
-from common.coevolution import Coevolution, InProcessPool, run_coevolution
-from common.scenario import load_scenario
+from common.planner.coevolution import Coevolution, InProcessPool, run_coevolution
+from common.world.scenario import load_scenario
 from coordinator.outputs import build_plan
 
 SMALL = ["--epochs", "3", "--evaluations", "300"]

@@ -15,9 +15,10 @@ from benchmarks import report  # noqa: E402
 from benchmarks.__main__ import main as bench_main  # noqa: E402
 from benchmarks.reference import ReferenceProblem  # noqa: E402
 from benchmarks.scenarios import arena, generated_scenario, generated_scenario_dict  # noqa: E402
-from common.coevolution import AgentCore  # noqa: E402
-from common.problem import RobotProblem, ScenarioGeometry  # noqa: E402
-from common.scenario import load_scenario, scenario_from_dict  # noqa: E402
+from common.planner.agent import AgentCore  # noqa: E402
+from common.planner.problem import RobotProblem  # noqa: E402
+from common.planner.scenario_geometry import ScenarioGeometry
+from common.world.scenario import load_scenario, scenario_from_dict  # noqa: E402
 
 # Documented in benchmarks/reference.py: both integrate the same samples, only the basis
 # evaluation (geomdl vs scipy matrices) differs at rounding level.
@@ -121,9 +122,9 @@ def _fake_results() -> dict:
                         "speedup": st(2.0), "no_worse": True}},
         "profile": {"profiler": "p", "runs": {"inprocess": {
             "command": "mapp run scenario1-8", "exit": 0, "duration_s": 30.0, "cpu_s": 29.0,
-            "top_inclusive": [{"function": "RobotProblem._temporal (common/problem.py:1)",
+            "top_inclusive": [{"function": "RobotProblem._temporal (common/planner/problem.py:1)",
                                "s": 16.2, "pct": 54.0}],
-            "top_self": [{"function": "interp_rows (common/problem.py:2)", "s": 8.0,
+            "top_self": [{"function": "interp_rows (common/planner/problem.py:2)", "s": 8.0,
                           "pct": 26.7}]}}},
         "paper": {"command": "c", "budget": "paper", "rows": [
             {"scenario": "scenario1-8", "seed": s, "feasible": True, "valid": s == 1,
@@ -151,7 +152,7 @@ def test_markdown_generator_makes_the_tables_and_keeps_the_profile_section(tmp_p
     assert "| 32 | 6.40 x 4.00 | 20 |" in text
     assert "parallel schedule >= 1.6x faster than ring" in text and "2.00x" in text
     assert "My findings: _temporal is 54 %." in text
-    assert "| `RobotProblem._temporal (common/problem.py:1)` | 16.2 | 54.0 |" in text
+    assert "| `RobotProblem._temporal (common/planner/problem.py:1)` | 16.2 | 54.0 |" in text
     # the planning-core acceptance: one of two plans not validated is a target not met
     assert "| scenario1-8 | 2 | yes | no | 2 | 2062.00 |" in text
     assert "| 1/2; not: scenario1-8 (1) | **no** |" in text

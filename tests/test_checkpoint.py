@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import pytest
 
-from common import checkpoint
-from common.coevolution import Coevolution
-from common.scenario import load_scenario
+from common.plans import checkpoint
+from common.planner.coevolution import Coevolution
+from common.world.scenario import load_scenario
 from coordinator.checkpoint_writer import CheckpointWriter
 
 

@@ -12,12 +12,15 @@ import dataclasses
 import numpy as np
 import pytest
 
-from common.coevolution import (AgentCore, Coevolution, EpsilonLevel, EvolveRequest, EvolveResult,
-                                InProcessPool, agent_rng, run_coevolution, run_epoch)
-from common.model import PlannerConfig
-from common.problem import Evaluation, ScenarioGeometry, evaluate_solution
-from common.scenario import load_scenario
-from common.solution import SolutionTerms
+from common.planner.agent import AgentCore, agent_rng
+from common.planner.coevolution import Coevolution, InProcessPool, run_coevolution, run_epoch
+from common.planner.ranking import EpsilonLevel
+from common.planner.messages import EvolveRequest, EvolveResult
+from common.world.model import PlannerConfig
+from common.planner.problem import Evaluation, evaluate_solution
+from common.planner.scenario_geometry import ScenarioGeometry
+from common.world.scenario import load_scenario
+from common.planner.solution import SolutionTerms
 
 
 class ScriptedPool:
@@ -316,7 +319,7 @@ def test_a_feasible_run_gets_no_extra_epochs():
 def test_epoch_0_seed_plan_comes_from_the_coordinator_over_the_wire():
     """The coordinator computes the seed plan once; an agent given its part over the wire
     plans exactly as one that computes the plan itself, without computing it."""
-    from common import seed_plan
+    from common.planner import seed_plan
     from common.wire import protocol as P
     sc = load_scenario("scenario3").with_planner(seed=2)
     coevo = Coevolution(sc)

@@ -1,4 +1,4 @@
-"""The compiled evaluator (common.kernels) against the numpy one (RobotProblem.evaluate_numpy)."""
+"""The compiled evaluator (common.planner.kernels) against the numpy one (RobotProblem.evaluate_numpy)."""
 from __future__ import annotations
 
 import os
@@ -11,11 +11,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common import kernels
-from common.coevolution import AgentCore
-from common.model import PlannerConfig, Robot, Scenario, Workspace
-from common.problem import RobotProblem, ScenarioGeometry
-from common.scenario import builtin_names, load_scenario
+from common import compiled
+from common.planner import kernels
+from common.planner.agent import AgentCore
+from common.world.model import PlannerConfig, Robot, Scenario, Workspace
+from common.planner.problem import RobotProblem
+from common.planner.scenario_geometry import ScenarioGeometry
+from common.world.scenario import builtin_names, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 FIELDS = ("cost", "violation", "clearance", "curvature", "temporal", "length", "travel_time",
@@ -107,9 +109,9 @@ def test_compiled_result_does_not_depend_on_blas_threads(tmp_path):
     """The same evaluation in processes started with 1 and with 2 BLAS threads, bit for bit."""
     script = (
         "import sys, numpy as np\n"
-        "from common.scenario import load_scenario\n"
-        "from common.problem import ScenarioGeometry, RobotProblem\n"
-        "from common.coevolution import AgentCore\n"
+        "from common.world.scenario import load_scenario\n"
+        "from common.planner.problem import ScenarioGeometry, RobotProblem\n"
+        "from common.planner.coevolution import AgentCore\n"
         "sc = load_scenario('scenario3'); g = ScenarioGeometry(sc)\n"
         "c = {j: g.encodings[j].straight_reference() for j in range(4)}\n"
         "x = AgentCore(sc, 2, g).explicit_memory(c[2], np.random.default_rng(5), 117, epoch=1)\n"
@@ -129,7 +131,7 @@ def test_compiled_result_does_not_depend_on_blas_threads(tmp_path):
 
 def test_warm_module_compiles_into_the_given_cache(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT), NUMBA_CACHE_DIR=str(tmp_path / "cache"))
-    done = subprocess.run([sys.executable, "-m", "common.kernels", "--warm"], env=env,
+    done = subprocess.run([sys.executable, "-m", "common.planner.kernels", "--warm"], env=env,
                           capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "compiled evaluator ready" in done.stdout
@@ -158,7 +160,7 @@ def test_cache_dir_falls_back_to_the_temporary_folder_without_a_writable_home(mo
 
 
 def test_warm_without_numba_fails_with_one_line(monkeypatch):
-    monkeypatch.setattr(kernels, "_IMPORT_ERROR", ImportError("No module named 'numba'"))
+    monkeypatch.setattr(compiled, "_IMPORT_ERROR", ImportError("No module named 'numba'"))
     with pytest.raises(kernels.CompiledUnavailable) as info:
         kernels.warm()
     assert "numba" in str(info.value) and "\n" not in str(info.value)
@@ -166,7 +168,7 @@ def test_warm_without_numba_fails_with_one_line(monkeypatch):
 
 def test_mapp_run_without_numba_stops_before_any_agent(monkeypatch, tmp_path, capsys):
     from coordinator import cli
-    monkeypatch.setattr(kernels, "_IMPORT_ERROR", ImportError("No module named 'numba'"))
+    monkeypatch.setattr(compiled, "_IMPORT_ERROR", ImportError("No module named 'numba'"))
     code = cli.main(["run", "scenario1-2", "--no-track", "--no-figures",
                      "--out", str(tmp_path / "out")])
     assert code == cli.EXIT_ERROR
@@ -179,7 +181,7 @@ def test_mapp_run_without_numba_stops_before_any_agent(monkeypatch, tmp_path, ca
 @given(seed=st.integers(0, 10**6), oi=st.integers(1, 6), oj=st.integers(1, 6),
        k=st.integers(1, 50))
 def test_seed_plan_conflict_table_equals_numpy(seed, oi, oj, k):
-    from common.seed_plan import pair_conflicts
+    from common.planner.seed_plan import pair_conflicts
     rng = np.random.default_rng(seed)
     xi, yi, xj, yj = (rng.uniform(-1.0, 1.0, (o, k)) for o in (oi, oi, oj, oj))
     need = rng.uniform(0.0, 1.5, (oi, oj))

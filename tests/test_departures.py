@@ -1,6 +1,6 @@
 """Departure times (mapp-plan/1 `departure`): a robot waits at its start, then drives its path.
 
-The dense check (common.validate) must model the wait, the planner's three evaluations of it
+The dense check (common.plans.validate) must model the wait, the planner's three evaluations of it
 (compiled kernels, numpy reference, the coordinator's SolutionEvaluator) must agree, and the
 planner must use a departure where no route and constant speed can give way.
 """
@@ -13,14 +13,16 @@ import math
 import numpy as np
 import pytest
 
-from common.coevolution import AgentCore, Coevolution, InProcessPool, run_coevolution
-from common.encoding import Curve
-from common.model import PlannerConfig, Robot, Scenario, Workspace
-from common.plan import make_plan
-from common.problem import RobotProblem, ScenarioGeometry, evaluate_solution
-from common.scenario import load_scenario, scenario_from_dict
-from common.solution import SolutionEvaluator
-from common.validate import validate_plan
+from common.planner.agent import AgentCore
+from common.planner.coevolution import Coevolution, InProcessPool, run_coevolution
+from common.curves.encoding import Curve
+from common.world.model import PlannerConfig, Robot, Scenario, Workspace
+from common.plans.plan import make_plan
+from common.planner.problem import RobotProblem, evaluate_solution
+from common.planner.scenario_geometry import ScenarioGeometry
+from common.world.scenario import load_scenario, scenario_from_dict
+from common.planner.solution import SolutionEvaluator
+from common.plans.validate import validate_plan
 from coordinator.outputs import build_plan
 from helpers import mapp
 from test_compiled import assert_same

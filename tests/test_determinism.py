@@ -29,8 +29,8 @@ import json, sys
 import numpy
 from threadpoolctl import threadpool_info
 started = sorted({i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"})
-from common.coevolution import Coevolution, InProcessPool, run_coevolution
-from common.scenario import load_scenario
+from common.planner.coevolution import Coevolution, InProcessPool, run_coevolution
+from common.world.scenario import load_scenario
 from coordinator.outputs import build_plan
 name, seed, epochs, evaluations = sys.argv[1], *map(int, sys.argv[2:5])
 scenario = load_scenario(name).with_planner(seed=seed, schedule="ring", epochs=epochs,

@@ -11,10 +11,10 @@ import time
 
 import pytest
 
-from common import checkpoint
-from common.coevolution import Coevolution
-from common.scenario import builtin_path, load_scenario
-from common.validate import validate_plan
+from common.plans import checkpoint
+from common.planner.coevolution import Coevolution
+from common.world.scenario import builtin_path, load_scenario
+from common.plans.validate import validate_plan
 from helpers import SMALL, mapp, read_json, reference_plan
 
 pytestmark = pytest.mark.timeout(240)
@@ -146,7 +146,7 @@ def test_trackers_wait_for_a_planning_coordinator_past_their_idle_timeout(tmp_pa
 def test_outputs_get_the_permissions_of_a_plain_file(tmp_path):
     """Written atomically through a temporary file, but readable as any file the user writes
     (mkstemp alone makes them 0600: a host user could not read a container's plan)."""
-    from common.plan import write_json
+    from common.plans.plan import write_json
     old = os.umask(0o022)
     try:
         write_json(tmp_path / "plan.json", {"a": 1})
@@ -169,7 +169,7 @@ def test_a_single_robot_run_is_tracked_and_reported(tmp_path):
 
 
 def test_degree_1_is_refused():
-    from common.scenario import ScenarioError, scenario_from_dict
+    from common.world.scenario import ScenarioError, scenario_from_dict
     data = load_scenario("scenario1-2").to_dict()
     data["planner"]["degree"] = 1
     with pytest.raises(ScenarioError, match="degree"):

@@ -9,9 +9,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from common.plan import make_plan  # noqa: E402
-from common.problem import ScenarioGeometry, evaluate_solution  # noqa: E402
-from common.scenario import scenario_from_dict  # noqa: E402
+from common.plans.plan import make_plan  # noqa: E402
+from common.planner.scenario_geometry import ScenarioGeometry  # noqa: E402
+from common.planner.problem import evaluate_solution
+from common.world.scenario import scenario_from_dict  # noqa: E402
 from coordinator.outputs import failure_lines, plan_failures  # noqa: E402
 
 from helpers import mapp, read_json  # noqa: E402

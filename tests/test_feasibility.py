@@ -1,4 +1,4 @@
-"""Refusing unplannable scenarios before planning (common.feasibility, `mapp run` exit 2)."""
+"""Refusing unplannable scenarios before planning (common.world.feasibility, `mapp run` exit 2)."""
 from __future__ import annotations
 
 import copy
@@ -11,8 +11,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from common.feasibility import Unplannable, check_plannable, exit_arc  # noqa: E402
-from common.scenario import builtin_names, load_scenario, scenario_from_dict  # noqa: E402
+from common.world.feasibility import Unplannable, check_plannable, exit_arc  # noqa: E402
+from common.world.scenario import builtin_names, load_scenario, scenario_from_dict  # noqa: E402
 
 from helpers import mapp  # noqa: E402
 

@@ -13,8 +13,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks import report, suites  # noqa: E402
 from benchmarks.certificate import certify  # noqa: E402
 from benchmarks.generality import FAMILIES, MODELS, Instance, draw, instances, to_toml  # noqa: E402
-from common.feasibility import check_plannable  # noqa: E402
-from common.scenario import builtin_names, load_scenario, scenario_from_dict  # noqa: E402
+from common.world.feasibility import check_plannable  # noqa: E402
+from common.world.scenario import builtin_names, load_scenario, scenario_from_dict  # noqa: E402
 
 QUICK = instances(quick=True)
 

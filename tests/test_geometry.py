@@ -3,8 +3,8 @@ import numpy as np
 from hypothesis import given, settings, strategies as st
 from shapely.geometry import Point, Polygon, box
 
-from common.geometry import ObstacleField
-from common.model import Workspace
+from common.world.obstacle_field import ObstacleField
+from common.world.model import Workspace
 
 WS = Workspace(-1.6, -1.0, 1.6, 1.0)
 SCENARIO3 = [

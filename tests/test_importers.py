@@ -8,12 +8,12 @@ import pytest
 import shapely
 from shapely.geometry import Polygon, box
 
-from common.coevolution import Coevolution, InProcessPool, run_coevolution
+from common.planner.coevolution import Coevolution, InProcessPool, run_coevolution
 from common.importers import ImportFormatError
 from common.importers.pgm import read_pgm, write_pgm
 from common.importers.rosmap import UNKNOWN, blocked_polygons, read_map
-from common.scenario import load_scenario
-from common.validate import validate_plan
+from common.world.scenario import load_scenario
+from common.plans.validate import validate_plan
 from coordinator.cli import main
 from coordinator.outputs import build_plan
 

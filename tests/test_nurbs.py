@@ -3,9 +3,9 @@ import numpy as np
 from geomdl import NURBS
 from hypothesis import given, settings, strategies as st
 
-from common.encoding import PathEncoding
-from common.model import PlannerConfig, Robot
-from common.nurbs import NurbsBasis, knot_vector, uniform_knots, valid_domain
+from common.curves.encoding import PathEncoding
+from common.world.model import PlannerConfig, Robot
+from common.curves.nurbs import NurbsBasis, knot_vector, uniform_knots, valid_domain
 
 
 def geomdl_curve(points, weights, degree, knots=None):

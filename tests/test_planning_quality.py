@@ -8,11 +8,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from common.coevolution import Coevolution, InProcessPool, run_coevolution
-from common.plan import make_plan
-from common.problem import RobotProblem, ScenarioGeometry, evaluate_solution, geometry_of
-from common.scenario import load_scenario
-from common.validate import validate_plan
+from common.planner.coevolution import Coevolution, InProcessPool, run_coevolution
+from common.plans.plan import make_plan
+from common.planner.problem import RobotProblem, evaluate_solution
+from common.planner.scenario_geometry import ScenarioGeometry, geometry_of
+from common.world.scenario import load_scenario
+from common.plans.validate import validate_plan
 
 
 def _plan(name: str, seed: int, **planner):
@@ -93,8 +94,9 @@ def test_a_candidates_violation_does_not_depend_on_its_batch():
     """Goals just inside the separation distance: h2 accrues while both rest, so the number
     of instants checked must be the candidate's own, not the batch's longest."""
     import numpy as np
-    from common.problem import RobotProblem, ScenarioGeometry
-    from common.scenario import scenario_from_dict
+    from common.planner.problem import RobotProblem
+    from common.planner.scenario_geometry import ScenarioGeometry
+    from common.world.scenario import scenario_from_dict
     data = {
         "workspace": {"xmin": -1.6, "ymin": -1.0, "xmax": 1.6, "ymax": 1.0},
         "robots": [{"id": "a", "start": [-1.2, 0.0, 0.0], "goal": [1.0, 0.1, 0.0]},
@@ -113,7 +115,7 @@ def test_a_candidates_violation_does_not_depend_on_its_batch():
 
 
 def _seed_curve(geo, i, k=0, speed=0.1):
-    from common.encoding import Curve
+    from common.curves.encoding import Curve
     enc = geo.encodings[i]
     ref = enc.straight_reference()
     free, weights = geo.guide(i)[k]
@@ -131,7 +133,7 @@ def test_scenario3_seed_plan_orders_the_single_file_corridor():
     """r2 and r4 both need the corridor below polygon 8, single file, head-on (r4 starts
     where r2 ends). Planned on their own they both take it at full speed; the seed plan gives
     them routes and speeds that the exact evaluator finds conflict-free and obstacle-free."""
-    from common.seed_plan import seed_plan
+    from common.planner.seed_plan import seed_plan
     sc = load_scenario("scenario3")
     geo = geometry_of(sc)
     fast = [_seed_curve(geo, i) for i in range(4)]
@@ -148,7 +150,7 @@ def test_obstacle_free_seed_plan_passes_on_the_right():
     """scenario1-2: two robots swap places head-on along one line. The seed plan gives them
     bends to their own right (one convention, so they bend apart, not into each other), speeds
     and departures that the exact evaluator finds conflict-free."""
-    from common.seed_plan import seed_plan
+    from common.planner.seed_plan import seed_plan
     geo = ScenarioGeometry(load_scenario("scenario1-2"))
     plan = seed_plan(geo)
     assert plan.resolved[0, 1]
@@ -179,7 +181,8 @@ def test_agent_does_not_buy_separation_with_obstacle_intrusion():
     polygons 7 and 8 (h0 ~0.5, h2 0), where r2 no longer sees the conflict; with h0 weighted
     it stays much nearer free space and keeps the conflict in h2, which both robots see.
     The reported violation is the plain sum either way."""
-    from common.coevolution import AgentCore, EvolveRequest, SharedCurve
+    from common.planner.agent import AgentCore
+    from common.planner.messages import EvolveRequest, SharedCurve
     terms = {}
     for weight in (1.0, 10.0):
         sc = load_scenario("scenario3").with_planner(seed=5, clearance_weight=weight)
@@ -197,7 +200,7 @@ def test_agent_does_not_buy_separation_with_obstacle_intrusion():
 
 
 def _one_robot(start, goal, **robot):
-    from common.scenario import scenario_from_dict
+    from common.world.scenario import scenario_from_dict
     return scenario_from_dict({
         "workspace": {"xmin": -1.6, "ymin": -1.0, "xmax": 1.6, "ymax": 1.0},
         "robots": [{"id": "a", "start": list(start), "goal": list(goal), **robot}]})
@@ -229,7 +232,7 @@ def test_a_pose_facing_a_wall_turns_at_once_to_the_side_of_its_goal():
     """With turning ends (the default) the same pose keeps its heading (the first orientation
     point on the heading line) and its second orientation point a quarter turn towards the
     goal's side (right: the goal is at +x); poses with room are the paper's."""
-    from common.validate import validate_plan
+    from common.plans.validate import validate_plan
     facing = ScenarioGeometry(_one_robot((0.0, 0.75, np.pi / 2), (1.0, 0.0, 0.0)))
     fixed, near, inner = _inner_points(facing)
     assert near[0] == pytest.approx(0.0) and near[1] > 0.75       # along the heading
@@ -237,7 +240,7 @@ def test_a_pose_facing_a_wall_turns_at_once_to_the_side_of_its_goal():
     assert facing.field.clearance(inner[None])[0] >= 0.1075
     # the curve through them (the straight reference): the heading kept, and where it turns
     # (within 0.3 m of the start) clear of the wall and drivable at v_min
-    from common.plan import make_plan
+    from common.plans.plan import make_plan
     curve = facing.encodings[0].straight_reference()
     curve = type(curve)(curve.control_points, curve.weights, 0.05)
     plan = make_plan(facing.scenario, [curve], [1.0], seed=1, feasible=True, cost=0.0,
@@ -256,7 +259,7 @@ def test_a_short_trip_turns_to_the_robots_right_at_both_ends():
     two turn apart, each end on its own half of the trip. The headings at the poses are kept;
     a long trip keeps eq. 4's points."""
     large = dict(radius=0.3, safety_radius=0.4, omega_max=0.5, v_pref=0.3, v_min=0.1, v_max=0.5)
-    from common.scenario import scenario_from_dict
+    from common.world.scenario import scenario_from_dict
     sc = scenario_from_dict({
         "workspace": {"xmin": -2.0, "ymin": -2.5, "xmax": 2.0, "ymax": 2.5},
         "robots": [{"id": "a", "start": [-0.75, 0.0, 0.0], "goal": [0.75, 0.0, 0.0], **large},
@@ -288,7 +291,7 @@ def test_mapp_run_notes_a_pose_with_no_room_for_a_turning_end(tmp_path):
     `mapp run` says so before planning. The paper's scenarios have no such pose."""
     import json
 
-    from common.pose_ends import tight_poses
+    from common.planner.pose_ends import tight_poses
     from helpers import mapp
     doc = {"workspace": {"xmin": -1.6, "ymin": -1.0, "xmax": 1.6, "ymax": 1.0},
            "robots": [{"id": "a", "start": [0.0, 0.83, np.pi / 2], "goal": [1.0, 0.0, 0.0]}]}
@@ -309,8 +312,8 @@ def test_a_pose_with_room_for_no_usual_turn_gets_a_tighter_one_and_plans():
     wall or bends too much); the last resorts (tighter radii, then a grid of turns judged on
     the spline) find one that keeps clear at v_min, and the planner then finds a plan the
     dense check accepts. Before them the pose was tight and every such run failed."""
-    from common.pose_ends import _TURNS, _judge_turn
-    from common.validate import validate_plan
+    from common.planner.pose_ends import _TURNS, _judge_turn
+    from common.plans.validate import validate_plan
     sc = _one_robot((0.0, 0.81, np.pi / 2), (1.0, 0.0, 0.0))
     geo = ScenarioGeometry(sc)
     robot, cfg = sc.robots[0], sc.planner

@@ -6,8 +6,8 @@ import msgpack
 import zenoh
 
 from common.wire import protocol as P
-from common.coevolution import Coevolution
-from common.scenario import load_scenario
+from common.planner.coevolution import Coevolution
+from common.world.scenario import load_scenario
 from coordinator.pool import ZenohPool
 
 RUN = "pooltest"

@@ -18,7 +18,7 @@ from zenoh.ext import Int64, UInt8, z_deserialize
 from common.ros2 import messages
 from common.ros2.names import RosNameError, check_namespace
 from common.ros2.rmw_zenoh import Ros2Node, attachment, data_key
-from common.scenario import ScenarioError, load_scenario
+from common.world.scenario import ScenarioError, load_scenario
 from common.wire.session import free_port, make_config, open_session
 from helpers import mapp, processes_with, start_mapp, stop_processes, wait_for
 

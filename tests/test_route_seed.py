@@ -2,9 +2,10 @@
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from common.problem import RobotProblem, ScenarioGeometry
-from common.route_seed import least_squares_free_points
-from common.scenario import load_scenario, scenario_from_dict
+from common.planner.problem import RobotProblem
+from common.planner.scenario_geometry import ScenarioGeometry
+from common.planner.route_seed import least_squares_free_points
+from common.world.scenario import load_scenario, scenario_from_dict
 
 ROOM = {"xmin": -1.6, "ymin": -1.0, "xmax": 1.6, "ymax": 1.0}
 PILLAR = [{"polygon": [[-0.1, -0.3], [0.1, -0.3], [0.1, 0.3], [-0.1, 0.3]]}]

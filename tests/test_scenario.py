@@ -1,4 +1,4 @@
-"""Scenario loading and validation (common.scenario; the format: docs/formats.md)."""
+"""Scenario loading and validation (common.world.scenario; the format: docs/formats.md)."""
 from __future__ import annotations
 
 import copy
@@ -16,8 +16,8 @@ from hypothesis import strategies as st
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run without installing the package
 
-from common.model import PLANNER_FIELDS, ROBOT_DEFAULT_FIELDS, PlannerConfig, Robot, Scenario  # noqa: E402
-from common.scenario import (  # noqa: E402
+from common.world.model import PLANNER_FIELDS, ROBOT_DEFAULT_FIELDS, PlannerConfig, Robot, Scenario  # noqa: E402
+from common.world.scenario import (  # noqa: E402
     ScenarioError,
     builtin_names,
     builtin_path,

@@ -2,10 +2,11 @@
 import numpy as np
 import pytest
 
-from common.encoding import Curve
-from common.problem import ScenarioGeometry, evaluate_solution
-from common.scenario import load_scenario
-from common.solution import SolutionEvaluator
+from common.curves.encoding import Curve
+from common.planner.scenario_geometry import ScenarioGeometry
+from common.planner.problem import evaluate_solution
+from common.world.scenario import load_scenario
+from common.planner.solution import SolutionEvaluator
 
 
 def _random_solution(geometry: ScenarioGeometry, rng) -> list[Curve]:
@@ -55,7 +56,7 @@ def test_head_on_pair_collides_and_violation_is_symmetric():
 
 def _pairs_one_at_a_time(evaluator: SolutionEvaluator, curves: list[Curve]) -> list[float]:
     """Every robot's violation with its pair terms summed pair by pair (the N^2 loop)."""
-    from common.solution import _key
+    from common.planner.solution import _key
     import math
     keys = [_key(c) for c in curves]
     own = [evaluator._own_terms(i, keys[i], c) for i, c in enumerate(curves)]

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from common.tracking.clock import LockstepClock, lag_bound
-from common.coevolution import Coevolution, InProcessPool, run_coevolution
-from common.scenario import load_scenario
+from common.planner.coevolution import Coevolution, InProcessPool, run_coevolution
+from common.world.scenario import load_scenario
 from disturbances import PathFrameDisturbance
 from common.tracking.tracker import PathTracker
 from common.tracking.simulation import simulate

@@ -1,6 +1,6 @@
 """Scenarios from other tools' formats: db-CBS instances and ROS (nav2 map_server) maps.
 
-Each importer returns a scenario document (the dict `common.scenario.scenario_from_dict`
+Each importer returns a scenario document (the dict `common.world.scenario.scenario_from_dict`
 validates) and the assumptions it made, which `toml_text` writes as comments above it.
 Errors are `ImportFormatError` with the file, the field and the reason, like `ScenarioError`.
 """

@@ -11,8 +11,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import ImportFormatError
-from .yaml_in import items, numbers, read_yaml, require
+from common.importers import ImportFormatError
+from common.importers.yaml_in import items, numbers, read_yaml, require
 
 
 @dataclass(frozen=True)
@@ -59,22 +59,7 @@ def import_dbcbs(path: str | Path, *, margin: float = DEFAULT_MARGIN):
     obstacles = [_box(file, f"environment.obstacles[{i}]", ob)
                  for i, ob in enumerate(items(file, "environment.obstacles", env.get("obstacles")))]
 
-    robots, used = [], {}
-    entries = items(file, "robots", require(file, "", data, "robots"))
-    if not entries:
-        raise ImportFormatError(file, "robots", "lists no robot")
-    for i, entry in enumerate(entries):
-        where = f"robots[{i}]"
-        kind = require(file, where, entry, "type")
-        if kind not in TYPES:
-            raise ImportFormatError(
-                file, f"{where}.type",
-                f"robot type {kind!r} cannot be planned here: only first-order unicycles map onto "
-                f"this planner's robots (known: {', '.join(TYPES)})")
-        start = numbers(file, f"{where}.start", require(file, where, entry, "start"), (3,))
-        goal = numbers(file, f"{where}.goal", require(file, where, entry, "goal"), (3,))
-        robots.append({"id": f"r{i}", "start": start, "goal": goal})
-        used.setdefault(kind, []).append(len(robots) - 1)
+    robots, used = _robots(file, data)
 
     def params(t: RobotType) -> dict:
         radius = math.ceil(t.radius * 1e6) / 1e6   # rounded up: the disk still contains the box
@@ -106,6 +91,28 @@ def import_dbcbs(path: str | Path, *, margin: float = DEFAULT_MARGIN):
             f"(this planner drives forward at a constant speed; db-CBS may stop and reverse), "
             f"v_pref = v_max (db-CBS minimises time).")
     return doc, header
+
+
+
+def _robots(file: str, data) -> tuple[list[dict], dict[str, list[int]]]:
+    """The instance's robots (id, start, goal) and which robots each robot type has."""
+    robots, used = [], {}
+    entries = items(file, "robots", require(file, "", data, "robots"))
+    if not entries:
+        raise ImportFormatError(file, "robots", "lists no robot")
+    for i, entry in enumerate(entries):
+        where = f"robots[{i}]"
+        kind = require(file, where, entry, "type")
+        if kind not in TYPES:
+            raise ImportFormatError(
+                file, f"{where}.type",
+                f"robot type {kind!r} cannot be planned here: only first-order unicycles map onto "
+                f"this planner's robots (known: {', '.join(TYPES)})")
+        start = numbers(file, f"{where}.start", require(file, where, entry, "start"), (3,))
+        goal = numbers(file, f"{where}.goal", require(file, where, entry, "goal"), (3,))
+        robots.append({"id": f"r{i}", "start": start, "goal": goal})
+        used.setdefault(kind, []).append(len(robots) - 1)
+    return robots, used
 
 
 def _box(file: str, field: str, ob) -> dict:

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import ImportFormatError
+from common.importers import ImportFormatError
 
 
 def read_pgm(path: Path) -> tuple[np.ndarray, int]:

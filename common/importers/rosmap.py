@@ -30,9 +30,9 @@ import shapely
 from shapely.geometry import LineString, MultiPolygon, Polygon
 from shapely.ops import split
 
-from . import ImportFormatError
-from .pgm import read_pgm
-from .yaml_in import number, numbers, read_yaml, require
+from common.importers import ImportFormatError
+from common.importers.pgm import read_pgm
+from common.importers.yaml_in import number, numbers, read_yaml, require
 
 MODES = ("trinary", "scale", "raw")
 SAVER_UNKNOWN = 205   # the shade map_saver gives unknown cells

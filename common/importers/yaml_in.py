@@ -7,7 +7,7 @@ from typing import Any
 
 import yaml
 
-from . import ImportFormatError
+from common.importers import ImportFormatError
 
 
 def read_yaml(path: Path) -> dict[str, Any]:

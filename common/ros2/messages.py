@@ -9,8 +9,8 @@ import math
 from dataclasses import dataclass
 from typing import Iterable, Sequence
 
-from .cdr import CdrReader, CdrWriter
-from .type_hash import Field, type_hash
+from common.ros2.cdr import CdrReader, CdrWriter
+from common.ros2.type_hash import Field, type_hash
 
 F = Field
 DEFINITIONS: dict[str, tuple[Field, ...]] = {

@@ -27,8 +27,8 @@ import time
 import zenoh
 from zenoh.ext import Int64, z_serialize
 
-from .messages import MessageType
-from .names import check_node_name, mangle
+from common.ros2.messages import MessageType
+from common.ros2.names import check_node_name, mangle
 
 ADMIN_SPACE = "@ros2_lv"
 DEFAULT_QOS = "::,:,:,:,,"

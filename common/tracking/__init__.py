@@ -17,6 +17,6 @@ Pure computation, no I/O, no networking. One concept per module:
 | `from_plan` | a plan's tracking options, margins and trackers |
 | `records` | one robot's record on the wire, and the merge of the records |
 """
-from .robot import RobotModel, Unicycle
+from common.tracking.robot import RobotModel, Unicycle
 
 __all__ = ["RobotModel", "Unicycle"]   # the interface `mapp-tracker --model` plugs into

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .execution import ExecutionStop
+from common.tracking.execution import ExecutionStop
 
 LEAD_S = 0.04        # how far (plan seconds) s may run ahead of the least progress known
 BACKSLIDE_S = 0.01   # progress may fall back this much below its running maximum, no more

@@ -18,8 +18,8 @@ from typing import Sequence
 
 import numpy as np
 
-from .defaults import DEFAULT_BRAKE_DISTANCE, DEFAULT_KF
-from .path import SampledPath
+from common.tracking.defaults import DEFAULT_BRAKE_DISTANCE, DEFAULT_KF
+from common.tracking.path import SampledPath
 
 _TWO_OVER_PI = 2.0 / math.pi
 

@@ -8,15 +8,15 @@ from typing import Callable
 
 import numpy as np
 
-from ..model import Robot
-from ..validate import dense_curve
-from .clock import clock_lag_m
-from .defaults import DEFAULT_DT, DEFAULT_KF, DEFAULT_LOOKAHEAD
-from .disturbances import RandomDisturbance, WorstCaseDisturbance
-from .margins import check_margin, max_safe_disturbance
-from .path import SampledPath
-from .robot import RobotModel
-from .tracker import PathTracker
+from common.world.model import Robot
+from common.plans.validate import dense_curve
+from common.tracking.clock import clock_lag_m
+from common.tracking.defaults import DEFAULT_DT, DEFAULT_KF, DEFAULT_LOOKAHEAD
+from common.tracking.disturbances import RandomDisturbance, WorstCaseDisturbance
+from common.tracking.margins import check_margin, max_safe_disturbance
+from common.tracking.path import SampledPath
+from common.tracking.robot import RobotModel
+from common.tracking.tracker import PathTracker
 
 _DISTURBANCE_STREAM = 0x7AC  # keeps the trackers' random streams apart from the planner's
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kernels import njit
+from common.compiled import njit
 
 
 @njit(cache=True, nogil=True)

@@ -7,7 +7,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .nearest_segment import descend
+from common.tracking.nearest_segment import descend
 
 
 @dataclass(frozen=True)

@@ -7,10 +7,10 @@ import math
 
 import numpy as np
 
-from .defaults import DEFAULT_LOOKAHEAD
-from .execution import Execution
-from .from_plan import departure
-from .margins import r_control
+from common.tracking.defaults import DEFAULT_LOOKAHEAD
+from common.tracking.execution import Execution
+from common.tracking.from_plan import departure
+from common.tracking.margins import r_control
 
 _ARRAYS = ("poses", "references", "dev_ref", "dev_body", "s_actual", "s_plan", "v_now",
            "parked", "saturated", "plan_time", "held", "progress")

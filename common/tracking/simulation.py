@@ -6,9 +6,9 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .defaults import DEFAULT_DT
-from .execution import Execution, ExecutionStop
-from .tracker import Observation, PathTracker
+from common.tracking.defaults import DEFAULT_DT
+from common.tracking.execution import Execution, ExecutionStop
+from common.tracking.tracker import Observation, PathTracker
 
 
 def simulate(trackers: Sequence[PathTracker], dt: float = DEFAULT_DT,

@@ -48,13 +48,13 @@ import math
 from dataclasses import dataclass
 from typing import Any, Sequence
 
-from .defaults import (DEFAULT_BRAKE_DISTANCE, DEFAULT_GOAL_TOL, DEFAULT_KF, DEFAULT_KS,
+from common.tracking.defaults import (DEFAULT_BRAKE_DISTANCE, DEFAULT_GOAL_TOL, DEFAULT_KF, DEFAULT_KS,
                        DEFAULT_LOOKAHEAD)
-from .disturbances import Disturbance, DisturbanceContext, NoDisturbance
-from .field import _field
-from .margins import min_speed_for_margin, r_control
-from .path import SampledPath
-from .robot import RobotModel, Unicycle
+from common.tracking.disturbances import Disturbance, DisturbanceContext, NoDisturbance
+from common.tracking.field import _field
+from common.tracking.margins import min_speed_for_margin, r_control
+from common.tracking.path import SampledPath
+from common.tracking.robot import RobotModel, Unicycle
 
 
 @dataclass(frozen=True)

@@ -11,8 +11,8 @@ from typing import Any
 
 import zenoh
 
-from . import protocol as P
-from .session import Inbox
+from common.wire import protocol as P
+from common.wire.session import Inbox
 
 
 @dataclass(frozen=True)

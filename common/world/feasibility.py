@@ -1,6 +1,6 @@
 """Refusing scenarios that no plan can solve, before anything starts.
 
-`common.scenario` already refuses poses closer than rho to a wall or an obstacle and starts (or
+`common.world.scenario` already refuses poses closer than rho to a wall or an obstacle and starts (or
 goals) closer than rho_i + rho_j to each other. This adds what needs the robot's motion model:
 
 * **no room to turn.** A robot drives forward at v >= v_min with curvature <= omega_max / v, so
@@ -26,7 +26,7 @@ import numpy as np
 from shapely.geometry import LineString, Point, Polygon, box
 from shapely.ops import unary_union
 
-from .model import Robot, Scenario
+from common.world.model import Robot, Scenario
 
 _ARC_POINTS = 64
 _RADII = np.linspace(0.2, 1.9, 10)  # exit-disk radii, in turning radii (below 2 R)

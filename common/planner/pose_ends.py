@@ -32,7 +32,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .model import PlannerConfig, Robot, Scenario
+from common.world.model import PlannerConfig, Robot, Scenario
 
 _ARC_SLACK = (1.25, 1.0)  # R = this x v / (omega_max (1 - curvature_margin)), widest first
 # A pose with room for none of those tries these radii at v_min (x v_min / omega) last: every
@@ -116,7 +116,7 @@ def tight_poses(scenario: Scenario) -> list[str]:
     benchmark says as much), but every one measured belonged to a run that found no plan
     (docs/quality.md, 2026-12-17). The points come from the scenario's shared geometry, so the
     planner that follows does not compute them again."""
-    from .problem import geometry_of   # problem imports this module
+    from common.planner.scenario_geometry import geometry_of  # problem imports this module
 
     if not scenario.planner.turning_ends:
         return []
@@ -235,7 +235,7 @@ _BASES: dict = {}
 
 def _basis(config: PlannerConfig):
     """The planner's spline basis for this layout (150 samples), built once per layout."""
-    from .nurbs import NurbsBasis
+    from common.curves.nurbs import NurbsBasis
 
     key = (config.degree, config.n_control, config.clamped_knots)
     if key not in _BASES:

@@ -8,7 +8,8 @@ of curves, and the pair terms of the last solution as matrices. A candidate then
 evaluation, N - 1 pair sums and O(N^2) array arithmetic: O(N^2) per epoch in pair checks.
 
 The temporal term of a pair is the one `RobotProblem` charges each robot of the pair: the
-excess of rho_i + rho_j + separation margin + dt (v_i + v_j) / 2 over their distance, summed
+excess of `constraints.separation_needed` (rho_i + rho_j + separation margin + dt (v_i + v_j) / 2)
+over their distance, summed
 over t_k = k dt for k < K, where K = ceil(T_max / dt) + 1 and T_max is the latest arrival of
 the whole solution (departure + travel time: a robot stands at its start until it departs).
 Once both robots of a pair rest, its excess is a constant, so the sum splits into a cached part
@@ -21,8 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .encoding import Curve
-from .problem import RobotProblem, ScenarioGeometry
+from common.curves.encoding import Curve
+from common.planner.constraints import separation_needed
+from common.planner.problem import RobotProblem
+from common.planner.scenario_geometry import ScenarioGeometry
 
 _CACHE = 4096  # entries per table; a run touches a few per robot and epoch
 
@@ -119,10 +122,9 @@ class SolutionEvaluator:
         found = self._pairs.get((i, key_i, j, key_j))
         if found is None:
             robots = self.geometry.scenario.robots
-            cfg = self.geometry.config
             speed_i, speed_j = key_i[0], key_j[0]   # (a waiting robot moves slower: still safe)
-            needed = (robots[i].safety_radius + robots[j].safety_radius + cfg.separation_margin
-                      + 0.5 * self.dt * (speed_i + speed_j))
+            needed = separation_needed(robots[i].safety_radius, robots[j].safety_radius,
+                                       speed_i, speed_j, self.geometry.config)
             k_both = max(len(own_i.positions), len(own_j.positions))
             a, b = _extend(own_i.positions, k_both), _extend(own_j.positions, k_both)
             gap = a - b

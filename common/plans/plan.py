@@ -10,9 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from .encoding import Curve
-from .model import Scenario
-from .nurbs import knot_vector
+from common.curves.encoding import Curve
+from common.world.model import Scenario
+from common.curves.nurbs import knot_vector
 
 PLAN_FORMAT = "mapp-plan/1"
 REPORT_FORMAT = "mapp-report/1"

@@ -13,15 +13,17 @@ import math
 import os
 import re
 import tomllib
-from dataclasses import dataclass, fields
+from dataclasses import fields
 from importlib import resources
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any
 
 from shapely.geometry import LinearRing, Point, Polygon
 
-from .ros2.names import RosNameError, check_namespace
-from .model import (
+from common.ros2.names import RosNameError, check_namespace
+from common.world import document as doc
+from common.world.document import ScenarioError
+from common.world.model import (
     PLANNER_FIELDS,
     ROBOT_DEFAULT_FIELDS,
     PlannerConfig,
@@ -50,19 +52,6 @@ _SCHEDULES = ("ring", "parallel")
 _CLEARANCE_EPS = 1e-9
 
 
-class ScenarioError(ValueError):
-    """A scenario that cannot be planned as written. ``str(e) == f"{file}: {field}: {reason}"``."""
-
-    def __init__(self, file: str, field: str, reason: str):
-        super().__init__(file, field, reason)  # keeps the exception picklable
-        self.file = file
-        self.field = field
-        self.reason = reason
-
-    def __str__(self) -> str:
-        return f"{self.file}: {self.field}: {self.reason}"
-
-
 # --------------------------------------------------------------------------- built-ins
 
 
@@ -75,7 +64,7 @@ def builtin_path(name: str) -> Path:
     """Path of the TOML file of a built-in scenario."""
     if name not in _BUILTINS:
         raise KeyError(f"no built-in scenario {name!r}; built-ins: {', '.join(_BUILTINS)}")
-    return Path(str(resources.files("common.scenarios").joinpath(f"{name}.toml")))
+    return Path(str(resources.files("common.world.scenarios").joinpath(f"{name}.toml")))
 
 
 # --------------------------------------------------------------------------- loading
@@ -117,7 +106,7 @@ def _read_document(path: Path, file: str) -> dict[str, Any]:
     except RecursionError:
         raise ScenarioError(file, "<file>", "document nested too deeply") from None
     if not isinstance(data, dict):
-        raise ScenarioError(file, "<root>", f"must be a table/object, got {_type_name(data)}")
+        raise ScenarioError(file, "<root>", f"must be a table/object, got {doc.type_name(data)}")
     return data
 
 
@@ -125,172 +114,53 @@ def _read_document(path: Path, file: str) -> dict[str, Any]:
 # Every helper takes the file name and the dotted field path so it can raise a complete error.
 
 
-def _type_name(value: Any) -> str:
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return "boolean"
-    if isinstance(value, (int, float)):
-        return "number"
-    if isinstance(value, str):
-        return "string"
-    if isinstance(value, (list, tuple)):
-        return "array"
-    if isinstance(value, dict):
-        return "table"
-    return type(value).__name__
-
-
-def _table(file: str, field: str, value: Any, allowed: Iterable[str]) -> dict[str, Any]:
-    """A dict with only `allowed` keys."""
-    if not isinstance(value, dict):
-        raise ScenarioError(file, field, f"must be a table, got {_type_name(value)}")
-    allowed = tuple(allowed)
-    for key in value:
-        if key not in allowed:
-            where = f"{field}.{key}" if field else str(key)
-            raise ScenarioError(
-                file, where, f"unknown key {key!r} (allowed: {', '.join(allowed)})"
-            )
-    return value
-
-
-def _require(file: str, field: str, table: dict[str, Any], key: str) -> Any:
-    if key not in table:
-        raise ScenarioError(file, _join(field, key), "missing required field")
-    return table[key]
-
-
-def _join(prefix: str, key: str) -> str:
-    return f"{prefix}.{key}" if prefix else key
-
-
-def _number(file: str, field: str, value: Any) -> float:
-    """A finite int or float (bool is not a number), returned as float."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(file, field, f"must be a number, got {_type_name(value)}")
-    try:
-        result = float(value)
-    except OverflowError:
-        raise ScenarioError(file, field, "number too large") from None
-    if not math.isfinite(result):
-        raise ScenarioError(file, field, f"must be finite, got {value!r}")
-    return result
-
-
-def _integer(file: str, field: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ScenarioError(file, field, f"must be an integer, got {_type_name(value)} {value!r}")
-    return value
-
-
-def _string(file: str, field: str, value: Any) -> str:
-    if not isinstance(value, str):
-        raise ScenarioError(file, field, f"must be a string, got {_type_name(value)}")
-    return value
-
-
-def _array(file: str, field: str, value: Any) -> list[Any]:
-    if not isinstance(value, (list, tuple)):
-        raise ScenarioError(file, field, f"must be an array, got {_type_name(value)}")
-    return list(value)
-
-
-def _numbers(file: str, field: str, value: Any, count: int, what: str) -> tuple[float, ...]:
-    items = _array(file, field, value)
-    if len(items) != count:
-        raise ScenarioError(file, field, f"must be {what} ({count} numbers), got {len(items)} items")
-    return tuple(_number(file, f"{field}[{k}]", v) for k, v in enumerate(items))
-
-
-# --------------------------------------------------------------------------- field specs
-
-
-@dataclass(frozen=True)
-class _Spec:
-    """How to read one scalar field: `kind` converts/type-checks, `ok` is the range rule."""
-
-    kind: Callable[[str, str, Any], Any]
-    ok: Callable[[Any], bool] = lambda v: True
-    rule: str = ""
-
-
-def _positive(v: float) -> bool:
-    return v > 0
-
-
-_POSITIVE = _Spec(_number, _positive, "must be > 0")
-_NON_NEGATIVE = _Spec(_number, lambda v: v >= 0, "must be >= 0")
-
-
-def _at_least(n: int) -> _Spec:
-    return _Spec(_integer, lambda v: v >= n, f"must be >= {n}")
-
-
-def _between(lo: int, hi: int, why: str = "") -> _Spec:
-    return _Spec(_integer, lambda v: lo <= v <= hi, f"must be in [{lo}, {hi}]{why}")
-
-
 # Every robot field that may come from [robot_defaults]; all are strictly positive.
-_ROBOT_SPECS: dict[str, _Spec] = {name: _POSITIVE for name in ROBOT_DEFAULT_FIELDS}
+_ROBOT_SPECS: dict[str, doc.Spec] = {name: doc.POSITIVE for name in ROBOT_DEFAULT_FIELDS}
 
-_PLANNER_SPECS: dict[str, _Spec] = {
+_PLANNER_SPECS: dict[str, doc.Spec] = {
     # Degree 1 is a polyline: its corners have no curvature to bound. The upper bounds keep a
     # typo from ending in an out-of-memory kill instead of a refusal.
-    "degree": _between(2, 10, " (2: the lowest with a curvature)"),
-    "free_points": _between(1, 64),
-    "samples": _between(10, 20000),
-    "time_step": _POSITIVE,
-    "epochs": _between(1, 100000),
-    "evaluations": _between(1, 10**8),
-    "population_factor": _between(1, 1000),
-    "seed": _at_least(0),
-    "alpha1": _NON_NEGATIVE,
-    "alpha2": _NON_NEGATIVE,
-    "schedule": _Spec(_string, lambda v: v in _SCHEDULES, f"must be one of {', '.join(_SCHEDULES)}"),
-    "displacement_bound": _POSITIVE,
-    "weight_min": _POSITIVE,
-    "weight_max": _POSITIVE,
-    "curvature_margin": _Spec(_number, lambda v: 0 <= v < 1, "must be in [0, 1)"),
-    "separation_margin": _NON_NEGATIVE,
-    "reinit_sigma": _POSITIVE,
-    "reinit_uniform": _Spec(_number, lambda v: 0 <= v <= 1, "must be in [0, 1]"),
-    "initial_spread": _POSITIVE,
-    "reinit_restart": _Spec(_number, lambda v: 0 <= v <= 1, "must be in [0, 1]"),
-    "restart_spread": _POSITIVE,
-    "clearance_weight": _Spec(_number, lambda v: v >= 1, "must be >= 1"),
-    "epsilon_level": _Spec(_number, lambda v: 0 <= v < 1, "must be in [0, 1)"),
-    "epsilon_epochs": _at_least(0),
-    "epsilon_cost_cap": _POSITIVE,
-    "extra_epochs": _between(0, 100000),
+    "degree": doc.between(2, 10, " (2: the lowest with a curvature)"),
+    "free_points": doc.between(1, 64),
+    "samples": doc.between(10, 20000),
+    "time_step": doc.POSITIVE,
+    "epochs": doc.between(1, 100000),
+    "evaluations": doc.between(1, 10**8),
+    "population_factor": doc.between(1, 1000),
+    "seed": doc.at_least(0),
+    "alpha1": doc.NON_NEGATIVE,
+    "alpha2": doc.NON_NEGATIVE,
+    "schedule": doc.Spec(doc.string, lambda v: v in _SCHEDULES, f"must be one of {', '.join(_SCHEDULES)}"),
+    "displacement_bound": doc.POSITIVE,
+    "weight_min": doc.POSITIVE,
+    "weight_max": doc.POSITIVE,
+    "curvature_margin": doc.Spec(doc.number, lambda v: 0 <= v < 1, "must be in [0, 1)"),
+    "separation_margin": doc.NON_NEGATIVE,
+    "reinit_sigma": doc.POSITIVE,
+    "reinit_uniform": doc.Spec(doc.number, lambda v: 0 <= v <= 1, "must be in [0, 1]"),
+    "initial_spread": doc.POSITIVE,
+    "reinit_restart": doc.Spec(doc.number, lambda v: 0 <= v <= 1, "must be in [0, 1]"),
+    "restart_spread": doc.POSITIVE,
+    "clearance_weight": doc.Spec(doc.number, lambda v: v >= 1, "must be >= 1"),
+    "epsilon_level": doc.Spec(doc.number, lambda v: 0 <= v < 1, "must be in [0, 1)"),
+    "epsilon_epochs": doc.at_least(0),
+    "epsilon_cost_cap": doc.POSITIVE,
+    "extra_epochs": doc.between(0, 100000),
 }
 
 
-def _planner_spec(name: str) -> _Spec:
+def _planner_spec(name: str) -> doc.Spec:
     """The spec of a planner field; fields added to PlannerConfig later get a type-only spec."""
     if name in _PLANNER_SPECS:
         return _PLANNER_SPECS[name]
     default = next(f.default for f in fields(PlannerConfig) if f.name == name)
     if isinstance(default, bool):
-        return _Spec(_boolean)
+        return doc.Spec(doc.boolean)
     if isinstance(default, int):
-        return _Spec(_integer)
+        return doc.Spec(doc.integer)
     if isinstance(default, float):
-        return _Spec(_number)
-    return _Spec(_string)
-
-
-def _boolean(file: str, field: str, value: Any) -> bool:
-    if not isinstance(value, bool):
-        raise ScenarioError(file, field, f"must be a boolean, got {_type_name(value)}")
-    return value
-
-
-def _read(file: str, field: str, value: Any, spec: _Spec) -> Any:
-    result = spec.kind(file, field, value)
-    if not spec.ok(result):
-        raise ScenarioError(file, field, f"{spec.rule}, got {value!r}")
-    return result
+        return doc.Spec(doc.number)
+    return doc.Spec(doc.string)
 
 
 # --------------------------------------------------------------------------- sections
@@ -303,18 +173,18 @@ def scenario_from_dict(
 
     `default_name` is used when the document has no ``name`` (load_scenario passes the stem).
     """
-    top = _table(file, "", data, _TOP_KEYS)
+    top = doc.table(file, "", data, _TOP_KEYS)
     if "name" in top:
-        name = _string(file, "name", top["name"])
+        name = doc.string(file, "name", top["name"])
         if not name.strip():
             raise ScenarioError(file, "name", "must not be empty")
     else:
         name = default_name if default_name is not None else _name_from_file(file)
 
-    workspace = _workspace(file, _require(file, "", top, "workspace"))
+    workspace = _workspace(file, doc.require(file, "", top, "workspace"))
     defaults = _robot_defaults(file, top.get("robot_defaults", {}))
     obstacles = _obstacles(file, top.get("obstacles", []))
-    robots = _robots(file, _require(file, "", top, "robots"), defaults)
+    robots = _robots(file, doc.require(file, "", top, "robots"), defaults)
     planner = _planner(file, top.get("planner", {}))
 
     polygons = [Polygon(poly) for poly in obstacles]
@@ -340,9 +210,9 @@ def _name_from_file(file: str) -> str:
 
 
 def _workspace(file: str, value: Any) -> Workspace:
-    table = _table(file, "workspace", value, _WORKSPACE_KEYS)
+    table = doc.table(file, "workspace", value, _WORKSPACE_KEYS)
     bounds = {
-        key: _number(file, f"workspace.{key}", _require(file, "workspace", table, key))
+        key: doc.number(file, f"workspace.{key}", doc.require(file, "workspace", table, key))
         for key in _WORKSPACE_KEYS
     }
     for low, high in (("xmin", "xmax"), ("ymin", "ymax")):
@@ -355,26 +225,26 @@ def _workspace(file: str, value: Any) -> Workspace:
 
 
 def _robot_defaults(file: str, value: Any) -> dict[str, float]:
-    table = _table(file, "robot_defaults", value, ROBOT_DEFAULT_FIELDS)
+    table = doc.table(file, "robot_defaults", value, ROBOT_DEFAULT_FIELDS)
     return {
-        key: _read(file, f"robot_defaults.{key}", v, _ROBOT_SPECS[key]) for key, v in table.items()
+        key: doc.read(file, f"robot_defaults.{key}", v, _ROBOT_SPECS[key]) for key, v in table.items()
     }
 
 
 def _obstacles(file: str, value: Any) -> list[tuple[tuple[float, float], ...]]:
-    items = _array(file, "obstacles", value)
+    items = doc.array(file, "obstacles", value)
     result = []
     for i, item in enumerate(items):
         where = f"obstacles[{i}]"
-        table = _table(file, where, item, _OBSTACLE_KEYS)
-        result.append(_polygon(file, f"{where}.polygon", _require(file, where, table, "polygon")))
+        table = doc.table(file, where, item, _OBSTACLE_KEYS)
+        result.append(_polygon(file, f"{where}.polygon", doc.require(file, where, table, "polygon")))
     return result
 
 
 def _polygon(file: str, field: str, value: Any) -> tuple[tuple[float, float], ...]:
     vertices = [
-        _numbers(file, f"{field}[{k}]", v, 2, "a vertex [x, y]")
-        for k, v in enumerate(_array(file, field, value))
+        doc.numbers(file, f"{field}[{k}]", v, 2, "a vertex [x, y]")
+        for k, v in enumerate(doc.array(file, field, value))
     ]
     if len(vertices) >= 2 and vertices[0] == vertices[-1]:
         vertices.pop()  # an explicitly closed ring: the closing vertex is redundant
@@ -395,7 +265,7 @@ def _polygon(file: str, field: str, value: Any) -> tuple[tuple[float, float], ..
 
 
 def _robots(file: str, value: Any, defaults: dict[str, float]) -> list[Robot]:
-    items = _array(file, "robots", value)
+    items = doc.array(file, "robots", value)
     if not items:
         raise ScenarioError(file, "robots", "must list at least one robot")
     robots: list[Robot] = []
@@ -413,18 +283,18 @@ def _robots(file: str, value: Any, defaults: dict[str, float]) -> list[Robot]:
 
 def _robot(file: str, i: int, value: Any, defaults: dict[str, float]) -> Robot:
     where = f"robots[{i}]"
-    table = _table(file, where, value, _ROBOT_KEYS)
-    robot_id = _string(file, f"{where}.id", _require(file, where, table, "id"))
+    table = doc.table(file, where, value, _ROBOT_KEYS)
+    robot_id = doc.string(file, f"{where}.id", doc.require(file, where, table, "id"))
     if not _ID_RE.fullmatch(robot_id):
         raise ScenarioError(file, f"{where}.id", f"{robot_id!r} must match [A-Za-z0-9_-]+")
-    start = _numbers(file, f"{where}.start", _require(file, where, table, "start"), 3, "[x, y, heading]")
-    goal = _numbers(file, f"{where}.goal", _require(file, where, table, "goal"), 3, "[x, y, heading]")
+    start = doc.numbers(file, f"{where}.start", doc.require(file, where, table, "start"), 3, "[x, y, heading]")
+    goal = doc.numbers(file, f"{where}.goal", doc.require(file, where, table, "goal"), 3, "[x, y, heading]")
 
     params: dict[str, float] = {}
     source: dict[str, str] = {}  # where each parameter came from, for error messages
     for key in ROBOT_DEFAULT_FIELDS:
         if key in table:
-            params[key] = _read(file, f"{where}.{key}", table[key], _ROBOT_SPECS[key])
+            params[key] = doc.read(file, f"{where}.{key}", table[key], _ROBOT_SPECS[key])
             source[key] = f"{where}.{key}"
         elif key in defaults:
             params[key] = defaults[key]
@@ -435,7 +305,7 @@ def _robot(file: str, i: int, value: Any, defaults: dict[str, float]) -> Robot:
     _check_robot_params(file, params, source)
     namespace = None
     if "ros_namespace" in table:
-        namespace = _string(file, f"{where}.ros_namespace", table["ros_namespace"])
+        namespace = doc.string(file, f"{where}.ros_namespace", table["ros_namespace"])
         try:
             namespace = check_namespace(namespace)
         except RosNameError as exc:
@@ -458,9 +328,9 @@ def _check_robot_params(file: str, p: dict[str, float], source: dict[str, str]) 
 
 
 def _planner(file: str, value: Any) -> PlannerConfig:
-    table = _table(file, "planner", value, PLANNER_FIELDS)
+    table = doc.table(file, "planner", value, PLANNER_FIELDS)
     settings = {
-        key: _read(file, f"planner.{key}", v, _planner_spec(key)) for key, v in table.items()
+        key: doc.read(file, f"planner.{key}", v, _planner_spec(key)) for key, v in table.items()
     }
     config = PlannerConfig(**settings)
     if config.weight_min > config.weight_max:

@@ -103,6 +103,35 @@ def update_memory(memory_f: np.ndarray, memory_cr: np.ndarray, pos: int,
         memory_cr[pos] = np.dot(w, s_cr * s_cr) / den_cr
 
 
+
+def _bounds(lower, upper) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds as 1-D float arrays, checked (finite, same length, lower <= upper)."""
+    lower = np.atleast_1d(np.asarray(lower, dtype=float)).copy()
+    upper = np.atleast_1d(np.asarray(upper, dtype=float)).copy()
+    if lower.ndim != 1 or lower.shape != upper.shape:
+        raise ValueError("lower and upper must be 1-D arrays of the same length")
+    if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
+        raise ValueError("bounds must be finite")
+    if np.any(lower > upper):
+        raise ValueError("lower must be <= upper")
+    if lower.size == 0:
+        raise ValueError("need at least one variable")
+    return lower, upper
+
+
+def _initial_rows(initial_population, dim: int) -> np.ndarray | None:
+    """The given initial population as a finite (n, dim) array (None: none given)."""
+    if initial_population is None:
+        return None
+    init = np.asarray(initial_population, dtype=float)
+    if init.ndim == 1:
+        init = init[None, :]
+    if init.ndim != 2 or init.shape[1] != dim:
+        raise ValueError(f"initial_population must have shape (n, {dim})")
+    if not np.all(np.isfinite(init)):
+        raise ValueError("initial_population must be finite")
+    return init
+
 class LshadeCop:
     """L-SHADE with Deb's rules, ask/tell.
 
@@ -115,33 +144,15 @@ class LshadeCop:
                  pop_init: int | None = None, pop_min: int = 4, memory_size: int = 6,
                  archive_rate: float = 2.6, p_best: float = 0.11,
                  initial_population: np.ndarray | None = None):
-        self.lower = np.atleast_1d(np.asarray(lower, dtype=float)).copy()
-        self.upper = np.atleast_1d(np.asarray(upper, dtype=float)).copy()
-        if self.lower.ndim != 1 or self.lower.shape != self.upper.shape:
-            raise ValueError("lower and upper must be 1-D arrays of the same length")
-        if not (np.all(np.isfinite(self.lower)) and np.all(np.isfinite(self.upper))):
-            raise ValueError("bounds must be finite")
-        if np.any(self.lower > self.upper):
-            raise ValueError("lower must be <= upper")
+        self.lower, self.upper = _bounds(lower, upper)
         self.dim = int(self.lower.size)
-        if self.dim == 0:
-            raise ValueError("need at least one variable")
         if not isinstance(rng, np.random.Generator):
             raise TypeError("rng must be a numpy.random.Generator")
         self.rng = rng
         self.max_nfe = int(max_nfe)
         if self.max_nfe < 1:
             raise ValueError("max_nfe must be >= 1")
-
-        init = None
-        if initial_population is not None:
-            init = np.asarray(initial_population, dtype=float)
-            if init.ndim == 1:
-                init = init[None, :]
-            if init.ndim != 2 or init.shape[1] != self.dim:
-                raise ValueError(f"initial_population must have shape (n, {self.dim})")
-            if not np.all(np.isfinite(init)):
-                raise ValueError("initial_population must be finite")
+        init = _initial_rows(initial_population, self.dim)
         if pop_init is None:
             pop_init = len(init) if init is not None and len(init) > 0 else 18 * self.dim
         self.pop_init = int(pop_init)
@@ -163,6 +174,10 @@ class LshadeCop:
         if not 0 <= self.p_best <= 1:
             raise ValueError("p_best must be in [0, 1]")
 
+        self._reset()
+
+    def _reset(self) -> None:
+        """The state before the first ask(): memories at 0.5, nothing evaluated."""
         self.memory_f = np.full(self.memory_size, 0.5)
         self.memory_cr = np.full(self.memory_size, 0.5)
         self.memory_pos = 0

@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .geometry import ObstacleField
-from .model import Robot, Scenario
-from .nurbs import CurveSamples, NurbsBasis, valid_domain
+from common.world.obstacle_field import ObstacleField
+from common.world.model import Robot, Scenario
+from common.curves.nurbs import CurveSamples, NurbsBasis, valid_domain
 
 DENSE_SAMPLES = 6000
 POSITION_TOL = 1e-6      # m, start/goal position
@@ -102,71 +102,90 @@ def _speed_in_bounds(dc: DenseCurve) -> bool:
     return dc.robot.v_min - 1e-12 <= dc.speed <= dc.robot.v_max + 1e-12
 
 
+def _add(rep: ValidationReport, dc: DenseCurve, kind: str, msg: str, k: int | None = None,
+         amount: float | None = None) -> None:
+    """Record one violation of robot `dc`, at its dense sample k if given."""
+    rid, pts = dc.robot.id, dc.points
+    where = time = None
+    if k is not None:
+        where = (float(pts[k, 0]), float(pts[k, 1]))
+        time = float(dc.departure + dc.arc[k] / dc.speed) if dc.speed > 0 else None
+    rep.violations.append(Violation(kind, (rid,), f"{rid}: {msg}", where, time, amount))
+
+
 def _check_robot(rep: ValidationReport, dc: DenseCurve, entry: dict,
                  field_: ObstacleField) -> bool:
     """Record the robot's own violations; False if its curve is unusable for the pair check."""
-    r, rid = dc.robot, dc.robot.id
-
-    def add(kind, msg, k=None, amount=None):
-        where = time = None
-        if k is not None:
-            where = (float(pts[k, 0]), float(pts[k, 1]))
-            time = float(dc.departure + dc.arc[k] / dc.speed) if dc.speed > 0 else None
-        rep.violations.append(Violation(kind, (rid,), f"{rid}: {msg}", where, time, amount))
+    r = dc.robot
     pts = dc.points
     speed = dc.samples.speed[0]
     if not (np.all(np.isfinite(pts)) and np.all(np.isfinite(speed))):
-        add("curve", "the curve has non-finite points (weights or knots out of range)")
+        _add(rep, dc, "curve", "the curve has non-finite points (weights or knots out of range)")
         return False
     moving = np.flatnonzero(speed > 1e-3 * speed.mean())
     if moving.size < 2 or dc.length <= 1e-9:
-        add("curve", "the curve does not move: every control point is the same")
+        _add(rep, dc, "curve", "the curve does not move: every control point is the same")
         return False
+    _check_ends(rep, dc, moving)
+    if not _speed_in_bounds(dc):
+        _add(rep, dc, "speed", f"speed {dc.speed:.4g} m/s outside [{r.v_min}, {r.v_max}]",
+             amount=float(max(r.v_min - dc.speed, dc.speed - r.v_max)))
+    _check_clearance_and_curvature(rep, dc, field_)
+    claimed = entry.get("travel_time")
+    actual = dc.length / dc.speed
+    if claimed is not None and abs(float(claimed) - actual) > 1e-3 * actual + 1e-6:
+        _add(rep, dc, "timing", f"travel_time {float(claimed):.4f} s but length/speed = "
+                                f"{actual:.4f} s", amount=float(abs(float(claimed) - actual)))
+    return True
+
+
+def _check_ends(rep: ValidationReport, dc: DenseCurve, moving: np.ndarray) -> None:
+    """The curve's ends on the poses, its headings there, and no reversal in between."""
+    r, pts = dc.robot, dc.points
     for name, pose, p in (("start", r.start, pts[0]), ("goal", r.goal, pts[-1])):
         err = float(np.hypot(p[0] - pose[0], p[1] - pose[1]))
         if err > POSITION_TOL:
-            add("pose", f"curve {name} {p.round(4).tolist()} is {err:.3g} m from the {name} pose",
-                0 if name == "start" else len(pts) - 1, err)
+            _add(rep, dc, "pose", f"curve {name} {p.round(4).tolist()} is {err:.3g} m from the "
+                                  f"{name} pose", 0 if name == "start" else len(pts) - 1, err)
     d1 = dc.samples.d1[0]
     for name, idx, heading in (("start", moving[0], r.start[2]), ("goal", moving[-1], r.goal[2])):
         err = _angle_error(d1[idx], heading)
         if err > HEADING_TOL:
-            add("heading", f"{name} heading off by {np.degrees(err):.3g} deg", idx,
-                float(np.degrees(err)))
+            _add(rep, dc, "heading", f"{name} heading off by {np.degrees(err):.3g} deg", idx,
+                 float(np.degrees(err)))
     # A cusp (the path doubling back) has zero parametric speed at a point, where curvature is
     # undefined and the stationary mask above hides it: but the tangent flips across it.
+    speed = dc.samples.speed[0]
     tangent = d1[moving] / speed[moving, None]
     flips = np.flatnonzero(np.sum(tangent[1:] * tangent[:-1], axis=1) < 0.0)
     if flips.size:
         p = pts[moving[flips[0]]]
-        add("reversal", f"the path doubles back near ({p[0]:.3f}, {p[1]:.3f}): a robot cannot "
-                        "drive it forward at constant speed", int(moving[flips[0]]))
-    if not _speed_in_bounds(dc):
-        add("speed", f"speed {dc.speed:.4g} m/s outside [{r.v_min}, {r.v_max}]",
-            amount=float(max(r.v_min - dc.speed, dc.speed - r.v_max)))
+        _add(rep, dc, "reversal", f"the path doubles back near ({p[0]:.3f}, {p[1]:.3f}): a robot "
+                                  "cannot drive it forward at constant speed",
+             int(moving[flips[0]]))
+
+
+def _check_clearance_and_curvature(rep: ValidationReport, dc: DenseCurve,
+                                   field_: ObstacleField) -> None:
+    """Clearance rho (certified between samples by half the gap) and the curvature bound."""
+    r, rid, pts = dc.robot, dc.robot.id, dc.points
     gap = np.diff(dc.arc)
     half_gap = 0.5 * np.maximum(np.r_[0.0, gap], np.r_[gap, 0.0])
     certified = field_.clearance(pts) - half_gap
     k = int(np.argmin(certified))
     rep.min_clearance[rid] = float(certified[k])
     if not certified[k] >= r.safety_radius - DISTANCE_TOL:    # NaN fails too
-        add("clearance", f"clearance {certified[k]:.4f} m < rho {r.safety_radius} m near "
-                         f"({pts[k, 0]:.3f}, {pts[k, 1]:.3f})", k,
-            float(r.safety_radius - certified[k]))
+        _add(rep, dc, "clearance", f"clearance {certified[k]:.4f} m < rho {r.safety_radius} m "
+                                   f"near ({pts[k, 0]:.3f}, {pts[k, 1]:.3f})", k,
+             float(r.safety_radius - certified[k]))
     ratio = dc.samples.curvature()[0] * dc.speed / r.omega_max
     k = int(np.argmax(ratio))
     rep.max_curvature_ratio[rid] = float(ratio[k])
     if not ratio[k] <= 1.0 + 1e-9:                             # NaN fails too
-        add("curvature", f"curvature {ratio[k] * r.omega_max / dc.speed:.4g} 1/m > "
-                         f"omega_max/v = {r.omega_max / dc.speed:.4g} 1/m near "
-                         f"({pts[k, 0]:.3f}, {pts[k, 1]:.3f})", k,
-            float((ratio[k] - 1.0) * r.omega_max / dc.speed))
-    claimed = entry.get("travel_time")
-    actual = dc.length / dc.speed
-    if claimed is not None and abs(float(claimed) - actual) > 1e-3 * actual + 1e-6:
-        add("timing", f"travel_time {float(claimed):.4f} s but length/speed = {actual:.4f} s",
-            amount=float(abs(float(claimed) - actual)))
-    return True
+        _add(rep, dc, "curvature", f"curvature {ratio[k] * r.omega_max / dc.speed:.4g} 1/m > "
+                                   f"omega_max/v = {r.omega_max / dc.speed:.4g} 1/m near "
+                                   f"({pts[k, 0]:.3f}, {pts[k, 1]:.3f})", k,
+             float((ratio[k] - 1.0) * r.omega_max / dc.speed))
 
 
 def _check_pairs(rep: ValidationReport, curves: list[DenseCurve]):

@@ -1,6 +1,6 @@
 """Plain, immutable descriptions of a planning problem: workspace, obstacles, robots, settings.
 
-Loading and validating them from files lives in `common.scenario`; everything else in the
+Loading and validating them from files lives in `common.world.scenario`; everything else in the
 project takes these objects as already valid.
 """
 from __future__ import annotations
@@ -81,12 +81,12 @@ class PlannerConfig:
     departures: bool = True          # a departure time per robot (waiting at its start) as a
     #                                  decision variable (ScenarioGeometry.departure_max)
     seed_plan: bool = True           # epoch 0 against a joint route/speed/departure plan
-    #                                  (common.seed_plan); false: each robot alone (the paper's)
+    #                                  (common.planner.seed_plan); false: each robot alone (the paper's)
     turning_ends: bool = True        # a pose without straight room ahead (behind a goal) gets
-    #                                  orientation points on a quarter turn (common.pose_ends)
+    #                                  orientation points on a quarter turn (common.planner.pose_ends)
     clamped_knots: bool = True       # one copy of each pose and a clamped knot vector, so that a
     #                                  path can turn from its first point; false: the paper's
-    #                                  k + 1 copies on fully uniform knots (common.nurbs)
+    #                                  k + 1 copies on fully uniform knots (common.curves.nurbs)
 
     @property
     def dimension(self) -> int:

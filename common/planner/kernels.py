@@ -21,49 +21,12 @@ import math
 
 import numpy as np
 
-from . import _numba_cache  # noqa: F401  (NUMBA_CACHE_DIR before numba loads)
+from common import compiled
+from common.compiled import CompiledUnavailable, njit
 
 # h1 is also refined around local minima of the parametric speed below this fraction of its
 # mean: a near-cusp whose curvature spike is narrower than a sample gap (problem._REFINE_SLOW)
 REFINE_SLOW = 0.25
-
-
-class CompiledUnavailable(RuntimeError):
-    """numba cannot be imported, or cannot compile the kernels on this platform."""
-
-
-def _stand_in(fn):
-    def unavailable(*args, **kwargs):
-        raise CompiledUnavailable(unavailable_reason())
-    return unavailable
-
-
-try:
-    import numba
-except Exception as exc:  # ImportError, or a broken llvmlite
-    _IMPORT_ERROR: Exception | None = exc
-else:
-    _IMPORT_ERROR = None
-
-
-def njit(**options):
-    """numba.njit, or where numba cannot be imported or cannot set up its cache, a stand-in that
-    raises CompiledUnavailable when called (so that this module always imports)."""
-    def wrap(fn):
-        global _IMPORT_ERROR
-        if _IMPORT_ERROR is None:
-            try:
-                return numba.njit(**options)(fn)
-            except Exception as exc:   # e.g. no writable cache folder for cache=True
-                _IMPORT_ERROR = exc
-        return _stand_in(fn)
-    return wrap
-
-
-def unavailable_reason() -> str:
-    first = str(_IMPORT_ERROR).splitlines()[0] if str(_IMPORT_ERROR) else ""
-    return (f"the compiled evaluator needs numba, which cannot run here: "
-            f"{type(_IMPORT_ERROR).__name__}: {first}")
 
 
 def compact_basis(stacked: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -196,7 +159,6 @@ def own_terms(points, weights, first, band, params, fine_first, fine_band, refin
     """
     pop, n_control = weights.shape
     n = band.shape[0]
-    obstacles = offsets.shape[0] > 1
     xs = np.empty((pop, n))
     ys = np.empty((pop, n))
     arc = np.empty((pop, n))
@@ -214,67 +176,98 @@ def own_terms(points, weights, first, band, params, fine_first, fine_band, refin
             hom[i, 0] = points[p, i, 0] * w
             hom[i, 1] = points[p, i, 1] * w
             hom[i, 2] = w
-        total = 0.0
-        for s in range(n):
-            cx, cy, d1x, d1y, d2x, d2y = _rational(first, band, hom, s)
-            xs[p, s], ys[p, s] = cx, cy
-            speed[s] = math.sqrt(d1x * d1x + d1y * d1y)
-            cross[s] = d1x * d2y - d1y * d2x
-            tx[s], ty[s] = d1x, d1y
-            total += speed[s]
-        arc[p, 0] = 0.0
-        for s in range(1, n):
-            arc[p, s] = arc[p, s - 1] + 0.5 * (speed[s] + speed[s - 1]) * (params[s] - params[s - 1])
-
-        # h0: clearance rho + margin + half the larger gap to the neighbour samples
-        acc = 0.0
-        for s in range(n):
-            left = arc[p, s] - arc[p, s - 1] if s > 0 else 0.0
-            right = arc[p, s + 1] - arc[p, s] if s < n - 1 else 0.0
-            needed = base_needed + 0.5 * max(left, right)
-            x, y = xs[p, s], ys[p, s]
-            if obstacles:
-                if not _grid_clear(x, y, needed, ws, grid, step, grid_error):
-                    clearance = _clearance(x, y, ws, a, b, ab, inv_ab2, abx_per_dy, offsets,
-                                           boxes)
-                    acc += max(0.0, needed - clearance)
-            else:
-                acc += max(0.0, needed - _wall_distance(x, y, ws))
-        h0[p] = acc
-
-        # h1: curvature at the samples, then re-sampled finer around the near-critical peaks
+        total = _sample(first, band, hom, params, xs[p], ys[p], arc[p], speed, cross, tx, ty)
+        h0[p] = _clearance_term(xs[p], ys[p], arc[p], base_needed, ws, grid, step, grid_error,
+                                a, b, ab, inv_ab2, abx_per_dy, offsets, boxes)
         stationary = stationary_fraction * max(total / n, 1e-300)
-        km = kappa_max[p]
-        acc = 0.0
-        for s in range(n):
-            spd = speed[s]
-            kappa[s] = abs(cross[s]) / (spd * spd * spd) if spd > stationary else 0.0
-            acc += max(0.0, kappa[s] - km)
-        slow = REFINE_SLOW * total / n     # and around near-cusps (problem._curvature)
-        for s in range(1, n - 1):
-            if ((kappa[s] >= kappa[s - 1] and kappa[s] >= kappa[s + 1]
-                    and kappa[s] > refine_from * km)
-                    or (speed[s] <= speed[s - 1] and speed[s] <= speed[s + 1]
-                        and speed[s] < slow)):
-                worst = 0.0
-                for r in range(s * refine - refine + 1, s * refine + refine):
-                    _, _, d1x, d1y, d2x, d2y = _rational(fine_first, fine_band, hom, r)
-                    excess = _kappa(d1x, d1y, d2x, d2y, stationary) - km
-                    if excess > worst:
-                        worst = excess
-                acc += worst
-        # tangent turning between neighbouring samples beyond 1.05 kappa_max x their arc, as
-        # problem._turning: what the sampled curvature cannot see (a cusp between samples)
-        turning = 0.0
-        for s in range(1, n):
-            if speed[s] > stationary and speed[s - 1] > stationary:
-                ux0, uy0 = tx[s - 1] / speed[s - 1], ty[s - 1] / speed[s - 1]
-                ux1, uy1 = tx[s] / speed[s], ty[s] / speed[s]
-                c = min(max(ux1 * ux0 + uy1 * uy0, -1.0), 1.0)
-                allowed = 1.05 * km * (arc[p, s] - arc[p, s - 1]) + 1e-9
-                turning += max(0.0, math.acos(c) - allowed)
-        h1[p] = acc + turning
+        h1[p] = (_curvature_term(fine_first, fine_band, hom, refine, refine_from, speed, cross,
+                                 kappa, total, stationary, kappa_max[p])
+                 + _turning_term(speed, tx, ty, arc[p], stationary, kappa_max[p]))
     return xs, ys, arc, h0, h1
+
+
+@njit(cache=True, inline="always")
+def _sample(first, band, hom, params, x, y, arc, speed, cross, tx, ty):
+    """One curve (homogeneous control points `hom`) at the samples: positions into x, y, the
+    arc length (trapezoid rule) into arc, |C'| into speed, C' x C'' into cross, C' into tx, ty;
+    returns the summed speed."""
+    n = band.shape[0]
+    total = 0.0
+    for s in range(n):
+        cx, cy, d1x, d1y, d2x, d2y = _rational(first, band, hom, s)
+        x[s], y[s] = cx, cy
+        speed[s] = math.sqrt(d1x * d1x + d1y * d1y)
+        cross[s] = d1x * d2y - d1y * d2x
+        tx[s], ty[s] = d1x, d1y
+        total += speed[s]
+    arc[0] = 0.0
+    for s in range(1, n):
+        arc[s] = arc[s - 1] + 0.5 * (speed[s] + speed[s - 1]) * (params[s] - params[s - 1])
+    return total
+
+
+@njit(cache=True, inline="always")
+def _clearance_term(x, y, arc, base_needed, ws, grid, step, grid_error, a, b, ab, inv_ab2,
+                    abx_per_dy, offsets, boxes):
+    """h0 of one curve: clearance rho + margin + half the larger gap to the neighbour samples."""
+    n = x.shape[0]
+    obstacles = offsets.shape[0] > 1
+    acc = 0.0
+    for s in range(n):
+        left = arc[s] - arc[s - 1] if s > 0 else 0.0
+        right = arc[s + 1] - arc[s] if s < n - 1 else 0.0
+        needed = base_needed + 0.5 * max(left, right)
+        if obstacles:
+            if not _grid_clear(x[s], y[s], needed, ws, grid, step, grid_error):
+                clearance = _clearance(x[s], y[s], ws, a, b, ab, inv_ab2, abx_per_dy, offsets,
+                                       boxes)
+                acc += max(0.0, needed - clearance)
+        else:
+            acc += max(0.0, needed - _wall_distance(x[s], y[s], ws))
+    return acc
+
+
+@njit(cache=True, inline="always")
+def _curvature_term(fine_first, fine_band, hom, refine, refine_from, speed, cross, kappa, total,
+                    stationary, km):
+    """h1 at the samples of one curve, then re-sampled finer around the near-critical peaks
+    and around near-cusps (problem._curvature)."""
+    n = speed.shape[0]
+    acc = 0.0
+    for s in range(n):
+        spd = speed[s]
+        kappa[s] = abs(cross[s]) / (spd * spd * spd) if spd > stationary else 0.0
+        acc += max(0.0, kappa[s] - km)
+    slow = REFINE_SLOW * total / n
+    for s in range(1, n - 1):
+        if ((kappa[s] >= kappa[s - 1] and kappa[s] >= kappa[s + 1]
+                and kappa[s] > refine_from * km)
+                or (speed[s] <= speed[s - 1] and speed[s] <= speed[s + 1]
+                    and speed[s] < slow)):
+            worst = 0.0
+            for r in range(s * refine - refine + 1, s * refine + refine):
+                _, _, d1x, d1y, d2x, d2y = _rational(fine_first, fine_band, hom, r)
+                excess = _kappa(d1x, d1y, d2x, d2y, stationary) - km
+                if excess > worst:
+                    worst = excess
+            acc += worst
+    return acc
+
+
+@njit(cache=True, inline="always")
+def _turning_term(speed, tx, ty, arc, stationary, km):
+    """Tangent turning between neighbouring samples beyond 1.05 kappa_max x their arc, as
+    problem._turning: what the sampled curvature cannot see (a cusp between samples)."""
+    n = speed.shape[0]
+    turning = 0.0
+    for s in range(1, n):
+        if speed[s] > stationary and speed[s - 1] > stationary:
+            ux0, uy0 = tx[s - 1] / speed[s - 1], ty[s - 1] / speed[s - 1]
+            ux1, uy1 = tx[s] / speed[s], ty[s] / speed[s]
+            c = min(max(ux1 * ux0 + uy1 * uy0, -1.0), 1.0)
+            allowed = 1.05 * km * (arc[s] - arc[s - 1]) + 1e-9
+            turning += max(0.0, math.acos(c) - allowed)
+    return turning
 
 
 @njit(cache=True)
@@ -294,21 +287,8 @@ def temporal_pairs(xs, ys, arc, speed, departure, arrival, others_x, others_y, n
     out = np.zeros((pop, nj))
     for p in range(pop):
         v = speed[p]
-        wait = departure[p]
-        length = arc[p, n - 1]
         steps = int(math.ceil(max(arrival[p], horizon) / dt)) + 1
-        # own positions at every instant (s rises with k, so the segment search walks forward)
-        px = np.empty(steps)
-        py = np.empty(steps)
-        seg = 0
-        for k in range(steps):
-            s = min(v * max(dt * k - wait, 0.0), length)
-            while seg < n - 2 and arc[p, seg + 1] <= s:
-                seg += 1
-            g0, g1 = arc[p, seg], arc[p, seg + 1]
-            f = min(max((s - g0) / max(g1 - g0, 1e-300), 0.0), 1.0)
-            px[k] = xs[p, seg] + f * (xs[p, seg + 1] - xs[p, seg])
-            py[k] = ys[p, seg] + f * (ys[p, seg + 1] - ys[p, seg])
+        px, py = _positions(xs[p], ys[p], arc[p], v, departure[p], dt, steps)
         rate = 1.0
         for s in range(n - 1):
             dx, dy = xs[p, s + 1] - xs[p, s], ys[p, s + 1] - ys[p, s]
@@ -316,51 +296,75 @@ def temporal_pairs(xs, ys, arc, speed, departure, arrival, others_x, others_y, n
             if r > rate:
                 rate = r
         for j in range(nj):
-            need = needed[p, j]
-            reach = v * rate + others_reach[j]
-            if steps == 1:
-                dx, dy = others_x[j, 0] - px[0], others_y[j, 0] - py[0]
-                out[p, j] = max(0.0, need - math.sqrt(dx * dx + dy * dy))
-                continue
-            # windows of `top` instants first (pairs far apart for a while skip them whole),
-            # then the `coarse` windows inside an unsafe one, then its instants
-            total = 0.0
-            t0 = 0
-            dx, dy = others_x[j, 0] - px[0], others_y[j, 0] - py[0]
-            e0 = math.sqrt(dx * dx + dy * dy)
-            while t0 < steps - 1:
-                t1 = min(t0 + top, steps - 1)
-                dx, dy = others_x[j, t1] - px[t1], others_y[j, t1] - py[t1]
-                e1 = math.sqrt(dx * dx + dy * dy)
-                if 0.5 * (e0 + e1 - reach * (dt * (t1 - t0))) < need:
-                    c0, d0 = t0, e0
-                    while c0 < t1:
-                        c1 = min(c0 + coarse, t1)
-                        if c1 == t1:
-                            d1 = e1
-                        else:
-                            dx, dy = others_x[j, c1] - px[c1], others_y[j, c1] - py[c1]
-                            d1 = math.sqrt(dx * dx + dy * dy)
-                        if 0.5 * (d0 + d1 - reach * (dt * (c1 - c0))) < need:
-                            stop = c1 + 1 if c1 == steps - 1 else c1
-                            for k in range(c0, stop):
-                                dx, dy = others_x[j, k] - px[k], others_y[j, k] - py[k]
-                                total += max(0.0, need - math.sqrt(dx * dx + dy * dy))
-                        c0, d0 = c1, d1
-                t0, e0 = t1, e1
-            out[p, j] = total
+            out[p, j] = _pair_excess(px, py, others_x[j], others_y[j], needed[p, j],
+                                     v * rate + others_reach[j], dt, steps, coarse, top)
     return out
+
+
+@njit(cache=True, inline="always")
+def _positions(x, y, arc, v, wait, dt, steps):
+    """One candidate's positions at every instant t_k = k dt, k < steps (it waits `wait` at its
+    start, then drives at v; s rises with k, so the segment search walks forward)."""
+    n = x.shape[0]
+    length = arc[n - 1]
+    px = np.empty(steps)
+    py = np.empty(steps)
+    seg = 0
+    for k in range(steps):
+        s = min(v * max(dt * k - wait, 0.0), length)
+        while seg < n - 2 and arc[seg + 1] <= s:
+            seg += 1
+        g0, g1 = arc[seg], arc[seg + 1]
+        f = min(max((s - g0) / max(g1 - g0, 1e-300), 0.0), 1.0)
+        px[k] = x[seg] + f * (x[seg + 1] - x[seg])
+        py[k] = y[seg] + f * (y[seg + 1] - y[seg])
+    return px, py
+
+
+@njit(cache=True, inline="always")
+def _pair_excess(px, py, ox, oy, need, reach, dt, steps, coarse, top):
+    """The summed excess of `need` over the distance of two position series: windows of `top`
+    instants first (pairs far apart for a while skip them whole), then the `coarse` windows
+    inside an unsafe one, then its instants."""
+    if steps == 1:
+        dx, dy = ox[0] - px[0], oy[0] - py[0]
+        return max(0.0, need - math.sqrt(dx * dx + dy * dy))
+    total = 0.0
+    t0 = 0
+    dx, dy = ox[0] - px[0], oy[0] - py[0]
+    e0 = math.sqrt(dx * dx + dy * dy)
+    while t0 < steps - 1:
+        t1 = min(t0 + top, steps - 1)
+        dx, dy = ox[t1] - px[t1], oy[t1] - py[t1]
+        e1 = math.sqrt(dx * dx + dy * dy)
+        if 0.5 * (e0 + e1 - reach * (dt * (t1 - t0))) < need:
+            c0, d0 = t0, e0
+            while c0 < t1:
+                c1 = min(c0 + coarse, t1)
+                if c1 == t1:
+                    d1 = e1
+                else:
+                    dx, dy = ox[c1] - px[c1], oy[c1] - py[c1]
+                    d1 = math.sqrt(dx * dx + dy * dy)
+                if 0.5 * (d0 + d1 - reach * (dt * (c1 - c0))) < need:
+                    stop = c1 + 1 if c1 == steps - 1 else c1
+                    for k in range(c0, stop):
+                        dx, dy = ox[k] - px[k], oy[k] - py[k]
+                        total += max(0.0, need - math.sqrt(dx * dx + dy * dy))
+                c0, d0 = c1, d1
+        t0, e0 = t1, e1
+    return total
 
 
 def warm() -> None:
     """Compile (or load from the cache) every kernel with the argument types the planner uses.
 
     Raises CompiledUnavailable with a one-line reason where numba cannot run."""
-    if _IMPORT_ERROR is not None:
-        raise CompiledUnavailable(unavailable_reason())
-    from .encoding import Curve  # noqa: F401  (imports here: problem imports this module)
-    from .model import PlannerConfig, Robot, Scenario, Workspace
-    from .problem import RobotProblem, ScenarioGeometry
+    if compiled.import_error() is not None:
+        raise CompiledUnavailable(compiled.unavailable_reason())
+    from common.world.model import PlannerConfig, Robot, Scenario, Workspace
+    from common.planner.problem import RobotProblem
+    from common.planner.scenario_geometry import ScenarioGeometry
     cfg = PlannerConfig(samples=20)
     robots = (Robot("a", (0.3, 0.5, 0.0), (1.7, 0.5, 0.0)),
               Robot("b", (1.7, 0.6, np.pi), (0.3, 0.6, np.pi)))
@@ -375,10 +379,10 @@ def warm() -> None:
         x[1, 0:8] = 0.3        # a bend: curvature peaks to refine
         x[2, 8:12] = 5.0
         problem.evaluate(x)
-        from .seed_plan import pair_conflicts
+        from common.planner.seed_plan import pair_conflicts
         a = np.zeros((2, 3))
         pair_conflicts(a, a, a, a, np.ones((2, 2)))   # the seed plan's conflict table
-        from .tracking.nearest_segment import warm as warm_tracker
+        from common.tracking.nearest_segment import warm as warm_tracker
         warm_tracker()        # the trackers' nearest-segment descent
     except CompiledUnavailable:
         raise
@@ -392,7 +396,7 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
     import sys
     import time
-    parser = argparse.ArgumentParser(prog="python -m common.kernels",
+    parser = argparse.ArgumentParser(prog="python -m common.planner.kernels",
                                      description="compile the evaluator into numba's cache")
     parser.add_argument("--warm", action="store_true", help="compile now (the default)")
     parser.parse_args(argv)

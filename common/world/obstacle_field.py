@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import Point, Workspace
+from common.world.model import Point, Workspace
 
 _POINT_EDGE_BLOCK = 1 << 18  # point-edge pairs per slice in obstacle_distance
 _GRID_STEP = 0.01            # m, finest step of the clearance grid (ObstacleField.shortfall)

@@ -7,9 +7,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .encoding import Curve
-from .kernels import njit
-from .problem import RobotProblem, ScenarioGeometry
+from common.curves.encoding import Curve
+from common.planner.constraints import separation_needed
+from common.compiled import njit
+from common.planner.problem import RobotProblem
+from common.planner.messages import InitialSeed
+from common.planner.scenario_geometry import ScenarioGeometry
 
 _PLAN_SPEEDS = 6           # speeds per route seed, v_max down to v_min
 _PLAN_WAITS = (0.0, 0.5, 1.0)  # departures, in units of the team's typical travel time
@@ -37,7 +40,7 @@ class SeedPlan:
     statically feasible, no conflict) is what epoch 0 evaluates each of the two against; pairs
     it cannot resolve by route and speed alone (r1/r3, who must pass each other side by side)
     are left to the epochs, as before. Deterministic, from the scenario alone: the coordinator
-    computes it once and sends each robot its part (coevolution.initial_seed); an agent asked
+    computes it once and sends each robot its part (`initial_seed`); an agent asked
     without one computes the same plan. About 0.3 s CPU on top of the route seeds for
     scenario 3 and for the eight robots of scenario1-8.
     """
@@ -105,7 +108,7 @@ def pair_conflicts(xi, yi, xj, yj, need):
 
 
 def _make_seed_plan(geometry: ScenarioGeometry) -> SeedPlan | None:
-    scenario, cfg = geometry.scenario, geometry.config
+    scenario = geometry.scenario
     n = len(scenario.robots)
     if n < 2:
         return None
@@ -115,10 +118,27 @@ def _make_seed_plan(geometry: ScenarioGeometry) -> SeedPlan | None:
         routes = [_right_bends(geometry, i) for i in range(n)]
     if not all(routes):
         return None
+    options, costs, bad = _options(geometry, routes)
+    conflict = _conflicts(geometry, options)
+    sizes = [len(o) for o in options]
+    if int(np.prod(sizes, dtype=float)) <= _PLAN_EXHAUSTIVE:
+        choice = _choose_exhaustively(sizes, costs, bad, conflict)
+    else:
+        choice = _choose_greedily(sizes, costs, bad, conflict)
+    resolved = np.zeros((n, n), bool)
+    for (i, j), c in conflict.items():
+        resolved[i, j] = resolved[j, i] = not (c[choice[i], choice[j]] or bad[i][choice[i]]
+                                               or bad[j][choice[j]])
+    return SeedPlan(tuple(options[i][k] for i, k in enumerate(choice)), resolved)
+
+
+def _options(geometry: ScenarioGeometry, routes):
+    """Every robot's options (each route at _PLAN_SPEEDS speeds and each wait), their costs
+    and whether each breaks an own constraint (h0 + h1 > 0)."""
     waits = _waits(geometry)
     options, costs, bad = [], [], []
     for i, seeds in enumerate(routes):
-        enc, robot = geometry.encodings[i], scenario.robots[i]
+        enc, robot = geometry.encodings[i], geometry.scenario.robots[i]
         ref, m = enc.straight_reference(), 2 * enc.n_free
         speeds = np.linspace(robot.v_max, robot.v_min, _PLAN_SPEEDS)
         per_route = len(speeds) * len(waits)
@@ -134,6 +154,13 @@ def _make_seed_plan(geometry: ScenarioGeometry) -> SeedPlan | None:
         options.append([enc.curve(row, ref) for row in x])
         costs.append(ev.cost)
         bad.append(ev.clearance + ev.curvature > 0.0)
+    return options, costs, bad
+
+
+def _conflicts(geometry: ScenarioGeometry, options) -> dict:
+    """(i, j) -> (O_i, O_j) booleans: whether option k of i and option l of j come closer
+    than their separation at some instant."""
+    robots, cfg = geometry.scenario.robots, geometry.config
     trajectories = [[geometry.trajectory(i, c) for c in opts] for i, opts in enumerate(options)]
     dt = cfg.time_step
     horizon = max(t.arrival for ts in trajectories for t in ts)
@@ -143,57 +170,70 @@ def _make_seed_plan(geometry: ScenarioGeometry) -> SeedPlan | None:
     wy = [np.ascontiguousarray(w[..., 1]) for w in where]
     speed = [np.array([c.speed for c in opts]) for opts in options]
     conflict = {}
-    for i in range(n):
-        for j in range(i + 1, n):
-            need = (scenario.robots[i].safety_radius + scenario.robots[j].safety_radius
-                    + cfg.separation_margin + 0.5 * dt * (speed[i][:, None] + speed[j][None, :]))
+    for i in range(len(options)):
+        for j in range(i + 1, len(options)):
+            need = separation_needed(robots[i].safety_radius, robots[j].safety_radius,
+                                     speed[i][:, None], speed[j][None, :], cfg)
             conflict[i, j] = pair_conflicts(wx[i], wy[i], wx[j], wy[j], need)
-    sizes = [len(o) for o in options]
-    if int(np.prod(sizes, dtype=float)) <= _PLAN_EXHAUSTIVE:
-        count, total = np.zeros(sizes), np.zeros(sizes)
-        for i in range(n):
-            shape = [1] * n
-            shape[i] = sizes[i]
-            count = count + bad[i].reshape(shape)
-            total = total + costs[i].reshape(shape)
-        for (i, j), c in conflict.items():
-            shape = [1] * n
-            shape[i], shape[j] = sizes[i], sizes[j]
-            count = count + c.reshape(shape)
-        flat = np.where(count.ravel() == count.min(), total.ravel(), np.inf)
-        choice = [int(k) for k in np.unravel_index(int(np.argmin(flat)), sizes)]
-    else:  # too many: greedy placement in each rotation of the robot order, then descent
-        def clashes(i: int, choice: list[int | None]) -> np.ndarray:
-            count = bad[i].astype(float)
-            for j, k in enumerate(choice):
-                if j != i and k is not None:
-                    count = count + (conflict[i, j][:, k] if i < j else conflict[j, i][k, :])
-            return count
+    return conflict
 
-        def pick(i: int, choice: list[int | None]) -> int:
-            count = clashes(i, choice)
-            return int(np.argmin(np.where(count == count.min(), costs[i], np.inf)))
 
-        found = None
-        for first in range(n):
-            choice: list[int | None] = [None] * n
-            for i in [(first + r) % n for r in range(n)]:
-                choice[i] = pick(i, choice)
-            for _ in range(20):
-                changed = False
-                for i in range(n):
-                    k = pick(i, choice)
-                    changed |= k != choice[i]
-                    choice[i] = k
-                if not changed:
-                    break
-            key = (sum(clashes(i, choice)[choice[i]] for i in range(n)),
-                   sum(costs[i][choice[i]] for i in range(n)))
-            if found is None or key < found[0]:
-                found = (key, list(choice))
-        choice = found[1]
-    resolved = np.zeros((n, n), bool)
+def _choose_exhaustively(sizes, costs, bad, conflict) -> list[int]:
+    """The combination with the fewest clashes, then the least cost, over all of them."""
+    n = len(sizes)
+    count, total = np.zeros(sizes), np.zeros(sizes)
+    for i in range(n):
+        shape = [1] * n
+        shape[i] = sizes[i]
+        count = count + bad[i].reshape(shape)
+        total = total + costs[i].reshape(shape)
     for (i, j), c in conflict.items():
-        resolved[i, j] = resolved[j, i] = not (c[choice[i], choice[j]] or bad[i][choice[i]]
-                                               or bad[j][choice[j]])
-    return SeedPlan(tuple(options[i][k] for i, k in enumerate(choice)), resolved)
+        shape = [1] * n
+        shape[i], shape[j] = sizes[i], sizes[j]
+        count = count + c.reshape(shape)
+    flat = np.where(count.ravel() == count.min(), total.ravel(), np.inf)
+    return [int(k) for k in np.unravel_index(int(np.argmin(flat)), sizes)]
+
+
+def _choose_greedily(sizes, costs, bad, conflict) -> list[int]:
+    """Too many combinations: greedy placement in each rotation of the robot order, then
+    coordinate descent; the best (clashes, cost) of the rotations."""
+    n = len(sizes)
+
+    def clashes(i: int, choice: list[int | None]) -> np.ndarray:
+        count = bad[i].astype(float)
+        for j, k in enumerate(choice):
+            if j != i and k is not None:
+                count = count + (conflict[i, j][:, k] if i < j else conflict[j, i][k, :])
+        return count
+
+    def pick(i: int, choice: list[int | None]) -> int:
+        count = clashes(i, choice)
+        return int(np.argmin(np.where(count == count.min(), costs[i], np.inf)))
+
+    found = None
+    for first in range(n):
+        choice: list[int | None] = [None] * n
+        for i in [(first + r) % n for r in range(n)]:
+            choice[i] = pick(i, choice)
+        for _ in range(20):
+            changed = False
+            for i in range(n):
+                k = pick(i, choice)
+                changed |= k != choice[i]
+                choice[i] = k
+            if not changed:
+                break
+        key = (sum(clashes(i, choice)[choice[i]] for i in range(n)),
+               sum(costs[i][choice[i]] for i in range(n)))
+        if found is None or key < found[0]:
+            found = (key, list(choice))
+    return found[1]
+
+
+def initial_seed(geometry: ScenarioGeometry, robot: int) -> InitialSeed:
+    """`robot`'s part of the scenario's seed plan (nothing where the planner uses none)."""
+    plan = seed_plan(geometry) if geometry.config.seed_plan else None
+    others = plan.resolved_others(robot) if plan else {}
+    planned = plan.curves[robot] if others else None
+    return InitialSeed(planned, tuple(sorted(others.items())))

@@ -1,12 +1,12 @@
 """Route seeds: a robot's route through the free space, and free points whose curve follows it.
 
-`ScenarioGeometry.guide` (common.problem) caches what `route_seeds` returns:
+`ScenarioGeometry.guide` (common.planner.problem) caches what `route_seeds` returns:
 
 * `grid_route`: a shortest route on a grid of the free space inflated by the safety radius
   (`FreeGrid`), beginning (ending) with a turning arc where the pose's heading points away from
   the route (`end_arc`);
 * `least_squares_free_points`: the free points whose curve follows a route best (with unit
-  weights the curve is linear in them), the first start of `encoding.fit_route`, which then
+  weights the curve is linear in them), the first start of `route_fit.fit_route`, which then
   makes the curve clear obstacles and keep the curvature bound;
 * `seed_speeds`: the fastest speed each seed's curvature allows.
 """
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .encoding import GridField, fit_route
+from common.planner.route_fit import GridField, fit_route
 
 
 def arc_points(route: np.ndarray, fractions: np.ndarray) -> np.ndarray:

@@ -9,9 +9,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .coevolution import Coevolution, EpochRecord, SharedCurve
-from .encoding import Curve
-from .model import Scenario
+from common.planner.coevolution import Coevolution, EpochRecord
+from common.planner.messages import SharedCurve
+from common.curves.encoding import Curve
+from common.world.model import Scenario
 
 CHECKPOINT_FORMAT = "mapp-checkpoint/1"
 

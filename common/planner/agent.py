@@ -1,0 +1,96 @@
+"""One robot's subpopulation (`AgentCore`): given a request, it rebuilds its population by
+explicit memory around the accepted best, runs LSHADE-COP against the named shared curves with
+the epoch's ranking, and returns its best individual. No I/O and no state between requests
+besides the scenario: `mapp-agent` and `InProcessPool` both call `run`."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from common.blas import one_blas_thread
+from common.curves.encoding import Curve
+from common.planner import explicit_memory
+from common.planner.lshade import LshadeCop
+from common.planner.messages import EvolveRequest, EvolveResult, SharedCurve
+from common.planner.problem import RobotProblem
+from common.planner.ranking import epsilon_fraction, ranking_for
+from common.planner.scenario_geometry import ScenarioGeometry, geometry_of
+from common.planner.seed_plan import initial_seed
+from common.world.model import Scenario
+
+
+def agent_rng(seed: int, robot: int, epoch: int) -> np.random.Generator:
+    return np.random.default_rng([seed, robot, epoch])
+
+
+class AgentCore:
+    """One robot's subpopulation. Holds no state between requests besides the scenario."""
+
+    def __init__(self, scenario: Scenario, robot: int, geometry: ScenarioGeometry | None = None):
+        self.scenario = scenario
+        self.robot = robot
+        self.geometry = geometry or geometry_of(scenario)
+        self.encoding = self.geometry.encodings[robot]
+
+    def initial_reference(self) -> SharedCurve:
+        return SharedCurve(self.robot, 0, self.encoding.straight_reference())
+
+    def explicit_memory(self, reference: Curve, rng: np.random.Generator, size: int,
+                        epoch: int = 1, planned: Curve | None = None) -> np.ndarray:
+        """A population around and including the accepted best (common.planner.explicit_memory)."""
+        return explicit_memory.population(self.geometry, self.robot, reference, rng, size, epoch,
+                                          planned, self._bounds(epoch))
+
+    def epsilon_fraction(self, epoch: int) -> float:
+        """The epsilon level of `epoch` (common.planner.ranking.epsilon_fraction)."""
+        return epsilon_fraction(self.scenario.planner, epoch)
+
+    def _bounds(self, epoch: int) -> tuple[np.ndarray, np.ndarray]:
+        """Decision bounds of a run: the displacements' are widened by `initial_spread` at
+        epoch 0, by `restart_spread` after."""
+        lo, hi = self.encoding.lower.copy(), self.encoding.upper.copy()
+        cfg = self.scenario.planner
+        spread = cfg.initial_spread if epoch == 0 else cfg.restart_spread
+        d = 2 * self.encoding.n_free
+        lo[:d] *= spread
+        hi[:d] *= spread
+        return lo, hi
+
+    def run(self, request: EvolveRequest) -> EvolveResult:
+        started = time.process_time()
+        one_blas_thread()
+        cfg = self.scenario.planner
+        rng = agent_rng(cfg.seed, self.robot, request.epoch)
+        reference = request.reference.curve
+        planned = None
+        if request.epoch == 0:
+            # Nothing is shared before the first epoch: initialisation (lines 3-5) evaluates
+            # each robot on its own, except against the others' curves in the seed plan that
+            # it resolved (common.planner.seed_plan), sent by the coordinator.
+            seed = request.seed or initial_seed(self.geometry, self.robot)
+            others, planned = dict(seed.others), seed.planned
+        else:
+            others = {o.robot: o.curve for o in request.others if o.robot != self.robot}
+        problem = RobotProblem(self.geometry, self.robot, reference, others)
+        size = cfg.population
+        population = self.explicit_memory(reference, rng, size, request.epoch, planned)
+        # Initialisation only evaluates its population; every epoch then runs the full budget.
+        budget = size if request.epoch == 0 else max(cfg.evaluations, size)
+        lower, upper = self._bounds(request.epoch)
+        solver = LshadeCop(lower, upper, max_nfe=budget, rng=rng,
+                           pop_init=size, initial_population=population)
+        ranking = ranking_for(self.scenario, request.epoch)
+        trace = []
+        while not solver.done:
+            x = solver.ask()
+            ev = problem.evaluate(x)
+            solver.tell(ev.cost, ranking(ev))
+            trace.append((float(solver.best_cost), float(solver.best_violation)))  # ranked
+        curve = self.encoding.curve(solver.best_x, reference)
+        cost, violation = float(solver.best_cost), float(solver.best_violation)
+        if not ranking.plain:   # report the plain violation h0 + h1 + h2 of the best
+            best = problem.evaluate(np.asarray(solver.best_x)[None, :])
+            cost, violation = float(best.cost[0]), float(best.violation[0])
+        return EvolveResult(request.epoch, self.robot, curve, cost, violation, int(solver.nfe),
+                            time.process_time() - started, tuple(trace))
