@@ -20,6 +20,10 @@ def add_planner_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--epochs", type=int, help="epochs after initialisation (paper: 20)")
     p.add_argument("--evaluations", type=int,
                    help="fitness evaluations per robot and epoch (paper: 1000)")
+    p.add_argument("--extra-epochs", type=int,
+                   help="epochs run after --epochs, at 3x the evaluations (planner setting "
+                        "extra_budget), while the plan fails the dense check (default 20; "
+                        "0: the paper's fixed budget)")
     p.add_argument("--no-figures", action="store_true", help="skip paths.png/convergence.png")
 
 
@@ -50,7 +54,9 @@ def load_planned_scenario(args: argparse.Namespace) -> Scenario:
         value = getattr(args, name)
         if value is not None and value < 1:
             raise ScenarioError("<command line>", f"--{name}", "must be >= 1")
+    if args.extra_epochs is not None and args.extra_epochs < 0:
+        raise ScenarioError("<command line>", "--extra-epochs", "must be >= 0")
     if args.seed is not None and args.seed < 0:
         raise ScenarioError("<command line>", "--seed", "must be >= 0")
     return scenario.with_planner(seed=args.seed, schedule=args.schedule, epochs=args.epochs,
-                                 evaluations=args.evaluations)
+                                 evaluations=args.evaluations, extra_epochs=args.extra_epochs)

@@ -202,8 +202,11 @@ def preload_figures() -> None:
 
 def _extra(cfg) -> str:
     """The budget's growth, as `mapp run` announces it."""
-    return (f" (up to {cfg.extra_epochs} more epochs while infeasible)" if cfg.extra_epochs
-            else "")
+    if not cfg.extra_epochs:
+        return ""
+    extra = int(round(cfg.evaluations * cfg.extra_budget))
+    return (f", then up to {cfg.extra_epochs} more x {extra} while the plan fails the dense "
+            "check")
 
 
 def run_embedded(scenario, progress, started, out: Path, agent_wait: float, track,

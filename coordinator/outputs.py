@@ -7,8 +7,7 @@ import time
 from pathlib import Path
 
 from common.planner.coevolution import Coevolution
-from common.plans.plan import REPORT_FORMAT, make_plan, write_json
-from common.planner.problem import evaluate_solution
+from common.plans.plan import REPORT_FORMAT, write_json
 from common.plans.validate import validate_plan
 
 
@@ -20,12 +19,8 @@ def build_plan(coevo: Coevolution) -> dict:
     - the planner keeps margins beyond the bounds (curvature_margin, separation_margin, half a
       sample gap of clearance), so a solution it still counts a few millimetres short can pass
       the dense check: feasible, with the planner's `violation` left as it was."""
-    curves = [s.curve for s in coevo.shared]
-    evals = evaluate_solution(coevo.geometry, curves)
-    plan = make_plan(coevo.scenario, curves, [float(e.length[0]) for e in evals],
-                     seed=coevo.scenario.planner.seed, feasible=coevo.feasible,
-                     cost=coevo.cost, violation=coevo.violation)
-    violations = [v.message for v in validate_plan(plan, coevo.scenario).violations]
+    plan = coevo.plan()
+    violations = coevo.dense_violations(plan)
     plan["dense_check"] = {"passed": not violations, "violations": violations}
     plan["feasible"] = not violations
     return plan

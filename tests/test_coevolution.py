@@ -316,6 +316,35 @@ def test_a_feasible_run_gets_no_extra_epochs():
     assert [h.epoch for h in coevo.history] == [0, 1, 2]
 
 
+def test_extra_epochs_stop_once_the_dense_check_passes():
+    """The planner's sampled check keeps margins (half a sample gap, the separation margin),
+    so a plan it still counts short can pass the dense check that decides `feasible`: then
+    no extra epoch runs. Two robots on parallel lanes: their straight lines pass it."""
+    from common.world.scenario import scenario_from_dict
+    sc = scenario_from_dict({
+        "workspace": {"xmin": -1.6, "ymin": -1.0, "xmax": 1.6, "ymax": 1.0},
+        "robots": [{"id": "a", "start": [-1.0, -0.5, 0.0], "goal": [1.0, -0.5, 0.0]},
+                   {"id": "b", "start": [-1.0, 0.5, 0.0], "goal": [1.0, 0.5, 0.0]}],
+        "planner": {"epochs": 2, "extra_epochs": 5}})
+    coevo = Coevolution(sc)
+    pool = ScriptedPool(coevo)
+    scripted(coevo, pool, lambda tags: (1.0, 1.0))      # the planner never counts it feasible
+    run_coevolution(coevo, pool)
+    assert [h.epoch for h in coevo.history] == [0, 1, 2] and not coevo.feasible
+    assert coevo.dense_violations() == []
+
+
+def test_an_extra_epoch_runs_at_the_grown_budget():
+    """Epochs up to `epochs` run `evaluations` per robot, the extra ones `extra_budget` times
+    as many (mapp run announces both)."""
+    sc = scenario(epochs=2, evaluations=150, extra_budget=3.0)
+    agents = [AgentCore(sc, i) for i in range(4)]
+    refs = [a.initial_reference() for a in agents]
+    for epoch, expected in ((1, 150), (2, 150), (3, 450)):
+        result = agents[0].run(EvolveRequest(epoch, 0, refs[0], tuple(refs[1:])))
+        assert result.evaluations == expected
+
+
 def test_epoch_0_seed_plan_comes_from_the_coordinator_over_the_wire():
     """The coordinator computes the seed plan once; an agent given its part over the wire
     plans exactly as one that computes the plan itself, without computing it."""

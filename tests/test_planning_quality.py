@@ -305,6 +305,9 @@ def test_mapp_run_notes_a_pose_with_no_room_for_a_turning_end(tmp_path):
                 "--epochs", "1", "--evaluations", "50", "--out", str(tmp_path / "o"))
     assert proc.returncode in (0, 3), proc.stderr
     assert "note: a's start (0.000, 0.830" in proc.stderr
+    # the budget it chose, and how it grows while the plan fails the dense check
+    assert ("1 epochs x 50 evaluations, then up to 20 more x 150 while the plan fails the "
+            "dense check") in proc.stderr
 
 
 def test_a_pose_with_room_for_no_usual_turn_gets_a_tighter_one_and_plans():

@@ -17,7 +17,15 @@ from common.planner.problem import RobotProblem
 from common.planner.ranking import epsilon_fraction, ranking_for
 from common.planner.scenario_geometry import ScenarioGeometry, geometry_of
 from common.planner.seed_plan import initial_seed
-from common.world.model import Scenario
+from common.world.model import PlannerConfig, Scenario
+
+
+def epoch_evaluations(config: PlannerConfig, epoch: int) -> int:
+    """Evaluations per robot in `epoch` (>= 1): `evaluations`, and `extra_budget` times as
+    many in the extra epochs that run while the plan fails the dense check."""
+    if epoch <= config.epochs:
+        return config.evaluations
+    return int(round(config.evaluations * config.extra_budget))
 
 
 def agent_rng(seed: int, robot: int, epoch: int) -> np.random.Generator:
@@ -76,7 +84,7 @@ class AgentCore:
         size = cfg.population
         population = self.explicit_memory(reference, rng, size, request.epoch, planned)
         # Initialisation only evaluates its population; every epoch then runs the full budget.
-        budget = size if request.epoch == 0 else max(cfg.evaluations, size)
+        budget = size if request.epoch == 0 else max(epoch_evaluations(cfg, request.epoch), size)
         lower, upper = self._bounds(request.epoch)
         solver = LshadeCop(lower, upper, max_nfe=budget, rng=rng,
                            pop_init=size, initial_population=population)

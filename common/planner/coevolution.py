@@ -15,9 +15,12 @@ import numpy as np
 from common.blas import one_blas_thread
 from common.planner.agent import AgentCore
 from common.planner.messages import EvolveRequest, EvolveResult, SharedCurve
+from common.planner.problem import evaluate_solution
 from common.planner.scenario_geometry import ScenarioGeometry, geometry_of
 from common.planner.seed_plan import initial_seed
 from common.planner.solution import SolutionEvaluator, SolutionTerms
+from common.plans.plan import make_plan
+from common.plans.validate import validate_plan
 from common.world.model import Scenario
 
 _ORDER_STREAM = 0x0DE5  # keeps the coordinator's random stream apart from the agents'
@@ -83,6 +86,7 @@ class Coevolution:
         self.epoch = -1            # last completed epoch
         self.history: list[EpochRecord] = []
         self.evaluations = 0
+        self._dense: tuple | None = None    # (shared versions, dense-check violations)
 
     # --- requests -------------------------------------------------------------------------
     def request(self, robot: int, epoch: int, snapshot: list[SharedCurve]) -> EvolveRequest:
@@ -160,6 +164,24 @@ class Coevolution:
     def epochs_to_feasible(self) -> int | None:
         return next((h.epoch for h in self.history if h.violation == 0.0), None)
 
+    def plan(self) -> dict:
+        """The mapp-plan/1 document of the accepted complete solution, `feasible` as the
+        planner's own (sampled) check says; `dense_violations` judges it."""
+        curves = [s.curve for s in self.shared]
+        evals = evaluate_solution(self.geometry, curves)
+        return make_plan(self.scenario, curves, [float(e.length[0]) for e in evals],
+                         seed=self.scenario.planner.seed, feasible=self.feasible,
+                         cost=self.cost, violation=self.violation)
+
+    def dense_violations(self, plan: dict | None = None) -> list[str]:
+        """What the dense check of `mapp validate` finds in the accepted complete solution
+        (`plan`: its document, if already made); remembered until a candidate is accepted."""
+        key = tuple(s.version for s in self.shared)
+        if self._dense is None or self._dense[0] != key:
+            plan = plan or self.plan()
+            self._dense = (key, [v.message for v in validate_plan(plan, self.scenario).violations])
+        return self._dense[1]
+
 
 def run_epoch(coevo: Coevolution, pool: AgentPool, epoch: int) -> EpochRecord:
     order = coevo.order(epoch)
@@ -203,9 +225,11 @@ def run_coevolution(coevo: Coevolution, pool: AgentPool,
             on_epoch(record)
     cfg = coevo.scenario.planner
     epoch = coevo.epoch + 1
-    # `epochs` epochs, then up to `extra_epochs` more while the plan is infeasible: the budget
-    # grows with the problem only where it is needed (a run feasible in time is unchanged)
-    while epoch <= cfg.epochs or (epoch <= cfg.epochs + cfg.extra_epochs and not coevo.feasible):
+    # `epochs` epochs, then up to `extra_epochs` more (at `extra_budget` x the evaluations)
+    # while the plan fails the dense check: the budget grows only where it is needed, and a
+    # run whose plan passes by then is unchanged
+    while epoch <= cfg.epochs or (epoch <= cfg.epochs + cfg.extra_epochs and not coevo.feasible
+                                  and coevo.dense_violations()):
         record = run_epoch(coevo, pool, epoch)
         record.wall_s = time.perf_counter() - started
         if on_epoch:

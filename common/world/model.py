@@ -77,7 +77,9 @@ class PlannerConfig:
     epsilon_pairwise: bool = True    # within epsilon means: against each other robot, not in sum
     epsilon_cost_cap: float = 2.0    # in those epochs a step may add at most this much cost (s);
     #                                  epsilon_level 0 turns both off
-    extra_epochs: int = 0            # epochs run after `epochs` while the plan is infeasible
+    extra_epochs: int = 20           # epochs run after `epochs` while the plan fails the dense
+    #                                  check (a plan that passes it by then is unchanged)
+    extra_budget: float = 3.0        # evaluations of an extra epoch, x `evaluations`
     departures: bool = True          # a departure time per robot (waiting at its start) as a
     #                                  decision variable (ScenarioGeometry.departure_max)
     seed_plan: bool = True           # epoch 0 against a joint route/speed/departure plan

@@ -146,6 +146,7 @@ _PLANNER_SPECS: dict[str, doc.Spec] = {
     "epsilon_epochs": doc.at_least(0),
     "epsilon_cost_cap": doc.POSITIVE,
     "extra_epochs": doc.between(0, 100000),
+    "extra_budget": doc.Spec(doc.number, lambda v: 1 <= v <= 1000, "must be in [1, 1000]"),
 }
 
 
