@@ -64,7 +64,7 @@ def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], started:
         "events": events or [],
     }
     if not plan["feasible"]:
-        report["failures"] = plan_failures(plan, coevo.scenario)
+        report["failures"] = plan_failures(plan, coevo.scenario, coevo.dense_check(plan))
     if messages is not None:
         report["messages"] = messages
     if coordinator is not None:
@@ -80,14 +80,17 @@ _UNITS = {"clearance": "m", "separation": "m", "curvature": "1/m", "heading": "d
           "pose": "m", "speed": "m/s", "timing": "s"}
 
 
-def plan_failures(plan: dict, scenario) -> list[dict]:
-    """What the dense check of `mapp validate` finds wrong with a plan, one entry per robot (or
-    pair) and constraint, at its worst: the robot, the constraint, what it is against (a wall,
-    obstacles[k], another robot), by how much the bound is missed, where and when."""
+def plan_failures(plan: dict, scenario, violations: list | None = None) -> list[dict]:
+    """What the dense check of `mapp validate` finds wrong with a plan (`violations`: its
+    result, if the run has it already), one entry per robot (or pair) and constraint, at its
+    worst: the robot, the constraint, what it is against (a wall, obstacles[k], another robot),
+    by how much the bound is missed, where and when."""
     from shapely.geometry import Point, Polygon
 
     failures = []
-    for v in validate_plan(plan, scenario).violations:
+    if violations is None:
+        violations = validate_plan(plan, scenario).violations
+    for v in violations:
         entry = {"robot": v.robots[0], "robots": list(v.robots), "constraint": v.kind,
                  "against": v.robots[1] if len(v.robots) > 1 else None,
                  "amount": v.amount, "unit": _UNITS.get(v.kind),

@@ -86,7 +86,7 @@ class Coevolution:
         self.epoch = -1            # last completed epoch
         self.history: list[EpochRecord] = []
         self.evaluations = 0
-        self._dense: tuple | None = None    # (shared versions, dense-check violations)
+        self._dense: tuple | None = None    # (shared versions, the dense check's violations)
 
     # --- requests -------------------------------------------------------------------------
     def request(self, robot: int, epoch: int, snapshot: list[SharedCurve]) -> EvolveRequest:
@@ -173,14 +173,20 @@ class Coevolution:
                          seed=self.scenario.planner.seed, feasible=self.feasible,
                          cost=self.cost, violation=self.violation)
 
-    def dense_violations(self, plan: dict | None = None) -> list[str]:
-        """What the dense check of `mapp validate` finds in the accepted complete solution
-        (`plan`: its document, if already made); remembered until a candidate is accepted."""
+    def dense_check(self, plan: dict | None = None) -> list:
+        """The violations (common.plans.validate.Violation) the dense check of `mapp validate`
+        finds in the accepted complete solution (`plan`: its document, if already made);
+        remembered until a candidate is accepted, so the run's verdict and its report share
+        one check."""
         key = tuple(s.version for s in self.shared)
         if self._dense is None or self._dense[0] != key:
             plan = plan or self.plan()
-            self._dense = (key, [v.message for v in validate_plan(plan, self.scenario).violations])
+            self._dense = (key, validate_plan(plan, self.scenario).violations)
         return self._dense[1]
+
+    def dense_violations(self, plan: dict | None = None) -> list[str]:
+        """The messages of `dense_check`."""
+        return [v.message for v in self.dense_check(plan)]
 
 
 def run_epoch(coevo: Coevolution, pool: AgentPool, epoch: int) -> EpochRecord:
