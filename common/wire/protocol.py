@@ -8,16 +8,15 @@ from __future__ import annotations
 
 import math
 import re
-from typing import TYPE_CHECKING, Any, Callable
+from typing import Any, Callable
 
 import msgpack
 import numpy as np
 import zenoh
 
 from common.curves.encoding import Curve
-
-if TYPE_CHECKING:   # common.planner.coevolution loads numba (0.75 s): trackers never need it
-    from common.planner.messages import EvolveRequest, EvolveResult
+# (the messages alone: trackers load this module, and the rest of the planner loads numba)
+from common.planner.messages import EvolveRequest, EvolveResult, InitialSeed, SharedCurve
 
 SCHEMA = 1
 MAX_MESSAGE_BYTES = 4 * 1024 * 1024
@@ -216,7 +215,6 @@ def evolve_body(request_id: int, request: "EvolveRequest",
 
 def seed_from_wire(seed: Any, n_robots: int, n_control: int) -> "InitialSeed":
     """The epoch-0 seed of an `evolve` message (its planned curve and the resolved others')."""
-    from common.planner.messages import InitialSeed
     try:
         planned = (None if seed["planned"] is None
                    else curve_from_wire(seed["planned"], n_control))
@@ -251,7 +249,6 @@ def inline_from_wire(inline: Any, n_robots: int, n_control: int) -> tuple[int, i
 def evolve_request(msg: dict, versions: dict[int, int],
                    resolve: Callable[[int, int], Curve]) -> "EvolveRequest":
     """The request of an `evolve` message; `resolve(robot, version)` gives each curve it names."""
-    from common.planner.messages import EvolveRequest, SharedCurve
     robot = msg["robot"]
     reference = resolve(robot, msg["reference"])
     others = tuple(SharedCurve(r, v, resolve(r, v)) for r, v in sorted(versions.items())
@@ -270,7 +267,6 @@ def result_body(request_id: int, result: "EvolveResult", stats: dict) -> dict:
 
 def result_from_wire(msg: dict, n_control: int) -> "EvolveResult":
     """The result of a (decoded) `result` message; BadMessage for a curve of the wrong shape."""
-    from common.planner.messages import EvolveResult
     curve = curve_from_wire(msg["curve"], n_control)
     trace = tuple((float(c), float(v)) for c, v in msg.get("trace", [])
                   if isinstance(c, (int, float)) and isinstance(v, (int, float)))
