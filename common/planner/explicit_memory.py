@@ -62,6 +62,10 @@ def population(geometry: ScenarioGeometry, robot: int, reference: Curve,
 def _local_rows(enc: PathEncoding, best, rng, count: int, bound: float, sigma: float):
     n = enc.n_free
     w_best, v_best = best[2 * n: 3 * n], best[-1]
+    # The speed's spread is scaled by the *last* variable's range: with a departure variable
+    # that is the departure's (tens of seconds), so these speeds are mostly clipped to v_min
+    # or v_max. Scaling by the speed's own range was measured worse (docs/quality.md,
+    # 2026-12-17, fourth session), so the extremes stay.
     v_lo, v_hi = enc.lower[-1], enc.upper[-1]
     scale = np.exp(rng.uniform(np.log(0.01), 0.0, size=(count, 1)))
     disp = rng.normal(size=(count, 2 * n)) * (sigma * 2.0 * bound) * scale
@@ -74,7 +78,7 @@ def _detour_rows(enc: PathEncoding, best, rng, count: int, bound: float):
     """Lateral profile a1 sin(pi t) + a2 sin(2 pi t) at the free points, plus noise."""
     n = enc.n_free
     w_best, v_best = best[2 * n: 3 * n], best[-1]
-    v_lo, v_hi = enc.lower[-1], enc.upper[-1]
+    v_lo, v_hi = enc.lower[-1], enc.upper[-1]     # (as in _local_rows)
     t = np.arange(1, n + 1) / (n + 1)
     a = rng.uniform(-1.0, 1.0, size=(count, 2)) * bound * np.array([1.0, 0.5])
     profile = a[:, :1] * np.sin(np.pi * t) + a[:, 1:] * np.sin(2 * np.pi * t)   # (R, n)
