@@ -142,6 +142,19 @@ def targets(results: dict) -> list[list[str]]:
     return rows
 
 
+# Why the targets above that are not met are not, in words (not re-measured by a run: dated)
+_WHERE_THE_TIME_GOES = (
+    "Where the time goes for the targets not met (2026-12-17, commit c1632af, an idle two-core "
+    "machine): *evaluations per agent CPU s*: inside an agent's LSHADE-COP run the optimiser's "
+    "own bookkeeping (ask/tell, archive, Deb's sorting, in numpy) now costs about as much as the "
+    "compiled evaluation of the candidates (section 6). *`mapp run scenario1-8 --no-track`*: "
+    "about 7 s of it is start-up, eight fresh `mapp-agent` interpreters on two cores, each "
+    "importing numpy, scipy and numba (0.68 s per process for `agent_worker.agent_service`, "
+    "numba 0.35 s of it: `python -X importtime`) and loading the cached kernels; the 20 "
+    "epochs take about 0.4 s each. *Parallel vs ring*: not investigated since the evaluation "
+    "became cheap.")
+
+
 # ------------------------------------------------------------------------------- sections
 def _paper(results: dict) -> str:
     q = results.get("paper")
@@ -496,6 +509,8 @@ def render(results: dict, previous: str | None = None) -> str:
         "## Targets",
         "",
         table(["target", "measured", "met"], trows) if trows else "_no results yet_",
+        "",
+        _WHERE_THE_TIME_GOES,
         "",
         "## 1. Evaluation throughput: batched vs per-candidate geomdl",
         "",
