@@ -34,7 +34,9 @@ def fit_route(encoding: PathEncoding, basis, clearance: "GridField", route_dista
                        options={"maxiter": iterations})
         if best is None or res.fun < best.fun:
             best = res
-        if best.fun < 0.05:   # ~ only the length term (0.01 * L) left: penalties ~0, done
+        # done once the penalties are ~0 (only the length term 0.01 L left): in the paper's
+        # arena f < 0.05 says so; on a long route the length term alone is more
+        if best.fun < 0.05 or objective.penalties(best.x) < 1e-3:
             break
     return None if best is None else best.x.reshape(encoding.n_free, 2)
 
@@ -69,6 +71,12 @@ class _RouteFit:
         f += self._curvature(d1, d2, gd1, gd2)
         grad = self.F0.T @ gc + self.F1.T @ gd1 + self.F2.T @ gd2   # (n, 2)
         return float(f), grad.ravel()
+
+    def penalties(self, z: np.ndarray) -> float:
+        """The objective without its length term."""
+        p = z.reshape(self.n, 2)
+        c = self.c_fix + self.F0 @ p
+        return self(z)[0] - 0.01 * float(np.hypot(*np.diff(c, axis=0).T).sum())
 
     def _clearance(self, c, step, gc, gs) -> float:
         """The clearance term, with half the larger neighbouring step (as RobotProblem's h0);
