@@ -168,6 +168,33 @@ def test_explicit_memory_keeps_the_best_and_stays_in_bounds():
                                                              epoch=5))      # seeded
 
 
+def test_a_stalled_run_restarts_its_detours_from_the_base_route_in_extra_epochs():
+    """After its epochs a still infeasible run has stalled: in the extra epochs every detour
+    row (`extra_restart` = 1) bends around the robot's base route (here the straight line)
+    instead of around the accepted best; before, a fraction `reinit_restart` = 0.3 does."""
+    sc = scenario(seed=2, epochs=5)
+    agent = AgentCore(sc, 1)
+    enc, cfg = agent.encoding, sc.planner
+    straight = agent.initial_reference().curve
+    shift = np.zeros(enc.dimension)
+    shift[: 2 * enc.n_free] = 0.6                        # the best: far from the straight line
+    best = enc.curve(enc.encode_at_reference(straight) + shift, straight)
+    size = cfg.population
+    rows = size - 1
+    n_detour = int(round(cfg.reinit_uniform * rows))
+    base = (straight.control_points[enc.free_slice]
+            - best.control_points[enc.free_slice]).ravel()    # the straight line, from the best
+
+    def restarted(epoch):
+        pop = agent.explicit_memory(best, agent_rng(2, 1, epoch), size, epoch=epoch)
+        detour = pop[size - n_detour:, : 2 * enc.n_free]
+        return np.mean(np.linalg.norm(detour - base, axis=1) < np.linalg.norm(detour, axis=1))
+
+    assert restarted(5) == pytest.approx(cfg.reinit_restart, abs=0.1)
+    assert restarted(6) == 1.0
+    assert Coevolution(sc).scenario.planner.extra_restart == 1.0
+
+
 def test_run_epoch_of_an_unknown_schedule_is_refused():
     with pytest.raises(ValueError):
         Coevolution(scenario(), schedule="random")

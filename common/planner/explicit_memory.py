@@ -12,7 +12,8 @@ Row 0 is the accepted best itself (zero displacement). The rest is split in two:
   another robot needs neighbouring points to move the same way. From epoch 1 a fraction
   `reinit_restart` of them bends around the robot's base route (the straight line, or a route
   seed) instead of around the best, so that a detour taken against curves that have since
-  moved is not kept for good.
+  moved is not kept for good; in the extra epochs of a run still infeasible after its epochs,
+  a fraction `extra_restart` (by default all of them).
 
 At epoch 0 (evaluation only) the bends reach `initial_spread` times the displacement bound,
 half of the population is built around the route seeds (`ScenarioGeometry.guide`), and the
@@ -41,9 +42,12 @@ def population(geometry: ScenarioGeometry, robot: int, reference: Curve,
     n_local = rows - n_detour
     local = _local_rows(enc, best, rng, n_local, bound, cfg.reinit_sigma)
     detour = _detour_rows(enc, best, rng, n_detour, bound)
-    if epoch > 0 and cfg.reinit_restart > 0:
+    # a run still infeasible after its epochs has stalled: in its extra epochs more (by default
+    # all) of the detour rows restart from a base route
+    restart = cfg.extra_restart if epoch > cfg.epochs else cfg.reinit_restart
+    if epoch > 0 and restart > 0:
         _bend_around_base_routes(geometry, robot, reference, detour, rng,
-                                 int(round(cfg.reinit_restart * n_detour)))
+                                 int(round(restart * n_detour)))
     pop = np.vstack([best[None, :], local, detour])
     seeds = geometry.guide(robot) if epoch == 0 else None
     if seeds:

@@ -80,6 +80,8 @@ class PlannerConfig:
     extra_epochs: int = 20           # epochs run after `epochs` while the plan fails the dense
     #                                  check (a plan that passes it by then is unchanged)
     extra_budget: float = 3.0        # evaluations of an extra epoch, x `evaluations`
+    extra_restart: float = 1.0       # in the extra epochs, this fraction of the detour rows
+    #                                  restarts from a base route (`reinit_restart` before)
     departures: bool = True          # a departure time per robot (waiting at its start) as a
     #                                  decision variable (ScenarioGeometry.departure_max)
     seed_plan: bool = True           # epoch 0 against a joint route/speed/departure plan

@@ -147,6 +147,7 @@ _PLANNER_SPECS: dict[str, doc.Spec] = {
     "epsilon_cost_cap": doc.POSITIVE,
     "extra_epochs": doc.between(0, 100000),
     "extra_budget": doc.Spec(doc.number, lambda v: 1 <= v <= 1000, "must be in [1, 1000]"),
+    "extra_restart": doc.Spec(doc.number, lambda v: 0 <= v <= 1, "must be in [0, 1]"),
 }
 
 
