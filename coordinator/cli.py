@@ -109,12 +109,11 @@ def cmd_run(args) -> int:
     if problem:
         print(f"mapp run: {problem}", file=sys.stderr)
         return EXIT_USAGE
-    from .progress import Progress
+    from .progress import Progress, budget
     progress = Progress(scenario.planner.epochs, len(scenario.robots))
     progress.note(f"mapp run {scenario.name}: {len(scenario.robots)} robots, seed "
                   f"{scenario.planner.seed}, schedule {scenario.planner.schedule}, "
-                  f"{scenario.planner.epochs} epochs x {scenario.planner.evaluations} evaluations"
-                  f"{_extra(scenario.planner)}, transport {args.transport}")
+                  f"{budget(scenario.planner)}, transport {args.transport}")
     from common.planner.pose_ends import tight_poses
     for line in tight_poses(scenario):
         progress.note(f"mapp run: note: {line}")
@@ -198,15 +197,6 @@ def preload_figures() -> None:
     import threading
     threading.Thread(target=importlib.import_module, args=("coordinator.figures",),
                      name="preload-figures").start()
-
-
-def _extra(cfg) -> str:
-    """The budget's growth, as `mapp run` announces it."""
-    if not cfg.extra_epochs:
-        return ""
-    extra = int(round(cfg.evaluations * cfg.extra_budget))
-    return (f", then up to {cfg.extra_epochs} more x {extra} while the plan fails the dense "
-            "check")
 
 
 def run_embedded(scenario, progress, started, out: Path, agent_wait: float, track,

@@ -28,7 +28,7 @@ from .outputs import default_output_folder, failure_lines, output_folder_problem
 from .pipeline import RunResult, TrackSettings, execution_exit, run_pipeline, track_settings
 from .planning import agent_pool, coordinator_presence
 from .pool import PoolError
-from .progress import Progress
+from .progress import Progress, budget
 from .tracker_pool import TrackingError, ZenohTrackerPool
 
 
@@ -102,6 +102,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mapp-coordinator: bad zenoh configuration: {exc}", file=sys.stderr)
         return 2
     progress = Progress(scenario.planner.epochs, len(scenario.robots))
+    progress.note(f"mapp-coordinator {scenario.name}: {len(scenario.robots)} robots, seed "
+                  f"{scenario.planner.seed}, schedule {scenario.planner.schedule}, "
+                  f"{budget(scenario.planner)}")
     checkpoint_path = Path(args.checkpoint) if args.checkpoint else out / "checkpoint.json"
     try:
         coevo = resumed(args, scenario, checkpoint_path, progress)

@@ -37,3 +37,14 @@ class Progress:
         prefix = "\n" if self.live else ""
         self.stream.write(f"{prefix}{text}\n")
         self.stream.flush()
+
+
+def budget(cfg) -> str:
+    """A run's budget as `mapp run` and `mapp-coordinator` announce it: its epochs, and how
+    it grows while the plan fails the dense check."""
+    text = f"{cfg.epochs} epochs x {cfg.evaluations} evaluations"
+    if cfg.extra_epochs:
+        extra = int(round(cfg.evaluations * cfg.extra_budget))
+        text += (f", then up to {cfg.extra_epochs} more x {extra} while the plan fails the "
+                 "dense check")
+    return text

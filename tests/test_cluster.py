@@ -193,6 +193,9 @@ def test_a_cluster_coordinator_dispatches_the_plan_to_trackers(router, tmp_path)
         output, _ = coord.communicate(timeout=180)
         assert coord.returncode == 0, output
         assert "tracked with Du" in output
+        # the budget it chose, as mapp run announces it
+        assert ("3 epochs x 300 evaluations, then up to 20 more x 900 while the plan fails "
+                "the dense check") in output
         assert wait_for(lambda: all(w.poll() is not None for w in workers), 30)
     finally:
         stop_processes([*workers, coord])
