@@ -315,7 +315,7 @@ def test_a_pose_with_room_for_no_usual_turn_gets_a_tighter_one_and_plans():
     wall or bends too much); the last resorts (tighter radii, then a grid of turns judged on
     the spline) find one that keeps clear at v_min, and the planner then finds a plan the
     dense check accepts. Before them the pose was tight and every such run failed."""
-    from common.planner.pose_ends import _TURNS, _judge_turn
+    from common.planner.pose_ends import _TURNS, _judge
     from common.plans.validate import validate_plan
     sc = _one_robot((0.0, 0.81, np.pi / 2), (1.0, 0.0, 0.0))
     geo = ScenarioGeometry(sc)
@@ -324,12 +324,13 @@ def test_a_pose_with_room_for_no_usual_turn_gets_a_tighter_one_and_plans():
     need = robot.safety_radius + cfg.separation_margin + 0.005
     clearance = geo.field.clearance
     p, d = np.array([0.0, 0.81]), np.array([0.0, 1.0])
+    tangent, turn, spread = (np.repeat(a, 2) for a in np.array(_TURNS).T)
+    sides = np.tile([1.0, -1.0], len(_TURNS))
     for v in (robot.v_pref, robot.v_min):
         for slack in (1.25, 1.0):
-            for turn in _TURNS:
-                for side in (1.0, -1.0):
-                    assert _judge_turn(p, d, slack * v / omega, *turn, side, clearance, need,
-                                       omega / v, cfg) is None
+            ok = _judge(p, d, slack * v / omega, tangent, turn, spread, sides, clearance, need,
+                        omega / v, cfg)[2]
+            assert ok.shape == (2 * len(_TURNS),) and not ok.any()
     assert geo.ends[0].tight == ()
     fixed, near, inner = _inner_points(geo)
     assert near[0] == pytest.approx(0.0) and inner[0] != pytest.approx(0.0)   # a turn

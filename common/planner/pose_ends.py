@@ -52,7 +52,8 @@ class Ends(NamedTuple):
     (next to the free points) last; the two ends' outward headings at their inner points (the
     direction the path runs there, away from its pose: the start's heading, the goal's heading
     + pi, or along the turn's last leg for a turned end); and the ends ("start", "goal") that
-    needed a turn but had room for none of `_TURNS` (the paper's points there, lambda cut)."""
+    needed a turn but had room for none, the last resorts' included (the paper's points
+    there, lambda cut)."""
     start: np.ndarray
     goal: np.ndarray
     outward: tuple[float, float]
@@ -86,18 +87,17 @@ def orientation_points(robot: Robot, config: PlannerConfig, clearance) -> Ends:
             # ... and tries the tightest turns first: a wide one reaches past the middle of
             # the trip, into the other end's (and a swapping partner's) way
             order = slice(None, None, -1) if short else slice(None)
+            other_p = np.asarray(other[:2], float)
             turned = _turning_points(p, d, radii[order], speeds[order], omega, clearance,
-                                     need + _ARC_CLEAR, np.asarray(other[:2], float),
-                                     config, side)
+                                     need + _ARC_CLEAR, other_p, config, side)
             if turned is None and not short:   # the last resorts: tighter radii, the grid
                 turned = _turning_points(p, d, [k * robot.v_min / omega for k in _LAST_SLACK],
                                          [robot.v_min] * len(_LAST_SLACK), omega, clearance,
-                                         need + _ARC_CLEAR, np.asarray(other[:2], float),
-                                         config, side)
+                                         need + _ARC_CLEAR, other_p, config, side)
                 if turned is None:
                     turned = _grid_turn(p, d, robot, omega, clearance, need + _ARC_CLEAR, config)
-            if turned is None and not short:
-                tight.append(name)
+                if turned is None:
+                    tight.append(name)
         if turned is None:
             lam = _straight_lambda(p, d, clearance, need, full)
             near = p + (2.0 / 3.0) * lam * d
@@ -147,19 +147,21 @@ def _straight_lambda(p, d, clearance, need, full) -> float:
 
 def _turning_points(p, d, radii, speeds, omega, clearance, need, other, config,
                     side: float | None = None) -> np.ndarray | None:
-    """The two orientation points of a turn from p (heading d), or None if no turn of
-    `_TURNS` at the given radii keeps clear and within the curvature bound at its speed on
-    either side (`_judge_turn`)."""
+    """The two orientation points of the first turn of `_TURNS` (at the given radii, on the
+    other pose's side first) that keeps clear and within the curvature bound at its speed
+    (`_judge`), or None."""
     left = np.array([-d[1], d[0]])
     if side is None:
         side = 1.0 if float(np.dot(other - p, left)) >= 0.0 else -1.0
+    # every turn on both sides, in the order they are tried
+    tangent, turn, spread = (np.repeat(a, 2) for a in np.array(_TURNS).T)
+    sides = np.tile([side, -side], len(_TURNS))
     for radius, v in zip(radii, speeds):
-        for tangent, turn, spread in _TURNS:
-            for s in (side, -side):
-                found = _judge_turn(p, d, radius, tangent, turn, spread, s, clearance, need,
-                                    omega / v, config)
-                if found is not None:
-                    return found
+        corner, second, ok, _ = _judge(p, d, radius, tangent, turn, spread, sides, clearance,
+                                       need, omega / v, config)
+        if ok.any():
+            k = int(np.argmax(ok))
+            return np.stack([corner[k], second[k]])
     return None
 
 
@@ -171,25 +173,36 @@ _GRID = (np.arange(0.1, 1.61, 0.1), np.radians(np.arange(15.0, 181.0, 15.0)),
 
 def _grid_turn(p, d, robot: Robot, omega, clearance, need, config) -> np.ndarray | None:
     """A turn for a pose with room for none of `_TURNS`: the candidate of `_GRID` (both
-    sides) that keeps the curvature bound at v_min with the most clearance, or None. The same
-    judgement as `_judge_turn`'s with a window of 2 R, for all candidates in one batch."""
+    sides) that keeps the curvature bound at v_min with the most clearance, judged within
+    2 R of the pose at least, or None."""
     radius = robot.v_min / omega
     tangent, turn, spread, side = (a.ravel() for a in np.meshgrid(*_GRID, (1.0, -1.0),
                                                                    indexing="ij"))
-    corner, second, points = _turn_points(p, d, radius, tangent, turn, spread, side, config)
-    smp = _basis(config).evaluate(points, np.ones(points.shape[:2]))
-    xy = smp.points                                                   # (K, S, 2)
-    reach = np.maximum(1.2 * np.hypot(*(second - p).T), 2.0 * radius)
-    near = np.hypot(xy[..., 0] - p[0], xy[..., 1] - p[1]) <= reach[:, None]
-    margin = np.full(near.shape, np.inf)
-    margin[near] = clearance(xy[near]) - need
-    kappa = np.where(near, smp.curvature(), 0.0)
-    margin = margin.min(axis=1)
-    ok = (margin >= 0.0) & (kappa.max(axis=1) <= omega / robot.v_min)
+    corner, second, ok, margin = _judge(p, d, radius, tangent, turn, spread, side, clearance,
+                                        need, omega / robot.v_min, config,
+                                        window=2.0 * radius)
     if not ok.any():
         return None
     k = int(np.argmax(np.where(ok, margin, -np.inf)))
     return np.stack([corner[k], second[k]])
+
+
+def _judge(p, d, radius, tangent, turn, spread, side, clearance, need, kappa_max, config,
+           window: float = 0.0):
+    """Candidate turns (`_turn_points`, K of them) judged on the spline each gives near p
+    (within 1.2 x its second point's distance, and at least `window`): its corners and second
+    points (K, 2), whether it keeps `need` from walls and obstacles and bends at most
+    `kappa_max` there (K,), and the clearance it keeps beyond `need` (K,)."""
+    corner, second, points = _turn_points(p, d, radius, tangent, turn, spread, side, config)
+    smp = _basis(config).evaluate(points, np.ones(points.shape[:2]))
+    xy = smp.points                                                   # (K, S, 2)
+    reach = np.maximum(1.2 * np.hypot(*(second - p).T), window)
+    near = np.hypot(xy[..., 0] - p[0], xy[..., 1] - p[1]) <= reach[:, None]
+    margin = np.full(near.shape, np.inf)
+    margin[near] = clearance(xy[near]) - need
+    margin = margin.min(axis=1)
+    kappa = np.where(near, smp.curvature(), 0.0).max(axis=1)
+    return corner, second, (margin >= 0.0) & (kappa <= kappa_max), margin
 
 
 def _turn_points(p, d, radius, tangent, turn, spread, side, config):
@@ -212,22 +225,6 @@ def _turn_points(p, d, radius, tangent, turn, spread, side, config):
     steps = np.arange(1, n_control - c - 1)[None, :, None] * 2.0 * radius
     points[:, c + 2:] = second[:, None] + steps * heading[:, None]
     return corner, second, points
-
-
-def _judge_turn(p, d, radius, tangent, turn, spread, side, clearance, need, kappa_max,
-                config) -> np.ndarray | None:
-    """One candidate turn (`_turn_points`): its orientation points, or None if the spline
-    they give near p (within 1.2 x the second point's distance) comes closer than `need` to
-    walls and obstacles or bends more than `kappa_max`."""
-    corner, second, points = _turn_points(p, d, radius, tangent, turn, spread, side, config)
-    smp = _basis(config).evaluate(points, np.ones(points.shape[:2]))
-    xy = smp.points[0]
-    near = np.hypot(*(xy - p).T) <= 1.2 * float(np.hypot(*(second[0] - p)))
-    kappa = smp.curvature()[0][near]
-    if (np.all(clearance(xy[near]) >= need) and kappa.size
-            and float(kappa.max()) <= kappa_max):
-        return np.stack([corner[0], second[0]])
-    return None
 
 
 _BASES: dict = {}
