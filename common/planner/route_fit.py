@@ -36,7 +36,7 @@ def fit_route(encoding: PathEncoding, basis, clearance: "GridField", route_dista
             best = res
         # done once the penalties are ~0 (only the length term 0.01 L left): in the paper's
         # arena f < 0.05 says so; on a long route the length term alone is more
-        if best.fun < 0.05 or objective.penalties(best.x) < 1e-3:
+        if best.fun < 0.05 or best.fun - objective.length_term(best.x) < 1e-3:
             break
     return None if best is None else best.x.reshape(encoding.n_free, 2)
 
@@ -72,11 +72,10 @@ class _RouteFit:
         grad = self.F0.T @ gc + self.F1.T @ gd1 + self.F2.T @ gd2   # (n, 2)
         return float(f), grad.ravel()
 
-    def penalties(self, z: np.ndarray) -> float:
-        """The objective without its length term."""
-        p = z.reshape(self.n, 2)
-        c = self.c_fix + self.F0 @ p
-        return self(z)[0] - 0.01 * float(np.hypot(*np.diff(c, axis=0).T).sum())
+    def length_term(self, z: np.ndarray) -> float:
+        """The objective's length term 0.01 L (the rest of it is the penalties)."""
+        c = self.c_fix + self.F0 @ z.reshape(self.n, 2)
+        return 0.01 * float(np.hypot(*np.diff(c, axis=0).T).sum())
 
     def _clearance(self, c, step, gc, gs) -> float:
         """The clearance term, with half the larger neighbouring step (as RobotProblem's h0);
