@@ -32,6 +32,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from common.planner.constraints import clearance_needed
 from common.world.model import PlannerConfig, Robot, Scenario
 
 _ARC_SLACK = (1.25, 1.0)  # R = this x v / (omega_max (1 - curvature_margin)), widest first
@@ -67,7 +68,7 @@ def orientation_points(robot: Robot, config: PlannerConfig, clearance) -> Ends:
     The other pose (the goal seen from the start, and the other way round) picks the side of a
     turn."""
     full = 2.0 * robot.radius
-    need = robot.safety_radius + config.separation_margin
+    need = clearance_needed(robot.safety_radius, config)
     omega = (1.0 - config.curvature_margin) * robot.omega_max
     speeds = [v for v in (robot.v_pref, robot.v_min) for _ in _ARC_SLACK]
     radii = [slack * v / omega for v, slack in zip(speeds, _ARC_SLACK * 2)]

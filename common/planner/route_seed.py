@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from common.planner.constraints import clearance_needed
 from common.planner.route_fit import GridField, fit_route
 
 
@@ -199,7 +200,7 @@ def route_seeds(geo, index: int) -> list[tuple[np.ndarray, np.ndarray]]:
     clear_fn = GridField(xs[0], ys[0], h, clearance)
     cfg = geo.config
     # seed targets a little stricter than the planner's (the grid's interpolation error)
-    need = robot.safety_radius + cfg.separation_margin + 0.4 * h
+    need = clearance_needed(robot.safety_radius, cfg) + 0.4 * h
     # bent for the curvature bound at v_pref (v_max bent seeds in clutter into wide swings,
     # v_min let cusps form; docs/quality.md 2026-12-17): seed_speeds then gives each seed the
     # speed its curvature allows
@@ -249,7 +250,7 @@ def grid_route(geo, index: int, clearance: np.ndarray, gx: np.ndarray, gy: np.nd
     excess = clearance.ravel() - robot.safety_radius
     penalty = 1.0 + _AVOID * avoid.ravel()
     a, b = enc.fixed_points[enc.inner_start], enc.fixed_points[enc.inner_goal]
-    need = robot.safety_radius + cfg.separation_margin + 0.005
+    need = clearance_needed(robot.safety_radius, cfg) + 0.005
     field = GridField(gx[0, 0], gy[0, 0], geo.grid_step, clearance)
 
     def clear_ok(points):
