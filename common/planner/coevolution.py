@@ -15,7 +15,6 @@ import numpy as np
 from common.blas import one_blas_thread
 from common.planner.agent import AgentCore
 from common.planner.messages import EvolveRequest, EvolveResult, SharedCurve
-from common.planner.problem import evaluate_solution
 from common.planner.scenario_geometry import ScenarioGeometry, geometry_of
 from common.planner.seed_plan import initial_seed
 from common.planner.solution import SolutionEvaluator, SolutionTerms
@@ -168,8 +167,7 @@ class Coevolution:
         """The mapp-plan/1 document of the accepted complete solution, `feasible` as the
         planner's own (sampled) check says; `dense_violations` judges it."""
         curves = [s.curve for s in self.shared]
-        evals = evaluate_solution(self.geometry, curves)
-        return make_plan(self.scenario, curves, [float(e.length[0]) for e in evals],
+        return make_plan(self.scenario, curves, self.solutions.lengths(curves),
                          seed=self.scenario.planner.seed, feasible=self.feasible,
                          cost=self.cost, violation=self.violation)
 

@@ -39,6 +39,7 @@ class _Own:
     cost: float
     violation: float      # h0 + h1
     arrival: float        # departure + travel time
+    length: float
     positions: np.ndarray  # (K_i, 2): at t_k until the first instant at rest, inclusive
 
 
@@ -103,6 +104,10 @@ class SolutionEvaluator:
         return SolutionTerms([o.cost for o in own],
                              [o.violation + float(p) for o, p in zip(own, pair_total)])
 
+    def lengths(self, curves: list[Curve]) -> list[float]:
+        """Each robot's path length (memoised with its own terms)."""
+        return [self._own_terms(i, _key(c), c).length for i, c in enumerate(curves)]
+
     def _own_terms(self, index: int, key: tuple, curve: Curve) -> _Own:
         found = self._own.get((index, key))
         if found is None:
@@ -112,7 +117,7 @@ class SolutionEvaluator:
             k_rest = math.ceil(trajectory.arrival / self.dt) + 1
             positions = trajectory.position_at(self.dt * np.arange(k_rest))
             found = _Own(float(e.cost[0]), float(e.violation[0]), float(e.arrival[0]),
-                         positions)
+                         float(e.length[0]), positions)
             _remember(self._own, (index, key), found)
         return found
 
