@@ -214,12 +214,13 @@ def head_on(**planner):
 
 
 def test_epsilon_level_falls_linearly_to_deb_rules():
-    agent = AgentCore(scenario(epsilon_level=0.6, epsilon_epochs=3), 0)
-    assert [agent.epsilon_fraction(e) for e in range(6)] == pytest.approx([0, 0.6, 0.4, 0.2, 0, 0])
-    assert AgentCore(scenario(epsilon_epochs=0), 0).epsilon_fraction(1) == 0.0
+    from common.planner.ranking import epsilon_fraction
+    cfg = scenario(epsilon_level=0.6, epsilon_epochs=3).planner
+    assert [epsilon_fraction(cfg, e) for e in range(6)] == pytest.approx([0, 0.6, 0.4, 0.2, 0, 0])
+    assert epsilon_fraction(scenario(epsilon_epochs=0).planner, 1) == 0.0
     # a short run keeps more than half of its epochs for Deb's rules alone
-    short = [AgentCore(scenario(epsilon_level=0.6, epsilon_epochs=3, epochs=n), 0) for n in (2, 3, 5)]
-    assert [a.epsilon_fraction(e) for a in short for e in range(1, 4)] == pytest.approx(
+    short = [scenario(epsilon_level=0.6, epsilon_epochs=3, epochs=n).planner for n in (2, 3, 5)]
+    assert [epsilon_fraction(c, e) for c in short for e in range(1, 4)] == pytest.approx(
         [0, 0, 0] + [0.6, 0, 0] + [0.6, 0.3, 0])
 
 

@@ -14,7 +14,7 @@ from common.planner import explicit_memory
 from common.planner.lshade import LshadeCop
 from common.planner.messages import EvolveRequest, EvolveResult, SharedCurve
 from common.planner.problem import RobotProblem
-from common.planner.ranking import epsilon_fraction, ranking_for
+from common.planner.ranking import ranking_for
 from common.planner.scenario_geometry import ScenarioGeometry, geometry_of
 from common.planner.seed_plan import initial_seed
 from common.world.model import PlannerConfig, Scenario
@@ -49,10 +49,6 @@ class AgentCore:
         """A population around and including the accepted best (common.planner.explicit_memory)."""
         return explicit_memory.population(self.geometry, self.robot, reference, rng, size, epoch,
                                           planned, self._bounds(epoch))
-
-    def epsilon_fraction(self, epoch: int) -> float:
-        """The epsilon level of `epoch` (common.planner.ranking.epsilon_fraction)."""
-        return epsilon_fraction(self.scenario.planner, epoch)
 
     def _bounds(self, epoch: int) -> tuple[np.ndarray, np.ndarray]:
         """Decision bounds of a run: the displacements' are widened by `initial_spread` at
