@@ -73,6 +73,7 @@ class AgentService(Worker):
             self.to_coordinator("error", reason=f"robot index {robot} out of range")
             return
         self.core = AgentCore(scenario, robot)
+        self.core.geometry.compiled_field   # the clearance grid, before the first request
         self.robot_ids = scenario.robot_ids
         self.cache = {}
         self.candidates = {}
@@ -120,6 +121,13 @@ class AgentService(Worker):
                 self.drop(str(exc))
                 return
             request = replace(request, seed=seed)
+        if "routes" in msg:   # the coordinator's route seeds of this robot
+            try:
+                routes = P.routes_from_wire(msg["routes"], self.core.encoding.n_free)
+            except P.BadMessage as exc:
+                self.drop(str(exc))
+                return
+            request = replace(request, routes=routes)
         result = self.core.run(request)
         self.candidates = {msg["request"]: result.curve}
         self.to_coordinator("result", **P.result_body(msg["request"], result,

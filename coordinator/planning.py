@@ -75,6 +75,7 @@ def plan_over_zenoh(pool: ZenohPool, scenario: Scenario, *, progress: Progress,
     # A resumed run's accepted curves must be fetchable by agents that never saw them.
     pool.accepted.update({(s.robot, s.version): s.curve for s in coevo.shared if s.version})
     try:
+        coevo.prepare()    # the seed plan, while the agents start
         pool.assign_all()
         if on_ready is not None:
             on_ready()

@@ -156,9 +156,47 @@ class ZenohPool:
         return [a for a in self.agents.values() if a.alive and a.robot is None]
 
     def assign_all(self) -> None:
-        for robot in range(len(self.scenario.robots)):
-            if robot not in self.robot_agent:
-                self._assign(robot)
+        """Give every robot an agent, all at once: each assignment goes out as soon as a spare
+        agent is known, so the agents build their robots' geometry side by side; returns when
+        every robot's agent is ready, PoolError after agent_wait."""
+        n = len(self.scenario.robots)
+        deadline = time.monotonic() + self.agent_wait
+        resend: dict[str, float] = {}
+        while True:
+            for robot in range(n):
+                spares = self.spares()
+                if robot in self.robot_agent or not spares:
+                    continue
+                agent = spares[0]
+                agent.robot, agent.ready = robot, False
+                self.robot_agent[robot] = agent.id
+                self._send_assign(agent)
+                resend[agent.id] = time.monotonic() + 2.0
+            waiting = [self.agents[a] for a in self.robot_agent.values()
+                       if not self.agents[a].ready]
+            if len(self.robot_agent) == n and not waiting:
+                for robot in range(n):
+                    served = self.agents[self.robot_agent[robot]].robots_served
+                    if self.scenario.robots[robot].id not in served:
+                        served.append(self.scenario.robots[robot].id)
+                return
+            now = time.monotonic()
+            if now > deadline:
+                missing = next(r for r in range(n) if r not in self.robot_agent
+                               or not self.agents[self.robot_agent[r]].ready)
+                raise PoolError(f"no agent for robot {self.scenario.robots[missing].id} within "
+                                f"{self.agent_wait:.0f} s ({sum(a.alive for a in self.agents.values())} "
+                                "alive)")
+            for agent in waiting:   # assignment is idempotent; a lost one is re-sent
+                if now > resend.get(agent.id, 0.0):
+                    resend[agent.id] = now + 2.0
+                    self._send_assign(agent)
+            for msg in self.pump(0.1):
+                self._handle_stray(msg)
+
+    def _send_assign(self, agent: AgentInfo) -> None:
+        self._send(P.agent_inbox(self.run, agent.id), "assign", agent=agent.id,
+                   robot=agent.robot, scenario=self.scenario.to_dict())
 
     def _assign(self, robot: int) -> None:
         """Give `robot` to a spare agent, waiting up to agent_wait for one to appear and be ready."""
@@ -169,8 +207,7 @@ class ZenohPool:
                 agent = spares[0]
                 agent.robot, agent.ready = robot, False
                 self.robot_agent[robot] = agent.id
-                self._send(P.agent_inbox(self.run, agent.id), "assign", agent=agent.id,
-                           robot=robot, scenario=self.scenario.to_dict())
+                self._send_assign(agent)
                 if self._await_ready(agent, deadline):
                     agent.robots_served.append(self.scenario.robots[robot].id)
                     return
@@ -186,8 +223,7 @@ class ZenohPool:
         while time.monotonic() < deadline and agent.alive:
             if time.monotonic() > resend:  # assignment is idempotent; a lost one is re-sent
                 resend = time.monotonic() + 2.0
-                self._send(P.agent_inbox(self.run, agent.id), "assign", agent=agent.id,
-                           robot=agent.robot, scenario=self.scenario.to_dict())
+                self._send_assign(agent)
             for msg in self.pump(0.1):
                 if msg["type"] == "ready" and msg["sender"] == agent.id:
                     agent.pid, agent.host, agent.ready = msg["pid"], msg["host"], True
@@ -200,7 +236,8 @@ class ZenohPool:
             raise PoolError(f"agent {msg['sender']}: {msg['reason']}")
         if msg["type"] == "ready":
             agent = self.agents.get(msg["sender"])
-            if agent is not None:
+            # a ready for an earlier assignment does not make the agent ready for this one
+            if agent is not None and msg.get("robot", agent.robot) == agent.robot:
                 agent.pid, agent.host, agent.ready = msg["pid"], msg["host"], True
             return
         if msg["type"] == "result" and len(self.held) < _HELD_MAX:

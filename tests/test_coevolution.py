@@ -373,10 +373,11 @@ def test_an_extra_epoch_runs_at_the_grown_budget():
         assert result.evaluations == expected
 
 
-def test_epoch_0_seed_plan_comes_from_the_coordinator_over_the_wire():
-    """The coordinator computes the seed plan once; an agent given its part over the wire
-    plans exactly as one that computes the plan itself, without computing it."""
-    from common.planner import seed_plan
+def test_epoch_0_seed_plan_comes_from_the_coordinator_over_the_wire(monkeypatch):
+    """The coordinator computes the seed plan (and with it every robot's route seeds) once; an
+    agent given its part over the wire plans exactly as one that computes both itself, without
+    computing either."""
+    from common.planner import route_seed, seed_plan
     from common.wire import protocol as P
     sc = load_scenario("scenario3").with_planner(seed=2)
     coevo = Coevolution(sc)
@@ -387,13 +388,27 @@ def test_epoch_0_seed_plan_comes_from_the_coordinator_over_the_wire():
     # each agent with a geometry of its own, as in an agent process (this one's is shared)
     agent = AgentCore(sc, 1, ScenarioGeometry(sc))
     seed = P.seed_from_wire(message["seed"], len(sc.robots), agent.encoding.n_control)
-    given = agent.run(dataclasses.replace(request, seed=seed))
+    routes = P.routes_from_wire(message["routes"], agent.encoding.n_free)
+    assert len(routes) == len(coevo.geometry.guide(1))
+    real_route_seeds = route_seed.route_seeds
+
+    def no_route_search(*args):
+        raise AssertionError("the agent searched routes it was given")
+    monkeypatch.setattr(route_seed, "route_seeds", no_route_search)
+    given = agent.run(dataclasses.replace(request, seed=seed, routes=routes))
     assert agent.geometry not in seed_plan._SEED_PLANS          # it did not plan the team
+    monkeypatch.setattr(route_seed, "route_seeds", real_route_seeds)
     lone = AgentCore(sc, 1, ScenarioGeometry(sc))
-    alone = lone.run(dataclasses.replace(request, seed=None))
+    alone = lone.run(dataclasses.replace(request, seed=None, routes=None))
     assert lone.geometry in seed_plan._SEED_PLANS                # this one did
     assert given.curve.to_wire() == alone.curve.to_wire() and given.cost == alone.cost
     some = next(iter(message["seed"]["others"].values()))
     with pytest.raises(P.BadMessage):    # a robot the scenario does not have
         P.seed_from_wire({"planned": None, "others": {"9": some}}, len(sc.robots),
                          agent.encoding.n_control)
+    for bad in ([{"free": [[0.0, 0.0]], "weights": [1.0]}],        # too few free points
+                [{"free": message["routes"][0]["free"],
+                  "weights": [0.0] * agent.encoding.n_free}],      # weights must be > 0
+                [{"weights": [1.0]}], 5):
+        with pytest.raises(P.BadMessage):
+            P.routes_from_wire(bad, agent.encoding.n_free)

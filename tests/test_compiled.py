@@ -189,3 +189,110 @@ def test_seed_plan_conflict_table_equals_numpy(seed, oi, oj, k):
     gy = yi[:, None] - yj[None, :]
     expected = (np.sqrt(gx * gx + gy * gy) < need[..., None]).any(axis=-1)
     assert np.array_equal(pair_conflicts(xi, yi, xj, yj, need), expected)
+
+
+def _route_objective_numpy(fit, z):
+    """fit_route's objective and gradient written in numpy, term by term (the compiled
+    route_fit.route_objective must agree with it to rounding)."""
+    p = z.reshape(fit.n, 2)
+    c = fit.c_fix + fit.F0 @ p
+    d1, d2 = fit.d1_fix + fit.F1 @ p, fit.d2_fix + fit.F2 @ p
+    gc, gd1, gd2 = np.zeros_like(c), np.zeros_like(c), np.zeros_like(c)
+    diff = np.diff(c, axis=0)
+    step = np.maximum(np.hypot(diff[:, 0], diff[:, 1]), 1e-12)
+    u = diff / step[:, None]
+    f = 0.01 * step.sum()
+    gs = np.full(step.shape, 0.01)
+    prev, nxt = np.concatenate([[0.0], step]), np.concatenate([step, [0.0]])
+    clr, clr_grad = fit.clearance.value_and_gradient(c)
+    gap = np.maximum(0.0, fit.need + 0.5 * np.maximum(prev, nxt) - clr)
+    gc -= (2e4 * gap)[:, None] * clr_grad
+    idx = np.arange(len(c))
+    k_prev = idx[(prev >= nxt) & (idx > 0)]
+    k_next = idx[(prev < nxt) & (idx < len(step))]
+    np.add.at(gs, k_prev - 1, 1e4 * gap[k_prev])
+    np.add.at(gs, k_next, 1e4 * gap[k_next])
+    f += 1e4 * (gap ** 2).sum()
+    dist, dist_grad = fit.route_distance.value_and_gradient(c)
+    far = np.maximum(0.0, dist - 0.08)
+    gc += (200.0 * far)[:, None] * dist_grad
+    f += 100.0 * (far ** 2).sum()
+    gc[1:] += gs[:, None] * u
+    gc[:-1] -= gs[:, None] * u
+    cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    sp = np.hypot(d1[:, 0], d1[:, 1])
+    moving = sp > 1e-4 * sp.mean()
+    sp_s = np.where(moving, sp, 1.0)
+    r = np.maximum(0.0, np.where(moving, np.abs(cross) / sp_s ** 3, 0.0) / fit.kappa_max - 1.0)
+    dk = np.where(moving, 200.0 * r / fit.kappa_max, 0.0)
+    sgn = np.sign(cross)
+    gd1 += dk[:, None] * (sgn[:, None] * np.stack([d2[:, 1], -d2[:, 0]], -1) / sp_s[:, None] ** 3
+                          - 3.0 * (np.abs(cross) / sp_s ** 5)[:, None] * d1)
+    gd2 += dk[:, None] * sgn[:, None] * np.stack([-d1[:, 1], d1[:, 0]], -1) / sp_s[:, None] ** 3
+    f += 100.0 * (r ** 2).sum()
+    return f, (fit.F0.T @ gc + fit.F1.T @ gd1 + fit.F2.T @ gd2).ravel()
+
+
+def _route_fits(name):
+    """The objectives fit_route builds for every robot of a built-in scenario, each with the
+    starts it was given."""
+    from common.planner import route_fit, route_seed
+    fits = []
+    real = route_seed.fit_route
+
+    def spy(encoding, basis, clearance, route_distance, *, need, kappa_max, starts, **kw):
+        fits.append((route_fit._RouteFit(encoding, basis, clearance, route_distance, need,
+                                         kappa_max), starts))
+        return real(encoding, basis, clearance, route_distance, need=need,
+                    kappa_max=kappa_max, starts=starts, **kw)
+    route_seed.fit_route = spy
+    try:
+        sc = load_scenario(name)
+        geometry = ScenarioGeometry(sc)
+        for i in range(len(sc.robots)):
+            geometry.guide(i)
+    finally:
+        route_seed.fit_route = real
+    return fits
+
+
+@pytest.mark.parametrize("name", ["scenario2", "scenario3"])
+def test_compiled_route_objective_equals_numpy_and_its_gradient_is_exact(name):
+    rng = np.random.default_rng(3)
+    fits = _route_fits(name)
+    assert fits
+    for fit, starts in fits:
+        for start in starts:
+            for spread in (0.0, 0.03, 0.3):   # at the start, near it, far off the route
+                z = np.asarray(start, float).ravel() + rng.normal(0.0, spread, 2 * fit.n)
+                f, grad = fit(z)
+                f_ref, grad_ref = _route_objective_numpy(fit, z)
+                assert f == pytest.approx(f_ref, rel=1e-12, abs=1e-12)
+                np.testing.assert_allclose(grad, grad_ref, rtol=1e-10,
+                                           atol=1e-10 * max(1.0, np.abs(grad_ref).max()))
+        z = np.asarray(starts[0], float).ravel() + rng.normal(0.0, 0.03, 2 * fit.n)
+        h = 1e-7
+        for k in rng.choice(2 * fit.n, 4, replace=False):   # central differences
+            e = np.zeros_like(z)
+            e[k] = h
+            numeric = (fit(z + e)[0] - fit(z - e)[0]) / (2 * h)
+            assert fit(z)[1][k] == pytest.approx(numeric, rel=1e-3, abs=1e-3)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10**6), boxes=st.integers(1, 6))
+def test_compiled_clearance_grid_equals_the_obstacle_fields_bit_for_bit(seed, boxes):
+    from common.world.obstacle_field import ObstacleField
+    rng = np.random.default_rng(seed)
+    ws = Workspace(0.0, 0.0, float(rng.uniform(1.0, 6.0)), float(rng.uniform(1.0, 6.0)))
+    polygons = []
+    for _ in range(boxes):
+        cx, cy = rng.uniform(0, ws.xmax), rng.uniform(0, ws.ymax)
+        angles = np.sort(rng.uniform(0, 2 * np.pi, int(rng.integers(3, 7))))
+        radius = rng.uniform(0.05, 0.6)
+        polygons.append(tuple((float(cx + radius * np.cos(a)), float(cy + radius * np.sin(a)))
+                              for a in angles))
+    robots = (Robot("a", (0.1, 0.1, 0.0), (0.2, 0.1, 0.0)),)
+    geometry = ScenarioGeometry(Scenario("grid", ws, tuple(polygons), robots, PlannerConfig()))
+    geometry.compiled_field                      # computes the grid compiled
+    assert np.array_equal(geometry.field._grid(), ObstacleField(ws, tuple(polygons))._grid())

@@ -67,6 +67,8 @@ class AgentCore:
         cfg = self.scenario.planner
         rng = agent_rng(cfg.seed, self.robot, request.epoch)
         reference = request.reference.curve
+        if request.routes is not None:
+            self.geometry.adopt_guide(self.robot, request.routes)
         planned = None
         if request.epoch == 0:
             # Nothing is shared before the first epoch: initialisation (lines 3-5) evaluates

@@ -91,7 +91,14 @@ class Coevolution:
     def request(self, robot: int, epoch: int, snapshot: list[SharedCurve]) -> EvolveRequest:
         others = tuple(s for s in snapshot if s.robot != robot)
         seed = initial_seed(self.geometry, robot) if epoch == 0 else None
-        return EvolveRequest(epoch, robot, self.shared[robot], others, seed)
+        return EvolveRequest(epoch, robot, self.shared[robot], others, seed,
+                             self.geometry.known_guide(robot))
+
+    def prepare(self) -> None:
+        """Compute now what epoch 0's requests need, the seed plan and with it every robot's
+        route seeds (seconds in a large cluttered arena), e.g. while the agents start."""
+        if self.epoch < 0:
+            initial_seed(self.geometry, 0)
 
     def order(self, epoch: int) -> list[int]:
         rng = np.random.default_rng([self.scenario.planner.seed, _ORDER_STREAM, epoch])

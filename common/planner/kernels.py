@@ -128,6 +128,17 @@ def _clearance(qx, qy, ws, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes):
     return best
 
 
+@njit(cache=True, nogil=True)
+def clearance_grid(xs, ys, ws, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes):
+    """The exact clearance (`_clearance`) at every point of the grid xs x ys: (nx, ny), the
+    values ObstacleField's own grid has."""
+    out = np.empty((xs.shape[0], ys.shape[0]))
+    for i in range(xs.shape[0]):
+        for j in range(ys.shape[0]):
+            out[i, j] = _clearance(xs[i], ys[j], ws, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes)
+    return out
+
+
 @njit(cache=True, inline="always")
 def _grid_clear(x, y, needed, ws, grid, step, grid_error):
     """Whether the bilinear clearance grid proves (x, y) at least `needed` clear (clearance is
@@ -378,7 +389,8 @@ def warm() -> None:
         x = np.tile(geometry.encodings[0].encode_at_reference(ref0), (3, 1))
         x[1, 0:8] = 0.3        # a bend: curvature peaks to refine
         x[2, 8:12] = 5.0
-        problem.evaluate(x)
+        problem.evaluate(x)   # (and the clearance grid, kernels.clearance_grid)
+        geometry.guide(0)     # route seeds: route_fit.route_objective
         from common.planner.seed_plan import pair_conflicts
         a = np.zeros((2, 3))
         pair_conflicts(a, a, a, a, np.ones((2, 2)))   # the seed plan's conflict table

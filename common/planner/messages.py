@@ -9,7 +9,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from common.curves.encoding import Curve
+
+# A robot's route seeds (ScenarioGeometry.guide): (free points (n, 2), free weights (n,)) each.
+Routes = tuple[tuple[np.ndarray, np.ndarray], ...]
 
 
 @dataclass(frozen=True)
@@ -39,6 +44,10 @@ class EvolveRequest:
     # Epoch 0: the coordinator's seed plan, computed once for the team (every agent computing
     # it needs every robot's route seeds: N x N route searches). None: the agent computes it.
     seed: InitialSeed | None = None
+    # The robot's route seeds where the coordinator has them (the seed plan needs every
+    # robot's): an agent given them skips its own route search, the bulk of its start-up.
+    # None: the agent computes them if it needs them (the same routes: they are deterministic).
+    routes: Routes | None = None
 
 
 @dataclass(frozen=True)

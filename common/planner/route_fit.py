@@ -11,11 +11,16 @@ scenario 3 such seeds had h0 ~ 0.7 and h1 up to ~120, so no initial individual w
 
 With unit weights the samples are linear in the free points, so the gradient is exact and cheap
 (one curve per step). No randomness and no fitness evaluations: geometry done once per robot.
+The objective and its gradient are compiled (`route_objective`): BFGS calls them thousands of
+times per scenario, and in numpy each call cost about half a millisecond of overhead.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from common.compiled import njit
 from common.curves.encoding import PathEncoding
 
 
@@ -47,7 +52,8 @@ class _RouteFit:
     def __init__(self, encoding: PathEncoding, basis, clearance, route_distance, need, kappa_max):
         self.n, sl = encoding.n_free, encoding.free_slice
         fixed = encoding.fixed_points
-        self.F0, self.F1, self.F2 = basis.B0[:, sl], basis.B1[:, sl], basis.B2[:, sl]   # (S, n)
+        self.F0, self.F1, self.F2 = (np.ascontiguousarray(b[:, sl])                 # (S, n)
+                                     for b in (basis.B0, basis.B1, basis.B2))
         rest = fixed.copy()
         rest[sl] = 0.0
         self.c_fix, self.d1_fix, self.d2_fix = basis.B0 @ rest, basis.B1 @ rest, basis.B2 @ rest
@@ -55,68 +61,138 @@ class _RouteFit:
         self.need, self.kappa_max = need, kappa_max
 
     def __call__(self, z: np.ndarray) -> tuple[float, np.ndarray]:
-        p = z.reshape(self.n, 2)
-        c = self.c_fix + self.F0 @ p                                    # (S, 2)
-        d1, d2 = self.d1_fix + self.F1 @ p, self.d2_fix + self.F2 @ p
-        gc, gd1, gd2 = np.zeros_like(c), np.zeros_like(c), np.zeros_like(c)
-        diff = np.diff(c, axis=0)
-        step = np.maximum(np.hypot(diff[:, 0], diff[:, 1]), 1e-12)
-        u = diff / step[:, None]                                 # d step_i / d c_{i+1}
-        f = 0.01 * step.sum()
-        gs = np.full(step.shape, 0.01)                           # d f / d step
-        f += self._clearance(c, step, gc, gs)
-        f += self._route(c, gc)
-        gc[1:] += gs[:, None] * u                                # step lengths -> points
-        gc[:-1] -= gs[:, None] * u
-        f += self._curvature(d1, d2, gd1, gd2)
-        grad = self.F0.T @ gc + self.F1.T @ gd1 + self.F2.T @ gd2   # (n, 2)
-        return float(f), grad.ravel()
+        c, r = self.clearance, self.route_distance
+        f, grad = route_objective(np.ascontiguousarray(z, dtype=np.float64), self.F0, self.F1,
+                                  self.F2, self.c_fix, self.d1_fix, self.d2_fix,
+                                  c.values, c.x0, c.y0, c.h, r.values, r.x0, r.y0, r.h,
+                                  self.need, self.kappa_max)
+        return f, grad
 
     def length_term(self, z: np.ndarray) -> float:
         """The objective's length term 0.01 L (the rest of it is the penalties)."""
         c = self.c_fix + self.F0 @ z.reshape(self.n, 2)
         return 0.01 * float(np.hypot(*np.diff(c, axis=0).T).sum())
 
-    def _clearance(self, c, step, gc, gs) -> float:
-        """The clearance term, with half the larger neighbouring step (as RobotProblem's h0);
-        its gradient into gc (points) and gs (steps)."""
-        prev = np.concatenate([[0.0], step])
-        nxt = np.concatenate([step, [0.0]])
-        half = 0.5 * np.maximum(prev, nxt)
-        clr, clr_grad = self.clearance.value_and_gradient(c)
-        gap = np.maximum(0.0, self.need + half - clr)
+
+@njit(cache=True, nogil=True)
+def _bilinear(values, x0, y0, h, x, y):
+    """GridField.value_and_gradient at one point: (value, d/dx, d/dy)."""
+    ny, nx = values.shape
+    fx = min(max((x - x0) / h, 0.0), nx - 1.000001)
+    fy = min(max((y - y0) / h, 0.0), ny - 1.000001)
+    ix, iy = int(fx), int(fy)
+    tx, ty = fx - ix, fy - iy
+    v00, v01 = values[iy, ix], values[iy, ix + 1]
+    v10, v11 = values[iy + 1, ix], values[iy + 1, ix + 1]
+    value = (1 - ty) * ((1 - tx) * v00 + tx * v01) + ty * ((1 - tx) * v10 + tx * v11)
+    gx = ((1 - ty) * (v01 - v00) + ty * (v11 - v10)) / h
+    gy = ((1 - tx) * (v10 - v00) + tx * (v11 - v01)) / h
+    return value, gx, gy
+
+
+@njit(cache=True, nogil=True)
+def route_objective(z, F0, F1, F2, c_fix, d1_fix, d2_fix, cv, cx0, cy0, ch, rv, rx0, ry0, rh,
+                    need, kappa_max):
+    """The penalty objective of `fit_route` at free points z (2n,) and its exact gradient.
+
+    F0, F1, F2 (S, n): the free points' columns of the basis and its derivatives; c_fix,
+    d1_fix, d2_fix (S, 2): what the fixed points contribute; (cv, cx0, cy0, ch) and (rv, rx0,
+    ry0, rh): the clearance and route-distance grids. Terms, gradients into points (gc) and
+    derivatives (gd1, gd2):
+    * 0.01 length, with d/d step 0.01 (plus the clearance term's half gap, below);
+    * clearance 1e4 sum (need + half the larger neighbouring step - clearance)_+^2;
+    * route 100 sum (distance to the route - 8 cm)_+^2;
+    * curvature 100 sum (kappa / kappa_max - 1)_+^2 where the curve moves."""
+    s, n = F0.shape
+    c = np.empty((s, 2))
+    d1 = np.empty((s, 2))
+    d2 = np.empty((s, 2))
+    for k in range(s):
+        for a in range(2):
+            c0, e1, e2 = c_fix[k, a], d1_fix[k, a], d2_fix[k, a]
+            for j in range(n):
+                p = z[2 * j + a]
+                c0 += F0[k, j] * p
+                e1 += F1[k, j] * p
+                e2 += F2[k, j] * p
+            c[k, a], d1[k, a], d2[k, a] = c0, e1, e2
+    gc = np.zeros((s, 2))
+    gd1 = np.zeros((s, 2))
+    gd2 = np.zeros((s, 2))
+    step = np.empty(s - 1)
+    ux = np.empty(s - 1)
+    uy = np.empty(s - 1)
+    f = 0.0
+    for k in range(s - 1):
+        dx, dy = c[k + 1, 0] - c[k, 0], c[k + 1, 1] - c[k, 1]
+        st = max(math.hypot(dx, dy), 1e-12)
+        step[k], ux[k], uy[k] = st, dx / st, dy / st
+        f += 0.01 * st
+    gs = np.full(s - 1, 0.01)
+    # clearance, with half the larger neighbouring step (as RobotProblem's h0)
+    clearance = 0.0
+    for k in range(s):
+        prev = step[k - 1] if k > 0 else 0.0
+        nxt = step[k] if k < s - 1 else 0.0
+        value, gx, gy = _bilinear(cv, cx0, cy0, ch, c[k, 0], c[k, 1])
+        gap = max(0.0, need + 0.5 * max(prev, nxt) - value)
         dg = 2e4 * gap
-        gc -= dg[:, None] * clr_grad
-        use_prev = prev >= nxt                                   # which step `half` is
-        idx = np.arange(len(c))
-        k_prev = idx[use_prev & (idx > 0)]
-        k_next = idx[~use_prev & (idx < len(step))]
-        np.add.at(gs, k_prev - 1, 0.5 * dg[k_prev])
-        np.add.at(gs, k_next, 0.5 * dg[k_next])
-        return 1e4 * (gap ** 2).sum()
-
-    def _route(self, c, gc) -> float:
-        """The route attraction term; its gradient into gc."""
-        dist, dist_grad = self.route_distance.value_and_gradient(c)
-        far = np.maximum(0.0, dist - 0.08)
-        gc += (200.0 * far)[:, None] * dist_grad
-        return 100.0 * (far ** 2).sum()
-
-    def _curvature(self, d1, d2, gd1, gd2) -> float:
-        """The curvature term; its gradient into gd1 and gd2 (the derivatives)."""
-        kappa_max = self.kappa_max
-        cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
-        sp = np.hypot(d1[:, 0], d1[:, 1])
-        moving = sp > 1e-4 * sp.mean()
-        sp_s = np.where(moving, sp, 1.0)
-        kappa = np.where(moving, np.abs(cross) / sp_s ** 3, 0.0)
-        r = np.maximum(0.0, kappa / kappa_max - 1.0)
-        dk = np.where(moving, 200.0 * r / kappa_max, 0.0)
-        sgn = np.sign(cross)
-        gd1 += dk[:, None] * (sgn[:, None] * np.stack([d2[:, 1], -d2[:, 0]], -1) / sp_s[:, None] ** 3
-                              - 3.0 * (np.abs(cross) / sp_s ** 5)[:, None] * d1)
-        gd2 += dk[:, None] * sgn[:, None] * np.stack([-d1[:, 1], d1[:, 0]], -1) / sp_s[:, None] ** 3
-        return 100.0 * (r ** 2).sum()
+        gc[k, 0] -= dg * gx
+        gc[k, 1] -= dg * gy
+        if prev >= nxt:
+            if k > 0:
+                gs[k - 1] += 0.5 * dg
+        elif k < s - 1:
+            gs[k] += 0.5 * dg
+        clearance += gap * gap
+    f += 1e4 * clearance
+    # the route attraction
+    route = 0.0
+    for k in range(s):
+        value, gx, gy = _bilinear(rv, rx0, ry0, rh, c[k, 0], c[k, 1])
+        far = max(0.0, value - 0.08)
+        gc[k, 0] += 200.0 * far * gx
+        gc[k, 1] += 200.0 * far * gy
+        route += far * far
+    f += 100.0 * route
+    for k in range(s - 1):            # step lengths -> points
+        gc[k + 1, 0] += gs[k] * ux[k]
+        gc[k + 1, 1] += gs[k] * uy[k]
+        gc[k, 0] -= gs[k] * ux[k]
+        gc[k, 1] -= gs[k] * uy[k]
+    # curvature, where the curve moves
+    speed = np.empty(s)
+    mean = 0.0
+    for k in range(s):
+        speed[k] = math.hypot(d1[k, 0], d1[k, 1])
+        mean += speed[k]
+    moving_above = 1e-4 * (mean / s)
+    curvature = 0.0
+    for k in range(s):
+        sp = speed[k]
+        if not sp > moving_above:
+            continue
+        cross = d1[k, 0] * d2[k, 1] - d1[k, 1] * d2[k, 0]
+        r = max(0.0, abs(cross) / sp ** 3 / kappa_max - 1.0)
+        if r == 0.0:
+            continue
+        dk = 200.0 * r / kappa_max
+        sgn = 1.0 if cross > 0 else (-1.0 if cross < 0 else 0.0)
+        sp3, sp5 = sp ** 3, sp ** 5
+        gd1[k, 0] += dk * (sgn * d2[k, 1] / sp3 - 3.0 * (abs(cross) / sp5) * d1[k, 0])
+        gd1[k, 1] += dk * (sgn * -d2[k, 0] / sp3 - 3.0 * (abs(cross) / sp5) * d1[k, 1])
+        gd2[k, 0] += dk * sgn * -d1[k, 1] / sp3
+        gd2[k, 1] += dk * sgn * d1[k, 0] / sp3
+        curvature += r * r
+    f += 100.0 * curvature
+    grad = np.zeros(2 * n)
+    for j in range(n):
+        for a in range(2):
+            g = 0.0
+            for k in range(s):
+                g += F0[k, j] * gc[k, a] + F1[k, j] * gd1[k, a] + F2[k, j] * gd2[k, a]
+            grad[2 * j + a] = g
+    return f, grad
 
 
 class GridField:
@@ -124,7 +200,7 @@ class GridField:
 
     def __init__(self, x0: float, y0: float, h: float, values: np.ndarray):
         self.x0, self.y0, self.h = x0, y0, h
-        self.values = np.asarray(values, float)
+        self.values = np.ascontiguousarray(values, dtype=float)
 
     def value_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Values (...) and gradients (..., 2) at points (..., 2); clamped at the border."""

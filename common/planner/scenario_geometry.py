@@ -64,10 +64,13 @@ class ScenarioGeometry:
         offsets = np.append(f.edge_offsets, len(f.a)).astype(np.int64)
         boxes = np.array([[p[:, 0].min(), p[:, 1].min(), p[:, 0].max(), p[:, 1].max()]
                           for p in (np.asarray(poly, float) for poly in self.scenario.obstacles)])
+        edges = (np.ascontiguousarray(f.a), np.ascontiguousarray(f.b), np.ascontiguousarray(f.ab),
+                 np.ascontiguousarray(f.inv_ab2), np.ascontiguousarray(f.abx_per_dy), offsets,
+                 boxes)
+        if not f.has_grid():
+            f.adopt_grid(kernels.clearance_grid(*f.grid_coordinates(), bounds, *edges))
         return (bounds, np.ascontiguousarray(f._grid()), float(f.grid_step), float(f.grid_error),
-                np.ascontiguousarray(f.a), np.ascontiguousarray(f.b), np.ascontiguousarray(f.ab),
-                np.ascontiguousarray(f.inv_ab2), np.ascontiguousarray(f.abx_per_dy), offsets,
-                boxes)
+                *edges)
 
     def departure_max(self, index: int) -> float:
         """The latest departure robot `index` may choose (0: no departure variable).
@@ -118,6 +121,22 @@ class ScenarioGeometry:
         if index not in cache:
             cache[index] = self._route_seeds(index) or None
         return cache[index]
+
+    def known_guide(self, index: int) -> tuple | None:
+        """Robot `index`'s route seeds if this geometry has computed them (() where there are
+        none), else None: what a request hands an agent (`adopt_guide`)."""
+        cache = self.__dict__.get("_guides", {})
+        if not self.scenario.obstacles or index not in cache:
+            return None
+        return tuple(cache[index] or ())
+
+    def adopt_guide(self, index: int, routes) -> None:
+        """Take robot `index`'s route seeds from another process's geometry of the same
+        scenario (route seeds are deterministic, so `guide` would compute the same)."""
+        if self.scenario.obstacles:
+            cache = self.__dict__.setdefault("_guides", {})
+            cache.setdefault(index, [(np.asarray(f, float), np.asarray(w, float))
+                                     for f, w in routes] or None)
 
     def seed_speeds(self, index: int) -> list[float]:
         """The fastest speed within [v_min, v_max] at which each route seed of robot `index`

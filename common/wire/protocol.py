@@ -16,7 +16,8 @@ import zenoh
 
 from common.curves.encoding import Curve
 # (the messages alone: trackers load this module, and the rest of the planner loads numba)
-from common.planner.messages import EvolveRequest, EvolveResult, InitialSeed, SharedCurve
+from common.planner.messages import (EvolveRequest, EvolveResult, InitialSeed, Routes,
+                                     SharedCurve)
 
 SCHEMA = 1
 MAX_MESSAGE_BYTES = 4 * 1024 * 1024
@@ -210,7 +211,25 @@ def evolve_body(request_id: int, request: "EvolveRequest",
         planned = request.seed.planned
         body["seed"] = {"planned": None if planned is None else planned.to_wire(),
                         "others": {str(j): c.to_wire() for j, c in request.seed.others}}
+    if request.routes is not None:
+        body["routes"] = [{"free": np.asarray(f).tolist(), "weights": np.asarray(w).tolist()}
+                          for f, w in request.routes]
     return body
+
+
+def routes_from_wire(routes: Any, n_free: int) -> Routes:
+    """The route seeds of an `evolve` message, checked for the shape this run expects."""
+    try:
+        out = tuple((np.asarray(r["free"], dtype=float), np.asarray(r["weights"], dtype=float))
+                    for r in routes)
+    except (KeyError, TypeError, ValueError):
+        raise BadMessage("evolve.routes: malformed") from None
+    for free, weights in out:
+        if (free.shape != (n_free, 2) or weights.shape != (n_free,)
+                or not np.all(np.isfinite(free)) or not np.all(np.isfinite(weights))
+                or not np.all(weights > 0)):
+            raise BadMessage("evolve.routes: a route of the wrong shape or with bad values")
+    return out
 
 
 def seed_from_wire(seed: Any, n_robots: int, n_control: int) -> "InitialSeed":

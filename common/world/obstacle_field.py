@@ -107,15 +107,28 @@ class ObstacleField:
     def grid_error(self) -> float:
         return self.grid_step / np.sqrt(2.0)
 
+    def grid_coordinates(self) -> tuple[np.ndarray, np.ndarray]:
+        """The clearance grid's x (nx,) and y (ny,) coordinates."""
+        w, h = self.workspace, self.grid_step
+        nx = int(np.ceil(w.width / h)) + 1
+        ny = int(np.ceil(w.height / h)) + 1
+        return w.xmin + h * np.arange(nx), w.ymin + h * np.arange(ny)
+
+    def has_grid(self) -> bool:
+        return "_grid_values" in self.__dict__
+
+    def adopt_grid(self, grid: np.ndarray) -> None:
+        """Use a clearance grid computed elsewhere: the compiled evaluator computes the same
+        exact values (common.planner.kernels.clearance_grid) in a fraction of the time."""
+        xs, ys = self.grid_coordinates()
+        if grid.shape != (len(xs), len(ys)):
+            raise ValueError(f"clearance grid of shape {grid.shape}, not {(len(xs), len(ys))}")
+        self._grid_values = grid
+
     def _grid(self) -> np.ndarray:
         grid = self.__dict__.get("_grid_values")
         if grid is None:
-            w, h = self.workspace, self.grid_step
-            nx = int(np.ceil(w.width / h)) + 1
-            ny = int(np.ceil(w.height / h)) + 1
-            xs = w.xmin + h * np.arange(nx)
-            ys = w.ymin + h * np.arange(ny)
-            gx, gy = np.meshgrid(xs, ys, indexing="ij")
+            gx, gy = np.meshgrid(*self.grid_coordinates(), indexing="ij")
             grid = self.clearance(np.stack([gx, gy], axis=-1))          # (nx, ny), exact
             self._grid_values = grid
         return grid
