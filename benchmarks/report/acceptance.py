@@ -1,0 +1,140 @@
+"""The Targets table of docs/benchmarks.md: every target, what was measured, whether it is met."""
+from __future__ import annotations
+
+from .markdown import med, num, yes
+
+TARGETS = {
+    "ratio": 300.0,        # compiled / per-candidate geomdl, evaluations per CPU second
+    "e2e_s": 10.0,         # mapp run scenario1-8 --no-track, wall, start-up included
+    "speedup": 1.6,        # parallel vs ring on scenario1-8
+    "n32_s": 120.0,        # N = 32, 20 epochs
+    "slope": 2.0,          # total cost per epoch ~ N^slope
+}
+
+
+def targets(results: dict) -> list[list[str]]:
+    """The table's rows, suite by suite (a suite not measured yet has none)."""
+    return [*_throughput_targets(results), *_e2e_targets(results), *_quality_targets(results),
+            *_scaling_targets(results), *_paper_targets(results)]
+
+
+def _throughput_targets(results: dict) -> list[list[str]]:
+    rows = []
+    tp = (results.get("throughput") or {}).get("scenarios") or {}
+    if tp:
+        ratios = {n: s["ratio"]["median"] for n, s in tp.items()}
+        worst = min(ratios.values())
+        rows.append([f"compiled evaluator >= {TARGETS['ratio']:.0f}x the per-candidate geomdl "
+                     "evaluation (evaluations per CPU s)",
+                     ", ".join(f"{n}: {num(r)}x" for n, r in ratios.items()),
+                     yes(worst >= TARGETS["ratio"])])
+        in_run = {n: s["ratio_in_solver"]["median"] for n, s in tp.items()
+                  if s.get("ratio_in_solver")}
+        if in_run:
+            rows.append([f"evaluations per agent CPU s (LSHADE-COP run) >= "
+                         f"{TARGETS['ratio']:.0f}x the per-candidate geomdl evaluation",
+                         ", ".join(f"{n}: {num(r)}x" for n, r in in_run.items()),
+                         yes(min(in_run.values()) >= TARGETS["ratio"])])
+    return rows
+
+
+def _e2e_targets(results: dict) -> list[list[str]]:
+    """scenario1-8's wall time, and parallel's speed-up over ring (with quality's per seed)."""
+    rows = []
+    cfgs = (results.get("e2e") or {}).get("configs") or {}
+    ring8 = cfgs.get("scenario1-8/ring/zenoh")
+    par8 = cfgs.get("scenario1-8/parallel/zenoh")
+    if ring8:
+        w = ring8["wall_s"]["median"]
+        extra = f"; parallel {num(par8['wall_s']['median'])} s" if par8 else ""
+        rows.append([f"`mapp run scenario1-8 --no-track` < {TARGETS['e2e_s']:.0f} s wall, "
+                     "start-up included (default schedule: ring)",
+                     f"{num(w)} s{extra}", yes(w is not None and w < TARGETS["e2e_s"])])
+    if ring8 and par8:
+        sp = ring8["wall_s"]["median"] / par8["wall_s"]["median"]
+        q = ((results.get("quality") or {}).get("summary") or {}).get("speedup") or {}
+        qtxt = f"; seeds 1-5: {med(q)}x" if q.get("median") else ""
+        rows.append([f"parallel schedule >= {TARGETS['speedup']}x faster than ring on "
+                     "scenario1-8 (wall, median)", f"{num(sp)}x{qtxt}",
+                     yes(sp >= TARGETS["speedup"])])
+    return rows
+
+
+def _quality_targets(results: dict) -> list[list[str]]:
+    rows = []
+    qs = (results.get("quality") or {}).get("summary")
+    if qs:
+        seeds = results["quality"]["seeds"]
+        rows.append([f"plan quality of parallel no worse than ring on "
+                     f"{results['quality']['scenario']} (seeds {seeds[0]}-{seeds[-1]}): "
+                     "feasible count, mean cost",
+                     f"ring {qs['ring']['feasible']}/{len(seeds)} feasible, mean cost "
+                     f"{num(qs['ring']['mean_cost'], 5)}; parallel {qs['parallel']['feasible']}/"
+                     f"{len(seeds)}, {num(qs['parallel']['mean_cost'], 5)}",
+                     yes(qs["no_worse"])])
+    return rows
+
+
+def _scaling_targets(results: dict) -> list[list[str]]:
+    """N = 32 within its time, and the cost per epoch's growth with N (fit and last doubling)."""
+    rows = []
+    sc = results.get("scaling")
+    if sc:
+        big = [r for r in sc["rows"] if r["n"] == 32]
+        if big:
+            r = big[0]
+            rows.append([f"N = 32 finishes {r['epochs']} epochs in < {TARGETS['n32_s']:.0f} s "
+                         "(wall, start-up included)",
+                         f"{num(r['wall_s']['median'])} s (planning "
+                         f"{num(r['planning_s']['median'])} s)",
+                         yes(r["wall_s"]["median"] < TARGETS["n32_s"] and r["epochs"] >= 20)])
+        slope = sc["slopes"].get("cpu_per_epoch_s")
+        wslope = sc["slopes"].get("wall_per_epoch_s")
+        local = (sc.get("local_slopes") or [{}])[-1]
+        last = local.get("cpu_per_epoch_s")
+        if slope is not None:
+            last_txt = (f"; last doubling {local['from']}→{local['to']}: N^{num(last)}"
+                        if last is not None else "")
+            ok = slope <= TARGETS["slope"] and (last is None or last <= TARGETS["slope"])
+            rows.append([f"total cost per epoch grows no faster than N^2 (CPU s per epoch of all "
+                         f"processes: log-log fit over N >= {sc['slopes_fit_from_n']}, and the "
+                         "last doubling of N)",
+                         f"fit N^{num(slope)}{last_txt} (wall per epoch: fit N^{num(wslope)})",
+                         yes(ok)])
+    return rows
+
+
+def _paper_targets(results: dict) -> list[list[str]]:
+    """Every paper run validated, and each paper length matched by the mean of seeds 1-5."""
+    rows = []
+    pq = (results.get("paper") or {}).get("summary") or {}
+    if pq:
+        runs = sum(v["runs"] for v in pq.values())
+        ok = sum(v["valid"] for v in pq.values())
+        bad = [f"{n} ({v['runs'] - v['valid']})" for n, v in pq.items() if v["valid"] < v["runs"]]
+        rows.append(["planning core: feasible plans that `mapp validate` accepts, every paper "
+                     "scenario, seeds 1-5, paper budget (in-process driver)",
+                     f"{ok}/{runs}" + (f"; not: {', '.join(bad)}" if bad else ""),
+                     yes(ok == runs)])
+        for name, v in pq.items():
+            if v.get("paper_length_cm") is None:
+                continue
+            mean = v["mean_length_cm"]
+            rows.append([f"{name}: mean sum of path lengths over seeds 1-5 no worse than the "
+                         f"paper's {v['paper_length_cm']:.2f} cm",
+                         f"{num(mean, 6)} cm" if mean is not None else "not all feasible",
+                         yes(mean is not None and mean <= v["paper_length_cm"])])
+    return rows
+
+
+# Why the targets above that are not met are not, in words (not re-measured by a run: dated)
+WHERE_THE_TIME_GOES = (
+    "Where the time goes for the targets not met (2026-12-17, commit c1632af, an idle two-core "
+    "machine): *evaluations per agent CPU s*: inside an agent's LSHADE-COP run the optimiser's "
+    "own bookkeeping (ask/tell, archive, Deb's sorting, in numpy) now costs about as much as the "
+    "compiled evaluation of the candidates (section 6). *`mapp run scenario1-8 --no-track`*: "
+    "about 7 s of it is start-up, eight fresh `mapp-agent` interpreters on two cores, each "
+    "importing numpy, scipy and numba (0.68 s per process for `agent_worker.agent_service`, "
+    "numba 0.35 s of it: `python -X importtime`) and loading the cached kernels; the 20 "
+    "epochs take about 0.4 s each. *Parallel vs ring*: not investigated since the evaluation "
+    "became cheap.")

@@ -1,0 +1,37 @@
+"""Markdown cells and tables: numbers to a few significant digits, median (min–max), yes/no."""
+from __future__ import annotations
+
+import math
+
+
+def num(v, digits: int = 3) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "n/a"
+    v = float(v)
+    if v == 0:
+        return "0"
+    mag = abs(v)
+    if mag >= 10 ** digits:
+        return f"{v:,.0f}"
+    decimals = max(0, digits - 1 - int(math.floor(math.log10(mag))))
+    return f"{v:.{decimals}f}"
+
+
+def med(s: dict | None, digits: int = 3, scale: float = 1.0) -> str:
+    """'median (min-max)' of a stats dict; just the value when there was one run."""
+    if not s or s.get("median") is None:
+        return "n/a"
+    m, lo, hi = (s[k] * scale for k in ("median", "min", "max"))
+    if s.get("n", 1) <= 1 or lo == hi:
+        return num(m, digits)
+    return f"{num(m, digits)} ({num(lo, digits)}–{num(hi, digits)})"
+
+
+def yes(ok) -> str:
+    return "n/a" if ok is None else ("**yes**" if ok else "**no**")
+
+
+def table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)

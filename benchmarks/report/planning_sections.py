@@ -1,0 +1,113 @@
+"""The planning-quality sections of docs/benchmarks.md: the paper's budget, seed-to-seed spread,
+generality."""
+from __future__ import annotations
+
+from .markdown import med, num, table, yes
+
+
+def paper_section(results: dict) -> str:
+    q = results.get("paper")
+    if not q:
+        return "_not measured yet (`python -m benchmarks --only paper`)_"
+    rows = [[r["scenario"], r["seed"], yes(r["feasible"]).strip("*"),
+             yes(r["valid"]).strip("*"), r["epochs_to_feasible"] if r["epochs_to_feasible"]
+             is not None else "-", num(r["sum_length_cm"], 6), num(r["cost"], 6),
+             num(r["cpu_s"])] for r in q["rows"]]
+    lines = []
+    for name, v in q["summary"].items():
+        paper = (f" (paper {v['paper_length_cm']:.2f} cm)" if v.get("paper_length_cm")
+                 else "")
+        mean = f"{num(v['mean_length_cm'], 6)} cm" if v["mean_length_cm"] is not None else "-"
+        lines.append(f"- {name}: {v['feasible']}/{v['runs']} feasible, {v['valid']} validated; "
+                     f"mean sum of lengths {mean}{paper}")
+    return ("`" + q["command"] + "`, budget: " + q["budget"] + ". Lengths are sums over the "
+            "robots (cm); *epoch* is the first epoch whose complete solution was feasible; CPU "
+            "is the whole run's.\n\n" + table(
+                ["scenario", "seed", "feasible", "validated", "epoch", "sum length cm",
+                 "cost", "CPU s"], rows) + "\n\n" + "\n".join(lines))
+
+
+def spread_section(results: dict) -> str:
+    sp = results.get("spread")
+    if not sp:
+        return "_not measured yet (`python -m benchmarks --only spread`)_"
+    rows, lines = [], []
+    for name, v in sp["summary"].items():
+        if "mean_length_cm" not in v:
+            rows.append([name, f"{v['feasible']}/{v['runs']}"] + ["-"] * 7)
+            continue
+        paper = v.get("paper_length_cm")
+        rows.append([name, f"{v['feasible']}/{v['runs']}",
+                     f"{num(v['mean_length_cm'], 6)} ± {num(v['se_length_cm'], 2)}",
+                     num(v["sd_length_cm"], 3), num(v["se_block_cm"], 3),
+                     f"{num(v['min_length_cm'], 6)}–{num(v['max_length_cm'], 6)}",
+                     " / ".join(num(b, 6) for b in v["block_means_cm"]),
+                     num(paper, 6) if paper else "-",
+                     f"{v['at_or_below_paper']}/{v['feasible']}" if paper else "-"])
+        if paper:
+            lines.append(f"- {name}: the mean over {v['feasible']} seeds is "
+                         f"{v['mean_length_cm'] - paper:+.1f} cm from the paper's value; one "
+                         f"5-seed mean has a standard error of {v['se_block_cm']:.1f} cm.")
+    return ("`" + sp["command"] + "`, budget: " + sp["budget"] + ", schedule " + sp["schedule"]
+            + ". The planning-core targets compare the mean of seeds 1-5 with one run of the "
+            "paper's; this shows how far such a mean moves with the seeds alone. Lengths are "
+            "sums over the robots (cm); mean ± its standard error; *SE of a 5-seed mean* = "
+            "SD / sqrt(5); *blocks* are the means of seeds 1-5, 6-10, 11-15, 16-20.\n\n"
+            + table(["scenario", "feasible", "mean cm", "SD cm", "SE of a 5-seed mean cm",
+                     "min–max cm", "block means cm", "paper cm", "seeds at or below paper"],
+                    rows)
+            + "\n\n" + "\n".join(lines) + "\n\n![spread](figures/bench_spread.png)")
+
+
+def generality_section(results: dict) -> str:
+    g = results.get("generality")
+    if not g:
+        return "_not measured yet (`python -m benchmarks --only generality`)_"
+    meta = g.get("meta") or {}
+    commit = meta.get("commit") or (results.get("machine") or {}).get("commit", "?")
+    fam_rows = [[name, ", ".join(str(n) for n in v["robots"]),
+                 f"{v['solved']}/{v['instances']}", f"{100 * v['rate']:.0f} %",
+                 sum(1 for r in g["rows"] if r["family"] == name and r["valid"]),
+                 med(v["cpu_s"]), med(v["wall_s"]), med(v["cost_solved"])]
+                for name, v in g["summary"].items()]
+
+    def verdict(r):
+        if r["error"]:
+            return f"exit {r['returncode']}"
+        if r["violations"]:
+            return "; ".join(v.removeprefix("violation ") for v in r["violations"][:2])
+        if r["valid"] and not r["feasible"]:
+            return "passes mapp validate; the planner's own check (with its margins) does not"
+        return ""
+
+    rows = [[r["name"], r["robots"], r["obstacles"],
+             f"{num(r['arena_m'][0])} x {num(r['arena_m'][1])}", yes(r["solved"]).strip("*"),
+             r["epochs_to_feasible"] if r["epochs_to_feasible"] is not None else "-",
+             num(r["cost"], 4), num(r["violation"], 3), num(r["cpu_s"]), num(r["wall_s"]),
+             verdict(r).replace("|", "/")]
+            for r in g["rows"]]
+    total = sum(v["instances"] for v in g["summary"].values())
+    solved = sum(v["solved"] for v in g["summary"].values())
+    cpu = f" on {meta['cpu']}" if meta.get("cpu") else ""
+    return (f"Measured {meta.get('date', '?')} at commit {commit}{cpu} "
+            f"({g['instances']} instance set, {total} instances, two runs at a time on a shared "
+            f"machine: wall times are loaded, CPU times less so). `python -m benchmarks --only "
+            "generality` (add `--quick` for the first two instances of each family; the files "
+            "alone: `python -m benchmarks.generality --out DIR`). Every instance is drawn from "
+            "fixed seeds and certified solvable before it is used (benchmarks/certificate.py: "
+            "turning circles free at every start and goal, starts and goals rho_i + rho_j + "
+            "5 cm apart, and a one-robot-at-a-time witness whose turning disks slide through "
+            "the free space; draws that fail are drawn again). The certificate is conservative (the "
+            "paper's scenario2 and scenario3 are solvable but not certified, their passages "
+            "being narrower than a turning disk), so the families hold only instances with "
+            "room for one. `" + g["command"] + "`, "
+            + g["budget"] + (f" ({meta['note']})" if meta.get("note") else "")
+            + "; *solved* means the run reported a feasible plan and "
+            "`mapp validate` agreed. CPU is the whole run's (user + system).\n\n"
+            f"Solved {solved} of {total}.\n\n"
+            + table(["family", "robots", "solved", "rate", "mapp validate passes", "CPU s",
+                     "wall s", "cost of the solved"], fam_rows)
+            + "\n\n" + table(["instance", "robots", "obstacles", "arena m", "solved",
+                               "epoch", "cost", "violation", "CPU s", "wall s",
+                               "first violations (mapp validate)"], rows)
+            + "\n\n![instances](figures/generality_instances.png)")
