@@ -6,6 +6,8 @@ import os
 import subprocess
 import sys
 import time
+import tomllib
+from importlib.metadata import version
 from pathlib import Path
 
 from common.planner.coevolution import Coevolution, InProcessPool, run_coevolution
@@ -80,3 +82,25 @@ def stop_processes(procs) -> None:
         except subprocess.TimeoutExpired:
             p.kill()
             p.wait()
+
+
+# --- deploy/ and the project's metadata (the test_deploy_* files) -----------------------------
+ROOT = Path(__file__).resolve().parents[1]
+DEPLOY = ROOT / "deploy"
+ZENOH_DIR = DEPLOY / "zenoh"
+
+
+def pyproject() -> dict:
+    return tomllib.loads((ROOT / "pyproject.toml").read_text())
+
+
+def console_scripts() -> set[str]:
+    return set(pyproject()["project"]["scripts"])
+
+
+def zenoh_version() -> str:
+    return version("eclipse-zenoh")
+
+
+def run_command(cmd: list[str], **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=60, **kw)

@@ -1,10 +1,9 @@
-"""deploy/: compose files, zenoh configs, certificates and the Dockerfile hang together.
+"""deploy/'s compose files hang together: services, images, commands, mounted zenoh configs,
+TLS secrets, and the commands the docs show.
 
 No Docker engine is needed: the compose files are resolved with `docker compose config`
 (Compose v2) or Debian's `docker-compose config` (v1.29), whose `config` command only parses;
-without either the compose checks skip (CI installs the `docker-compose` package). The zenoh
-configs are parsed by the eclipse-zenoh package itself, which rejects unknown keys; the TLS ones
-are also exercised with certificates from deploy/gen-certs.sh when openssl exists.
+without either the compose checks skip (CI installs the `docker-compose` package).
 """
 from __future__ import annotations
 
@@ -17,19 +16,15 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import time
-import tomllib
 from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache
-from importlib.metadata import version
 from pathlib import Path
 
 import pytest
 import zenoh
 
-ROOT = Path(__file__).resolve().parents[1]
-DEPLOY = ROOT / "deploy"
-ZENOH_DIR = DEPLOY / "zenoh"
+from helpers import DEPLOY, ROOT, ZENOH_DIR, console_scripts, run_command, zenoh_version
+
 OUR_SERVICES = ("coordinator", "agent", "tracker")
 ROLE_COMMAND = {"coordinator": "mapp-coordinator", "agent": "mapp-agent", "tracker": "mapp-tracker"}
 COMPOSE_SETS = {
@@ -41,28 +36,12 @@ COMPOSE_SETS = {
 TLS_SETS = ("compose+tls", "stack+tls")
 
 
-def pyproject() -> dict:
-    return tomllib.loads((ROOT / "pyproject.toml").read_text())
-
-
-def console_scripts() -> set[str]:
-    return set(pyproject()["project"]["scripts"])
-
-
-def zenoh_version() -> str:
-    return version("eclipse-zenoh")
-
-
 # --- resolving compose files -------------------------------------------------------------------
-def _run(cmd: list[str], **kw) -> subprocess.CompletedProcess:
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=60, **kw)
-
-
 @lru_cache(maxsize=None)
 def compose_command() -> tuple[str, ...] | None:
     if shutil.which("docker"):
         try:
-            if _run(["docker", "compose", "version"]).returncode == 0:
+            if run_command(["docker", "compose", "version"]).returncode == 0:
                 return ("docker", "compose")
         except (OSError, subprocess.TimeoutExpired):
             pass
@@ -90,8 +69,9 @@ def yaml_to_data(text: str, compose: tuple[str, ...]):
     first = Path(exe).read_bytes()[:200].split(b"\n")[0].decode(errors="replace") if exe else ""
     if first.startswith("#!") and "python" in first:
         interp = shlex.split(first[2:])
-        proc = _run(interp + ["-c", "import json,sys,yaml; json.dump(yaml.safe_load(sys.stdin), "
-                                    "sys.stdout)"], input=text)
+        proc = run_command(interp + ["-c", "import json,sys,yaml; "
+                                           "json.dump(yaml.safe_load(sys.stdin), sys.stdout)"],
+                           input=text)
         if proc.returncode == 0:
             return json.loads(proc.stdout)
     pytest.skip("cannot read the YAML printed by docker-compose config: install PyYAML")
@@ -112,11 +92,11 @@ def _resolve(compose: tuple[str, ...], name: str, env_file: str | None = None):
              *[a for f in COMPOSE_SETS[name] for a in ("-f", str(DEPLOY / f))]]
     env = compose_env()
     if compose == ("docker", "compose"):
-        proc = _run([*compose, *files, "config", "--format", "json"], env=env, cwd=DEPLOY)
+        proc = run_command([*compose, *files, "config", "--format", "json"], env=env, cwd=DEPLOY)
         if proc.returncode:
             return None, f"{name}: docker compose config failed:\n{proc.stderr}"
         return json.loads(proc.stdout), None
-    proc = _run([*compose, *files, "config"], env=env, cwd=DEPLOY)
+    proc = run_command([*compose, *files, "config"], env=env, cwd=DEPLOY)
     if proc.returncode:
         return None, f"{name}: docker-compose config failed:\n{proc.stderr}"
     return proc.stdout, None
@@ -333,208 +313,6 @@ def test_documented_coordinator_runs_in_an_up_of_its_own():
         assert services == ["coordinator"], f"attach only the coordinator: {line}"
         checked += 1
     assert checked, "README.md shows no `up --exit-code-from coordinator coordinator`"
-
-
-# --- (b) zenoh configuration files -------------------------------------------------------------
-def zenoh_files() -> list[Path]:
-    return sorted(ZENOH_DIR.glob("*.json5"))
-
-
-def get(config: zenoh.Config, key: str):
-    return json.loads(config.get_json(key))
-
-
-def test_zenoh_config_files_exist():
-    names = {p.name for p in zenoh_files()}
-    assert {"router.json5", "client.json5", "router-tls.json5", "client-tls.json5",
-            "router-acl.json5", "router-tls-acl.json5"} <= names
-
-
-@pytest.mark.parametrize("path", zenoh_files(), ids=lambda p: p.name)
-def test_zenoh_config_parses_and_is_consistent(path):
-    config = zenoh.Config.from_file(str(path))   # rejects unknown keys and bad values
-    mode = get(config, "mode")
-    assert mode == ("router" if path.name.startswith("router") else "client")
-    assert get(config, "scouting/multicast/enabled") is False
-    endpoints = get(config, "listen/endpoints" if mode == "router" else "connect/endpoints")
-    tls = "tls" in path.stem
-    if mode == "router":
-        assert endpoints == ["tls/0.0.0.0:7443" if tls else "tcp/0.0.0.0:7447"]
-    else:
-        assert endpoints == ["tls/router:7443" if tls else "tcp/router:7447"]
-    link = get(config, "transport/link/tls")
-    if tls:
-        assert get(config, "transport/link/protocols") == ["tls"]
-        assert link["root_ca_certificate"] == "/run/secrets/ca.crt"
-        assert link["enable_mtls"] is True
-        assert link["verify_name_on_connect"] is True
-        if mode == "router":
-            assert link["listen_private_key"] == "/run/secrets/router.key"
-            assert link["listen_certificate"] == "/run/secrets/router.crt"
-        assert link["connect_private_key"] == f"/run/secrets/{'router' if mode == 'router' else 'client'}.key"
-        assert link["connect_certificate"] == f"/run/secrets/{'router' if mode == 'router' else 'client'}.crt"
-    else:
-        assert all(v in (None, False) for k, v in link.items() if not k.startswith("so_"))
-    acl = get(config, "access_control")
-    if "acl" in path.stem:
-        assert acl["enabled"] is True and acl["default_permission"] == "deny"
-        for rule in acl["rules"]:
-            assert rule["permission"] == "allow"
-            assert all(re.fullmatch(r"mapp/[A-Za-z0-9_-]+/\*\*", k) for k in rule["key_exprs"])
-    else:
-        assert acl["enabled"] is False
-
-
-def test_processes_accept_the_client_configs(monkeypatch):
-    """common.wire.session reads them like mapp-agent does (MAPP_ZENOH_CONFIG + MAPP_ZENOH_CONNECT)."""
-    from common.wire.session import config_from_env_and_args
-    for name, endpoint in (("client.json5", "tcp/router:7447"), ("client-tls.json5", "tls/router:7443")):
-        monkeypatch.setenv("MAPP_ZENOH_CONFIG", str(ZENOH_DIR / name))
-        monkeypatch.setenv("MAPP_ZENOH_CONNECT", endpoint)
-        config = config_from_env_and_args(None, None, None)
-        assert get(config, "mode") == "client"
-        assert get(config, "connect/endpoints") == [endpoint]
-
-
-# --- TLS, mutual TLS and access control, for real, with gen-certs.sh ---------------------------
-@pytest.fixture(scope="module")
-def certs(tmp_path_factory):
-    if not shutil.which("openssl"):
-        pytest.skip("openssl is not installed")
-    out = tmp_path_factory.mktemp("certs")
-    env = {k: v for k, v in os.environ.items() if not k.startswith("MAPP_")}
-    env["MAPP_CLIENT_NAMES"] = "coordinator agent intruder"
-    proc = _run(["sh", str(DEPLOY / "gen-certs.sh"), str(out)], env=env)
-    assert proc.returncode == 0, proc.stderr
-    for name in ("ca", "router", "coordinator", "agent", "intruder"):
-        assert (out / f"{name}.crt").is_file()
-        assert (out / f"{name}.key").stat().st_mode & 0o077 == 0, "keys must be private"
-    again = _run(["sh", str(DEPLOY / "gen-certs.sh"), str(out)], env=env)
-    assert again.returncode == 0 and "keeping" in again.stdout
-    return out
-
-
-def local_config(file: str, certs: Path, identity: str, **endpoints) -> zenoh.Config:
-    """A deploy/zenoh file with its /run/secrets paths pointed at `certs` (identity.key/crt)."""
-    config = zenoh.Config.from_file(str(ZENOH_DIR / file))
-    for key, value in get(config, "transport/link/tls").items():
-        if isinstance(value, str) and value.startswith("/run/secrets/"):
-            name = Path(value).name.replace("client.", f"{identity}.")
-            config.insert_json5(f"transport/link/tls/{key}", json.dumps(str(certs / name)))
-    for key, value in endpoints.items():
-        config.insert_json5(f"{key}/endpoints", json.dumps(value))
-    config.insert_json5("connect/timeout_ms", "3000")
-    return config
-
-
-def test_mutual_tls_and_access_control(certs):
-    from common.wire.session import free_port
-    port = free_port()
-    router = zenoh.open(local_config("router-tls-acl.json5", certs, "router",
-                                     listen=[f"tls/127.0.0.1:{port}"]))
-    sessions = [router]
-    try:
-        def client(identity: str) -> zenoh.Session:
-            s = zenoh.open(local_config("client-tls.json5", certs, identity,
-                                        connect=[f"tls/localhost:{port}"]))
-            sessions.append(s)
-            return s
-
-        agent, coordinator, intruder = client("agent"), client("coordinator"), client("intruder")
-        got: list[tuple[str, str, bytes]] = []   # (receiver, key, payload)
-        for who, session in (("agent", agent), ("intruder", intruder)):
-            for key in ("mapp/demo/x", "other/x"):
-                session.declare_subscriber(key, lambda s, who=who: got.append(
-                    (who, str(s.key_expr), s.payload.to_bytes())))
-        deadline = time.monotonic() + 10
-        while ("agent", "mapp/demo/x", b"run") not in got and time.monotonic() < deadline:
-            coordinator.put("other/x", b"other")    # outside the run's key space: denied
-            coordinator.put("mapp/demo/x", b"run")  # the run's key space: allowed
-            time.sleep(0.05)
-        intruder.put("mapp/demo/x", b"intruder")    # certificate not in the ACL: denied
-        time.sleep(0.3)
-        remote = [g for g in got if not (g[0] == "intruder" and g[2] == b"intruder")]  # not local
-        assert ("agent", "mapp/demo/x", b"run") in remote, "a run certificate must reach mapp/demo/**"
-        assert all(key == "mapp/demo/x" for _, key, _ in remote), f"ACL leaked: {remote}"
-        assert all(who == "agent" for who, _, _ in remote), f"a CN outside the ACL got data: {remote}"
-        assert all(p == b"run" for _, _, p in remote), f"a CN outside the ACL sent data: {remote}"
-
-        anonymous = local_config("client-tls.json5", certs, "agent",
-                                 connect=[f"tls/localhost:{port}"])
-        for key in ("enable_mtls", "connect_private_key", "connect_certificate"):
-            anonymous.insert_json5(f"transport/link/tls/{key}", "null")
-        anonymous.insert_json5("connect/timeout_ms", "500")
-        with pytest.raises(zenoh.ZError):
-            sessions.append(zenoh.open(anonymous))   # mutual TLS: no certificate, no session
-    finally:
-        for s in reversed(sessions):
-            s.close()
-
-
-# --- (c) Dockerfile -------------------------------------------------------------------------------
-def dockerfile() -> list[tuple[str, str]]:
-    text = (DEPLOY / "Dockerfile").read_text().replace("\\\n", " ")
-    out = []
-    for line in text.splitlines():
-        line = line.strip()
-        if line and not line.startswith("#"):
-            word, _, rest = line.partition(" ")
-            out.append((word.upper(), rest.strip()))
-    return out
-
-
-def test_dockerfile_installs_the_checkout_as_a_non_root_user():
-    instructions = dockerfile()
-    assert instructions[0] == ("FROM", "python:3.11-slim")
-    users = [arg for word, arg in instructions if word == "USER"]
-    assert users and users[-1].split(":")[0] not in ("root", "0"), "must run as a non-root user"
-    assert users[-1] == "mapp"
-    copied: list[str] = []
-    for word, arg in instructions:
-        assert word != "ADD", "ADD may download at build time; use COPY"
-        if word == "COPY":
-            *sources, _dest = shlex.split(arg)
-            assert not any(s.startswith("--from") for s in sources)
-            copied += sources
-        if word == "RUN":
-            assert not re.search(r"\b(curl|wget|git clone|apt-get)\b", arg), \
-                f"only pip may download at build time: {arg}"
-    for source in copied:
-        matches = list(ROOT.glob(source))
-        assert matches or "*" in source, f"COPY {source}: not in the checkout"
-    packages = {p.split(".")[0] for p in pyproject()["tool"]["setuptools"]["packages"]}
-    assert packages <= set(copied), f"the image must contain every package: {packages}"
-    assert "pyproject.toml" in copied
-    pip = [arg for word, arg in instructions if word == "RUN" and "pip install" in arg]
-    assert pip, "the project must be pip-installed"
-    assert not re.search(r"pip install[^&]*\s-e\s", pip[0]), "install the checkout, not editable"
-    assert '"eclipse-zenoh==${ZENOH_VERSION}"' in pip[0], "pin zenoh to the router's version"
-    assert ("ARG", f"ZENOH_VERSION={zenoh_version()}") in instructions, \
-        "the image's zenoh must be the version the router image is pinned to"
-    cmd = [arg for word, arg in instructions if word == "CMD"][-1]
-    assert json.loads(cmd) == ["mapp-agent"] and "mapp-agent" in console_scripts()
-
-
-def test_dockerfile_compiles_the_evaluator_at_build_time_for_the_runtime_user():
-    instructions = dockerfile()
-    env = " ".join(arg for word, arg in instructions if word == "ENV")
-    cache = re.search(r"NUMBA_CACHE_DIR=(\S+)", env)
-    assert cache, "the image must name numba's cache folder (site-packages is root's)"
-    words = [word for word, _ in instructions]
-    warm = [i for i, (word, arg) in enumerate(instructions)
-            if word == "RUN" and "common.planner.kernels --warm" in arg]
-    assert warm, "the image must compile the evaluator at build time"
-    last_user = max(i for i, word in enumerate(words) if word == "USER")
-    assert last_user < warm[0], "compile as the user that runs the image (it owns the cache)"
-    assert any(word == "RUN" and "chown mapp" in arg and "NUMBA_CACHE_DIR" in arg
-               for word, arg in instructions[:last_user])
-
-
-def test_gen_certs_script_is_posix_sh():
-    script = DEPLOY / "gen-certs.sh"
-    assert script.read_text().startswith("#!/bin/sh")
-    assert os.access(script, os.X_OK)
-    assert _run(["sh", "-n", str(script)]).returncode == 0
 
 
 if __name__ == "__main__":

@@ -1,0 +1,165 @@
+"""deploy/zenoh's configuration files: parsed by the eclipse-zenoh package itself (which
+rejects unknown keys), read as the processes read them, and the TLS ones exercised for real
+(mutual TLS, access control) with certificates from deploy/gen-certs.sh when openssl exists.
+"""
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from helpers import DEPLOY, ZENOH_DIR, run_command
+
+
+# --- (b) zenoh configuration files -------------------------------------------------------------
+def zenoh_files() -> list[Path]:
+    return sorted(ZENOH_DIR.glob("*.json5"))
+
+
+def get(config: zenoh.Config, key: str):
+    return json.loads(config.get_json(key))
+
+
+def test_zenoh_config_files_exist():
+    names = {p.name for p in zenoh_files()}
+    assert {"router.json5", "client.json5", "router-tls.json5", "client-tls.json5",
+            "router-acl.json5", "router-tls-acl.json5"} <= names
+
+
+@pytest.mark.parametrize("path", zenoh_files(), ids=lambda p: p.name)
+def test_zenoh_config_parses_and_is_consistent(path):
+    config = zenoh.Config.from_file(str(path))   # rejects unknown keys and bad values
+    mode = get(config, "mode")
+    assert mode == ("router" if path.name.startswith("router") else "client")
+    assert get(config, "scouting/multicast/enabled") is False
+    endpoints = get(config, "listen/endpoints" if mode == "router" else "connect/endpoints")
+    tls = "tls" in path.stem
+    if mode == "router":
+        assert endpoints == ["tls/0.0.0.0:7443" if tls else "tcp/0.0.0.0:7447"]
+    else:
+        assert endpoints == ["tls/router:7443" if tls else "tcp/router:7447"]
+    link = get(config, "transport/link/tls")
+    if tls:
+        assert get(config, "transport/link/protocols") == ["tls"]
+        assert link["root_ca_certificate"] == "/run/secrets/ca.crt"
+        assert link["enable_mtls"] is True
+        assert link["verify_name_on_connect"] is True
+        if mode == "router":
+            assert link["listen_private_key"] == "/run/secrets/router.key"
+            assert link["listen_certificate"] == "/run/secrets/router.crt"
+        assert link["connect_private_key"] == f"/run/secrets/{'router' if mode == 'router' else 'client'}.key"
+        assert link["connect_certificate"] == f"/run/secrets/{'router' if mode == 'router' else 'client'}.crt"
+    else:
+        assert all(v in (None, False) for k, v in link.items() if not k.startswith("so_"))
+    acl = get(config, "access_control")
+    if "acl" in path.stem:
+        assert acl["enabled"] is True and acl["default_permission"] == "deny"
+        for rule in acl["rules"]:
+            assert rule["permission"] == "allow"
+            assert all(re.fullmatch(r"mapp/[A-Za-z0-9_-]+/\*\*", k) for k in rule["key_exprs"])
+    else:
+        assert acl["enabled"] is False
+
+
+def test_processes_accept_the_client_configs(monkeypatch):
+    """common.wire.session reads them like mapp-agent does (MAPP_ZENOH_CONFIG + MAPP_ZENOH_CONNECT)."""
+    from common.wire.session import config_from_env_and_args
+    for name, endpoint in (("client.json5", "tcp/router:7447"), ("client-tls.json5", "tls/router:7443")):
+        monkeypatch.setenv("MAPP_ZENOH_CONFIG", str(ZENOH_DIR / name))
+        monkeypatch.setenv("MAPP_ZENOH_CONNECT", endpoint)
+        config = config_from_env_and_args(None, None, None)
+        assert get(config, "mode") == "client"
+        assert get(config, "connect/endpoints") == [endpoint]
+
+
+# --- TLS, mutual TLS and access control, for real, with gen-certs.sh ---------------------------
+@pytest.fixture(scope="module")
+def certs(tmp_path_factory):
+    if not shutil.which("openssl"):
+        pytest.skip("openssl is not installed")
+    out = tmp_path_factory.mktemp("certs")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MAPP_")}
+    env["MAPP_CLIENT_NAMES"] = "coordinator agent intruder"
+    proc = run_command(["sh", str(DEPLOY / "gen-certs.sh"), str(out)], env=env)
+    assert proc.returncode == 0, proc.stderr
+    for name in ("ca", "router", "coordinator", "agent", "intruder"):
+        assert (out / f"{name}.crt").is_file()
+        assert (out / f"{name}.key").stat().st_mode & 0o077 == 0, "keys must be private"
+    again = run_command(["sh", str(DEPLOY / "gen-certs.sh"), str(out)], env=env)
+    assert again.returncode == 0 and "keeping" in again.stdout
+    return out
+
+
+def local_config(file: str, certs: Path, identity: str, **endpoints) -> zenoh.Config:
+    """A deploy/zenoh file with its /run/secrets paths pointed at `certs` (identity.key/crt)."""
+    config = zenoh.Config.from_file(str(ZENOH_DIR / file))
+    for key, value in get(config, "transport/link/tls").items():
+        if isinstance(value, str) and value.startswith("/run/secrets/"):
+            name = Path(value).name.replace("client.", f"{identity}.")
+            config.insert_json5(f"transport/link/tls/{key}", json.dumps(str(certs / name)))
+    for key, value in endpoints.items():
+        config.insert_json5(f"{key}/endpoints", json.dumps(value))
+    config.insert_json5("connect/timeout_ms", "3000")
+    return config
+
+
+def test_mutual_tls_and_access_control(certs):
+    from common.wire.session import free_port
+    port = free_port()
+    router = zenoh.open(local_config("router-tls-acl.json5", certs, "router",
+                                     listen=[f"tls/127.0.0.1:{port}"]))
+    sessions = [router]
+    try:
+        def client(identity: str) -> zenoh.Session:
+            s = zenoh.open(local_config("client-tls.json5", certs, identity,
+                                        connect=[f"tls/localhost:{port}"]))
+            sessions.append(s)
+            return s
+
+        agent, coordinator, intruder = client("agent"), client("coordinator"), client("intruder")
+        got: list[tuple[str, str, bytes]] = []   # (receiver, key, payload)
+        for who, session in (("agent", agent), ("intruder", intruder)):
+            for key in ("mapp/demo/x", "other/x"):
+                session.declare_subscriber(key, lambda s, who=who: got.append(
+                    (who, str(s.key_expr), s.payload.to_bytes())))
+        deadline = time.monotonic() + 10
+        while ("agent", "mapp/demo/x", b"run") not in got and time.monotonic() < deadline:
+            coordinator.put("other/x", b"other")    # outside the run's key space: denied
+            coordinator.put("mapp/demo/x", b"run")  # the run's key space: allowed
+            time.sleep(0.05)
+        intruder.put("mapp/demo/x", b"intruder")    # certificate not in the ACL: denied
+        time.sleep(0.3)
+        remote = [g for g in got if not (g[0] == "intruder" and g[2] == b"intruder")]  # not local
+        assert ("agent", "mapp/demo/x", b"run") in remote, "a run certificate must reach mapp/demo/**"
+        assert all(key == "mapp/demo/x" for _, key, _ in remote), f"ACL leaked: {remote}"
+        assert all(who == "agent" for who, _, _ in remote), f"a CN outside the ACL got data: {remote}"
+        assert all(p == b"run" for _, _, p in remote), f"a CN outside the ACL sent data: {remote}"
+
+        anonymous = local_config("client-tls.json5", certs, "agent",
+                                 connect=[f"tls/localhost:{port}"])
+        for key in ("enable_mtls", "connect_private_key", "connect_certificate"):
+            anonymous.insert_json5(f"transport/link/tls/{key}", "null")
+        anonymous.insert_json5("connect/timeout_ms", "500")
+        with pytest.raises(zenoh.ZError):
+            sessions.append(zenoh.open(anonymous))   # mutual TLS: no certificate, no session
+    finally:
+        for s in reversed(sessions):
+            s.close()
+
+
+def test_gen_certs_script_is_posix_sh():
+    script = DEPLOY / "gen-certs.sh"
+    assert script.read_text().startswith("#!/bin/sh")
+    assert os.access(script, os.X_OK)
+    assert run_command(["sh", "-n", str(script)]).returncode == 0
+
+
+if __name__ == "__main__":
+    sys.exit(pytest.main([__file__, "-v"]))
