@@ -104,3 +104,20 @@ def zenoh_version() -> str:
 
 def run_command(cmd: list[str], **kw) -> subprocess.CompletedProcess:
     return subprocess.run(cmd, capture_output=True, text=True, timeout=60, **kw)
+
+
+# --- scenario documents (the test_scenario_* files) ---------------------------------------------
+def base_scenario_dict() -> dict:
+    """A small valid scenario document: what the loading, refusal and robustness tests start
+    from."""
+    return {
+        "workspace": {"xmin": -1.6, "ymin": -1.0, "xmax": 1.6, "ymax": 1.0},
+        "robot_defaults": {"radius": 0.055, "safety_radius": 0.1075, "omega_max": 0.8,
+                           "v_pref": 0.1, "v_min": 0.05, "v_max": 0.1},
+        "obstacles": [{"polygon": [[-0.2, -0.2], [0.2, -0.2], [0.2, 0.2], [-0.2, 0.2]]}],
+        "robots": [
+            {"id": "a", "start": [-1.0, -0.5, 0.0], "goal": [1.0, 0.5, 0.0]},
+            {"id": "b", "start": [-1.0, 0.5, 0.0], "goal": [1.0, -0.5, 0.0]},
+        ],
+        "planner": {},
+    }
