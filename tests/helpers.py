@@ -1,7 +1,9 @@
-"""Shared test helpers: running the CLI in a subprocess, finding the processes of a run."""
+"""Shared test helpers: running the CLI in a subprocess, finding the processes of a run, and
+what several test files of one kind share (deploy/ paths, a scenario document, tracking paths)."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -10,7 +12,12 @@ import tomllib
 from importlib.metadata import version
 from pathlib import Path
 
+import numpy as np
+from hypothesis import HealthCheck, settings
+
 from common.planner.coevolution import Coevolution, InProcessPool, run_coevolution
+from common.tracking.defaults import DEFAULT_KF
+from common.tracking.margins import max_safe_disturbance, r_control
 from common.world.scenario import load_scenario
 from coordinator.outputs import build_plan
 
@@ -121,3 +128,34 @@ def base_scenario_dict() -> dict:
         ],
         "planner": {},
     }
+
+
+# --- tracking: the paper's robot and the test paths (the test_tracking_* files) --------------
+V, RADIUS, RHO, OMEGA = 0.1, 0.055, 0.1075, 0.8
+SIM = settings(max_examples=15, deadline=None, derandomize=True,
+               suppress_health_check=[HealthCheck.too_slow])
+DU = max_safe_disturbance(DEFAULT_KF, V, RADIUS, RHO)    # the largest disturbance the tube holds
+RC = r_control(DEFAULT_KF, DU, V)                        # the tube's radius under it
+TOL = 1e-4
+
+
+def line(x0=0.0, x1=2.0, y=0.0, n=200):
+    return np.stack([np.linspace(x0, x1, n), np.full(n, y)], axis=1)
+
+
+def circle(R, turns=1.0, n_per_turn=800):
+    th = np.linspace(0.0, 2 * math.pi * turns, max(int(n_per_turn * turns), 20))
+    return np.stack([R * np.sin(th), R * (1 - np.cos(th))], axis=1)  # starts at 0, heading +x
+
+
+def s_curve():
+    """Straight, left arc R=0.2, right arc R=0.3, straight: a planner-like path."""
+    a = line(-0.5, 0.0, n=60)[:-1]
+    th = np.linspace(0, math.pi / 2, 200)
+    b = np.stack([0.2 * np.sin(th), 0.2 * (1 - np.cos(th))], axis=1)
+    c0 = b[-1] + np.array([0.3, 0.0])
+    th2 = np.linspace(math.pi, math.pi / 2, 300)
+    c = np.stack([c0[0] + 0.3 * np.cos(th2), c0[1] + 0.3 * np.sin(th2) - 0.0], axis=1)
+    c = c - c[0] + b[-1]
+    d = c[-1] + np.stack([np.linspace(0, 0.5, 60), np.zeros(60)], axis=1)
+    return np.vstack([a, b[1:], c[1:], d[1:]])
