@@ -155,8 +155,24 @@ def test_tracked_run_publishes_every_robots_commands_to_a_ros2_subscriber(tmp_pa
     src = tmp_path / "lanes.toml"
     src.write_text(LANES)
     msgtype = messages.TWIST_STAMPED if stamped else messages.TWIST
-    port = free_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
+    run, samples, tokens = _run_and_record_ros2(src, tmp_path / "out", stamped)
+    assert run.returncode == 0, run.stderr
+    scenario = load_scenario(src)
+    for robot, ns in zip(scenario.robots, ("r1", "fleet/tb3")):
+        cmd_key = f"0/{ns}/cmd_vel/{msgtype.dds_name}/{msgtype.hash}"
+        _check_commands(samples, cmd_key, robot, msgtype, stamped)
+        _check_plan(samples, ns, robot)
+        _check_command_token(tokens, ns, msgtype)
+    nodes = [k for k, kind in tokens if kind == zenoh.SampleKind.PUT and "/NN/" in k]
+    assert len(nodes) == 2
+    gone = {k for k, kind in tokens if kind == zenoh.SampleKind.DELETE}
+    assert set(nodes) <= gone   # the trackers' nodes left the graph when they exited
+
+
+def _run_and_record_ros2(src, out, stamped: bool):
+    """`mapp run SRC --ros2` connected to a router of the test's own: the finished run, every
+    sample under 0/** (key -> [(payload, attachment)]) and every liveliness token event."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     samples = collections.defaultdict(list)
     tokens = []
     with open_session(make_config("router", listen=[endpoint])) as router:
@@ -168,50 +184,55 @@ def test_tracked_run_publishes_every_robots_commands_to_a_ros2_subscriber(tmp_pa
                 history=True),
         ]
         run = mapp("run", str(src), "--epochs", "2", "--evaluations", "200", "--no-figures",
-                   "--out", str(tmp_path / "out"), "--connect", endpoint, "--ros2",
+                   "--out", str(out), "--connect", endpoint, "--ros2",
                    "--time-scale", "5", *(["--ros2-stamped"] if stamped else []))
         for sub in subs:
             sub.undeclare()
-    assert run.returncode == 0, run.stderr
-    scenario = load_scenario(src)
-    for robot, ns in zip(scenario.robots, ("r1", "fleet/tb3")):
-        cmd_key = f"0/{ns}/cmd_vel/{msgtype.dds_name}/{msgtype.hash}"
-        received = samples[cmd_key]
-        assert len(received) > 100, sorted(samples)   # ~13 s of motion at 20 Hz
-        seqs, gids = [], set()
-        for payload, att in received:
-            seq, stamp_ns, gid = z_deserialize(tuple[Int64, Int64, list[UInt8]], zenoh.ZBytes(att))
-            seqs.append(seq)
-            gids.add(bytes(gid))
-            assert abs(stamp_ns / 1e9 - time.time()) < 600
-        # rising sequence numbers from 1; under load the publisher may drop a sample, as
-        # rmw_zenoh's own (congestion control DROP) does
-        assert seqs[0] >= 1 and all(b > a for a, b in zip(seqs, seqs[1:]))
-        assert len(seqs) >= 0.95 * seqs[-1] and len(gids) == 1
-        decoded = [STORE.deserialize_cdr(p, msgtype.name) for p, _ in received]
-        twists = [d.twist if stamped else d for d in decoded]
-        speeds = [t.linear.x for t in twists]
-        assert max(speeds) > 0.5 * robot.v_max and max(speeds) <= robot.v_max + 0.2
-        assert all(abs(t.angular.z) <= robot.omega_max + 1e-9 for t in twists)
-        assert (twists[-1].linear.x, twists[-1].angular.z) == (0.0, 0.0)   # stopped at the end
-        if stamped:
-            assert decoded[-1].header.stamp.sec > 1.6e9
-        plan_key = f"0/{ns}/plan/{messages.PATH.dds_name}/{messages.PATH.hash}"
-        path = STORE.deserialize_cdr(samples[plan_key][0][0], messages.PATH.name)
-        assert path.header.frame_id == "map" and len(path.poses) > 10
-        first, last = path.poses[0].pose.position, path.poses[-1].pose.position
-        assert (first.x, first.y) == pytest.approx(robot.start[:2], abs=1e-6)
-        assert (last.x, last.y) == pytest.approx(robot.goal[:2], abs=1e-6)
-        mangled = "%" + ns.replace("/", "%")
-        lv_cmd = [k for k, kind in tokens if kind == zenoh.SampleKind.PUT
-                  and "/MP/%/%/mapp_tracker_" in k and f"/{mangled}%cmd_vel/" in k]
-        assert len(lv_cmd) == 1 and lv_cmd[0].endswith(f"/{msgtype.dds_name}/{msgtype.hash}"
-                                                       "/::,:,:,:,,")
-    nodes = [k for k, kind in tokens if kind == zenoh.SampleKind.PUT and "/NN/" in k]
-    assert len(nodes) == 2
-    gone = {k for k, kind in tokens if kind == zenoh.SampleKind.DELETE}
-    assert set(nodes) <= gone   # the trackers' nodes left the graph when they exited
+    return run, samples, tokens
 
+
+def _check_commands(samples, cmd_key: str, robot, msgtype, stamped: bool) -> None:
+    """One robot's cmd_vel: rmw_zenoh's attachments, rising sequence numbers, speeds and turn
+    rates within the robot's limits, a zero command last."""
+    received = samples[cmd_key]
+    assert len(received) > 100, sorted(samples)   # ~13 s of motion at 20 Hz
+    seqs, gids = [], set()
+    for payload, att in received:
+        seq, stamp_ns, gid = z_deserialize(tuple[Int64, Int64, list[UInt8]], zenoh.ZBytes(att))
+        seqs.append(seq)
+        gids.add(bytes(gid))
+        assert abs(stamp_ns / 1e9 - time.time()) < 600
+    # rising sequence numbers from 1; under load the publisher may drop a sample, as
+    # rmw_zenoh's own (congestion control DROP) does
+    assert seqs[0] >= 1 and all(b > a for a, b in zip(seqs, seqs[1:]))
+    assert len(seqs) >= 0.95 * seqs[-1] and len(gids) == 1
+    decoded = [STORE.deserialize_cdr(p, msgtype.name) for p, _ in received]
+    twists = [d.twist if stamped else d for d in decoded]
+    speeds = [t.linear.x for t in twists]
+    assert max(speeds) > 0.5 * robot.v_max and max(speeds) <= robot.v_max + 0.2
+    assert all(abs(t.angular.z) <= robot.omega_max + 1e-9 for t in twists)
+    assert (twists[-1].linear.x, twists[-1].angular.z) == (0.0, 0.0)   # stopped at the end
+    if stamped:
+        assert decoded[-1].header.stamp.sec > 1.6e9
+
+
+def _check_plan(samples, ns: str, robot) -> None:
+    """The robot's plan topic: a nav_msgs/Path in the map frame from its start to its goal."""
+    plan_key = f"0/{ns}/plan/{messages.PATH.dds_name}/{messages.PATH.hash}"
+    path = STORE.deserialize_cdr(samples[plan_key][0][0], messages.PATH.name)
+    assert path.header.frame_id == "map" and len(path.poses) > 10
+    first, last = path.poses[0].pose.position, path.poses[-1].pose.position
+    assert (first.x, first.y) == pytest.approx(robot.start[:2], abs=1e-6)
+    assert (last.x, last.y) == pytest.approx(robot.goal[:2], abs=1e-6)
+
+
+def _check_command_token(tokens, ns: str, msgtype) -> None:
+    """One liveliness token of the robot's tracker announcing its cmd_vel publisher."""
+    mangled = "%" + ns.replace("/", "%")
+    lv_cmd = [k for k, kind in tokens if kind == zenoh.SampleKind.PUT
+              and "/MP/%/%/mapp_tracker_" in k and f"/{mangled}%cmd_vel/" in k]
+    assert len(lv_cmd) == 1 and lv_cmd[0].endswith(f"/{msgtype.dds_name}/{msgtype.hash}"
+                                                   "/::,:,:,:,,")
 
 
 def test_a_tracker_that_is_stopped_mid_drive_sends_a_zero_command(tmp_path):
