@@ -143,9 +143,24 @@ class _Witness:
         return set(np.unique(lab[near]).tolist())
 
 
+class _Refusal(Exception):
+    """Why the certificate is refused before any robot moves (the Certificate's reason)."""
+
+
 def certify(scenario: Scenario) -> Certificate:
     """Whether the scenario is solvable by the one-robot-at-a-time witness (module docstring)."""
-    robots = scenario.robots
+    try:
+        _check_pose_spacing(scenario.robots)
+        w = _Witness(scenario)
+        start_sides, goal_sides = _free_end_circles(w, scenario.robots)
+        order = _GreedyOrder(w, start_sides, goal_sides)
+    except _Refusal as refusal:
+        return Certificate(False, str(refusal))
+    return order.run()
+
+
+def _check_pose_spacing(robots) -> None:
+    """Starts (and goals) pairwise at least rho_i + rho_j + POSE_MARGIN apart."""
     n = len(robots)
     for pose_name in ("start", "goal"):
         for j in range(n):
@@ -153,87 +168,136 @@ def certify(scenario: Scenario) -> Certificate:
                 a, b = getattr(robots[i], pose_name), getattr(robots[j], pose_name)
                 need = robots[i].safety_radius + robots[j].safety_radius + POSE_MARGIN
                 if math.hypot(a[0] - b[0], a[1] - b[1]) < need:
-                    return Certificate(False, f"{robots[i].id} and {robots[j].id}: {pose_name}s "
-                                              f"closer than rho_i + rho_j + {POSE_MARGIN} m")
-    w = _Witness(scenario)
+                    raise _Refusal(f"{robots[i].id} and {robots[j].id}: {pose_name}s "
+                                   f"closer than rho_i + rho_j + {POSE_MARGIN} m")
+
+
+def _free_end_circles(w: _Witness, robots) -> tuple[list[dict], list[dict]]:
+    """Every robot's free turning circles (side -> centre) at its start and at its goal."""
     start_sides, goal_sides = [], []
     for i, r in enumerate(robots):
         s, g = w.free_circles(i, r.start), w.free_circles(i, r.goal)
         if not s:
-            return Certificate(False, f"{r.id}: no free turning circle at the start")
+            raise _Refusal(f"{r.id}: no free turning circle at the start")
         if not g:
-            return Certificate(False, f"{r.id}: no free turning circle at the goal")
+            raise _Refusal(f"{r.id}: no free turning circle at the goal")
         start_sides.append(s)
         goal_sides.append(g)
-    # start on the side of a free goal circle when there is a choice: no switch needed then
-    rotation = [next((side for side in s if side in g), next(iter(s)))
-                for s, g in zip(start_sides, goal_sides)]
-    occupied = [_Disk(start_sides[i][rotation[i]], w.D[i]) for i in range(n)]
-    for j in range(n):
-        for i in range(j):
-            if np.hypot(*(occupied[i].centre - occupied[j].centre)) < w.D[i] + w.D[j] + SLACK:
-                return Certificate(False, f"{robots[i].id} and {robots[j].id}: start turning "
-                                          "circles overlap")
-    done = [False] * n
-    parked = [0] * n
-    can_switch = [False] * n
-    moves: list[str] = []
-    structure = np.ones((3, 3))
-    cache: dict = {}
+    return start_sides, goal_sides
 
-    def components(j: int) -> tuple[np.ndarray, np.ndarray]:
+
+class _GreedyOrder:
+    """The witness's moves, found greedily: a robot to its goal whenever one can get there,
+    else one to a parking circle (module docstring). State: where every disk is now."""
+
+    def __init__(self, w: _Witness, start_sides: list[dict], goal_sides: list[dict]):
+        self.w, self.robots = w, w.sc.robots
+        self.n = n = len(self.robots)
+        self.start_sides, self.goal_sides = start_sides, goal_sides
+        # start on the side of a free goal circle when there is a choice: no switch needed then
+        self.rotation = [next((side for side in s if side in g), next(iter(s)))
+                         for s, g in zip(start_sides, goal_sides)]
+        self.occupied = [_Disk(start_sides[i][self.rotation[i]], w.D[i]) for i in range(n)]
+        for j in range(n):
+            for i in range(j):
+                if (np.hypot(*(self.occupied[i].centre - self.occupied[j].centre))
+                        < w.D[i] + w.D[j] + SLACK):
+                    raise _Refusal(f"{self.robots[i].id} and {self.robots[j].id}: start turning "
+                                   "circles overlap")
+        self.done = [False] * n
+        self.parked = [0] * n
+        self.can_switch = [False] * n
+        self.moves: list[str] = []
+        self.structure = np.ones((3, 3))
+        self.cache: dict = {}
+
+    def run(self) -> Certificate:
+        n, done = self.n, self.done
+        while not all(done):
+            if any(self.to_goal(j) for j in range(n) if not done[j]):
+                continue
+            # park a robot that has not parked yet, else one again (a bounded number of times)
+            if any(self.park(j) for j in range(n) if not done[j] and not self.parked[j]):
+                continue
+            if len(self.moves) < 4 * n and any(self.park(j) for j in range(n) if not done[j]):
+                continue
+            stuck = [self.robots[j].id for j in range(n) if not done[j]]
+            return Certificate(False, f"no robot of {', '.join(stuck)} can move on", self.moves,
+                               sum(self.parked))
+        return Certificate(True, "", self.moves, sum(self.parked))
+
+    def components(self, j: int) -> tuple[np.ndarray, np.ndarray]:
         """Robot j's margin grid and its connected parts, the others where they are now."""
-        others = [occupied[k] for k in range(n) if k != j]
+        w = self.w
+        others = [self.occupied[k] for k in range(self.n) if k != j]
         key = (j, tuple((float(d.centre[0]), float(d.centre[1]), d.radius) for d in others))
-        if key not in cache:
+        if key not in self.cache:
             m = w.margin_grid(j, others)
-            labels, _ = ndimage.label(m >= w.space.lipschitz_slack + SLACK, structure=structure)
-            cache[key] = (m, labels)
-        return cache[key]
+            labels, _ = ndimage.label(m >= w.space.lipschitz_slack + SLACK,
+                                      structure=self.structure)
+            self.cache[key] = (m, labels)
+        return self.cache[key]
 
-    def slide(j: int, target) -> tuple[bool, bool]:
+    def slide(self, j: int, target) -> tuple[bool, bool]:
         """Whether robot j's disk can slide from where it is to `target`, the others standing
         still, and whether it passes a place with room for both rotations on the way."""
-        others = [occupied[k] for k in range(n) if k != j]
+        w = self.w
+        others = [self.occupied[k] for k in range(self.n) if k != j]
         if w.margin_at(j, target, others) < SLACK:
             return False, False
-        m, labels = components(j)
-        common = w.attach(occupied[j].centre, m, labels) & w.attach(target, m, labels)
+        m, labels = self.components(j)
+        common = w.attach(self.occupied[j].centre, m, labels) & w.attach(target, m, labels)
         if not common:
             return False, False
         return True, any(m[labels == lab].max() >= w.R[j] + SLACK for lab in common)
 
-    def goal_move(j: int) -> tuple[int, bool] | None:
+    def goal_move(self, j: int) -> tuple[int, bool] | None:
         """The side of a goal circle robot j can reach now (with its rotation), or None."""
-        for side, centre in goal_sides[j].items():
-            ok, switch = slide(j, centre)
-            if ok and (side == rotation[j] or can_switch[j] or switch):
+        for side, centre in self.goal_sides[j].items():
+            ok, switch = self.slide(j, centre)
+            if ok and (side == self.rotation[j] or self.can_switch[j] or switch):
                 return side, switch
         return None
 
-    def to_goal(j: int) -> bool:
-        move = goal_move(j)
+    def to_goal(self, j: int) -> bool:
+        move = self.goal_move(j)
         if move is None:
             return False
-        can_switch[j] = can_switch[j] or move[1]
-        occupied[j] = _Disk(np.array(robots[j].goal[:2], float),
-                            robots[j].safety_radius + CLEARANCE_MARGIN)
-        done[j] = True
-        moves.append(f"{robots[j].id} to its goal")
+        robot = self.robots[j]
+        self.can_switch[j] = self.can_switch[j] or move[1]
+        self.occupied[j] = _Disk(np.array(robot.goal[:2], float),
+                                 robot.safety_radius + CLEARANCE_MARGIN)
+        self.done[j] = True
+        self.moves.append(f"{robot.id} to its goal")
         return True
 
-    def park(j: int) -> bool:
+    def park(self, j: int) -> bool:
         """Move robot j to a free circle out of the way: among the reachable places (farthest
         from everyone's start and goal circles first, spread at least a disk apart), the first
         after which another robot can reach its goal; else the farthest."""
-        m, labels = components(j)
-        reach = w.attach(occupied[j].centre, m, labels)
+        m, labels = self.components(j)
+        reach = self.w.attach(self.occupied[j].centre, m, labels)
         if not reach:
             return False
+        chosen = self._first_helpful_spot(j, self._parking_spots(j, m, labels, reach))
+        if chosen is None:
+            return False
+        cell, switch = chosen
+        self.can_switch[j] = self.can_switch[j] or switch
+        self.occupied[j] = _Disk(cell, self.w.D[j])
+        self.parked[j] += 1
+        self.moves.append(f"{self.robots[j].id} parks at ({cell[0]:.2f}, {cell[1]:.2f})")
+        return True
+
+    def _parking_spots(self, j: int, m: np.ndarray, labels: np.ndarray,
+                       reach: set[int]) -> list[np.ndarray]:
+        """Up to 12 cells robot j's disk reaches, farthest from the others' start and goal
+        circles first, each at least a disk from the ones before."""
+        w = self.w
         score = m.copy()
-        for k in range(n):
+        for k in range(self.n):
             if k != j:
-                for c in (*start_sides[k].values(), *goal_sides[k].values()):
+                for c in (*self.start_sides[k].values(), *self.goal_sides[k].values()):
                     dist = np.hypot(w.space.gx - c[0], w.space.gy - c[1]) - w.D[j] - w.D[k]
                     np.minimum(score, dist, out=score)
         flat = np.flatnonzero(np.isin(labels, list(reach)).ravel())
@@ -245,38 +309,25 @@ def certify(scenario: Scenario) -> Certificate:
                 spots.append(cell)
                 if len(spots) >= 12:
                     break
-        here = occupied[j]
+        return spots
+
+    def _first_helpful_spot(self, j: int, spots: list[np.ndarray]
+                            ) -> tuple[np.ndarray, bool] | None:
+        """(cell, switch) of the first spot robot j can slide to after which another robot can
+        reach its goal, else of the first it can slide to; None if it reaches none."""
+        here = self.occupied[j]
         chosen = None
         for cell in spots:
-            ok, switch = slide(j, cell)
+            ok, switch = self.slide(j, cell)
             if not ok:
                 continue
             if chosen is None:
                 chosen = (cell, switch)
-            occupied[j] = _Disk(cell, w.D[j])
-            helps = any(goal_move(k) is not None for k in range(n) if k != j and not done[k])
-            occupied[j] = here
+            self.occupied[j] = _Disk(cell, self.w.D[j])
+            helps = any(self.goal_move(k) is not None for k in range(self.n)
+                        if k != j and not self.done[k])
+            self.occupied[j] = here
             if helps:
                 chosen = (cell, switch)
                 break
-        if chosen is None:
-            return False
-        cell, switch = chosen
-        can_switch[j] = can_switch[j] or switch
-        occupied[j] = _Disk(cell, w.D[j])
-        parked[j] += 1
-        moves.append(f"{robots[j].id} parks at ({cell[0]:.2f}, {cell[1]:.2f})")
-        return True
-
-    while not all(done):
-        if any(to_goal(j) for j in range(n) if not done[j]):
-            continue
-        # park a robot that has not parked yet, else one again (a bounded number of times)
-        if any(park(j) for j in range(n) if not done[j] and not parked[j]):
-            continue
-        if len(moves) < 4 * n and any(park(j) for j in range(n) if not done[j]):
-            continue
-        stuck = [robots[j].id for j in range(n) if not done[j]]
-        return Certificate(False, f"no robot of {', '.join(stuck)} can move on", moves,
-                           sum(parked))
-    return Certificate(True, "", moves, sum(parked))
+        return chosen
