@@ -14,9 +14,10 @@ Per candidate:
 * arc length: the trapezoid rule on the speeds (numpy);
 * h0: walls in numpy; obstacles with shapely's vectorised distance to each polygon's boundary
   and `contains_xy` (signed), against rho + margin + half the gap to the neighbour samples;
-* h1: curvature at the samples (numpy), plus the excess of the curvature peaks (and near-cusps) re-sampled
-  8 times finer (geomdl again, on the refined parameters only), as RobotProblem._curvature,
-  plus the tangent's turning between samples beyond the bound (problem._turning);
+* h1: curvature at the samples (numpy), plus the excess of the curvature peaks (and
+  near-cusps) re-sampled 8 times finer (geomdl again, on the refined parameters only), as
+  the planner's h1 (kernels._curvature_term), plus the tangent's turning between samples
+  beyond the bound (kernels._turning_term);
 * h2: the instants t_k = k dt as a numpy grid: the candidate's positions by np.interp along its
   arc, the distances to every other robot's positions at once.
 

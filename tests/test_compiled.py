@@ -1,4 +1,5 @@
-"""The compiled evaluator (common.planner.kernels) against the numpy one (RobotProblem.evaluate_numpy)."""
+"""The compiled evaluator (common.planner.kernels, temporal_kernels) against the numpy one
+(benchmarks/numpy_evaluator.py), and the compiled route fit and clearance grid."""
 from __future__ import annotations
 
 import os
@@ -16,6 +17,7 @@ from common.planner import kernels
 from common.planner.agent import AgentCore
 from common.world.model import PlannerConfig, Robot, Scenario, Workspace
 from common.planner.problem import RobotProblem
+from benchmarks.numpy_evaluator import NumpyEvaluator
 from common.planner.scenario_geometry import ScenarioGeometry
 from common.world.scenario import builtin_names, load_scenario
 
@@ -59,7 +61,7 @@ def test_compiled_equals_numpy_on_every_builtin_scenario(name):
     for robot in range(n):
         for reference, x in populations(scenario, geometry, robot, rng):
             problem = RobotProblem(geometry, robot, reference, curves)
-            a, b = problem.evaluate(x), problem.evaluate_numpy(x)
+            a, b = problem.evaluate(x), NumpyEvaluator(problem).evaluate(x)
             assert_same(a, b)
             checked += len(x)
             refined += int(np.sum(a.curvature > 0))
@@ -99,7 +101,7 @@ def test_compiled_equals_numpy_without_others_and_in_a_cluttered_field():
     rng = np.random.default_rng(1)
     x = np.vstack([rng.uniform(lo, hi, size=(100, len(lo))),
                    core.explicit_memory(ref, rng, 100, epoch=1)])
-    a, b = problem.evaluate(x), problem.evaluate_numpy(x)
+    a, b = problem.evaluate(x), NumpyEvaluator(problem).evaluate(x)
     assert_same(a, b)
     assert a.pairs.shape == (200, 0)
     assert np.any(a.clearance > 0) and np.any(a.clearance == 0)

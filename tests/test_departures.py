@@ -19,6 +19,7 @@ from common.curves.encoding import Curve
 from common.world.model import PlannerConfig, Robot, Scenario, Workspace
 from common.plans.plan import make_plan
 from common.planner.problem import RobotProblem, evaluate_solution
+from benchmarks.numpy_evaluator import NumpyEvaluator
 from common.planner.scenario_geometry import ScenarioGeometry
 from common.world.scenario import load_scenario, scenario_from_dict
 from common.planner.solution import SolutionEvaluator
@@ -110,7 +111,7 @@ def test_compiled_numpy_and_solution_evaluator_agree_with_departures(name):
         x = np.vstack([core.explicit_memory(ref, rng, 60, epoch=1),
                        rng.uniform(lo, hi, size=(40, len(lo)))])
         problem = RobotProblem(geometry, robot, ref, others)
-        a, b = problem.evaluate(x), problem.evaluate_numpy(x)
+        a, b = problem.evaluate(x), NumpyEvaluator(problem).evaluate(x)
         assert_same(a, b)
         np.testing.assert_allclose(a.arrival, b.arrival, rtol=1e-12)
         waited += int(np.sum((x[:, -1] > 1.0) & (a.temporal > 0)))

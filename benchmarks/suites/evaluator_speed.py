@@ -5,6 +5,7 @@ import time
 
 import numpy as np
 
+from ..numpy_evaluator import NumpyEvaluator
 from .config import BenchConfig, stats
 
 
@@ -53,7 +54,7 @@ def throughput(cfg: BenchConfig) -> dict:
         "of the planner's initial size P drawn by AgentCore.explicit_memory (epoch 1, fixed "
         "seed). batched: RobotProblem.evaluate (the compiled kernels of common.planner.kernels) on the "
         f"whole population, repeated for at least {min_cpu:g} CPU s; batched_p1: the same "
-        "evaluator one candidate per call; numpy: RobotProblem.evaluate_numpy (the numpy "
+        "evaluator one candidate per call; numpy: benchmarks.numpy_evaluator (the numpy "
         "evaluator the kernels replaced) on the whole population; reference: "
         "benchmarks.reference (one candidate at a time: geomdl evaluate_list on the curve and "
         f"its hodographs, shapely distances, a numpy temporal grid) on {n_ref} candidates of the "
@@ -62,6 +63,7 @@ def throughput(cfg: BenchConfig) -> dict:
         "CPU second of this process; every repeat measures all of them side by side.")}
     for name in names:
         sc, refs, others, core, pop, batched, reference = evaluator_setup(name, cfg.quick)
+        numpy_path = NumpyEvaluator(batched)
         rows = pop[:n_ref]
         request = EvolveRequest(1, 0, SharedCurve(0, 1, refs[0]),
                                 tuple(SharedCurve(j, 1, c) for j, c in others.items()))
@@ -69,7 +71,7 @@ def throughput(cfg: BenchConfig) -> dict:
                   "ratio": [], "ratio_in_solver": []}
         for rep in range(cfg.repeats):
             b, _, _ = _cpu_rate(lambda: batched.evaluate(pop), len(pop), min_cpu, 3)
-            npy, _, _ = _cpu_rate(lambda: batched.evaluate_numpy(pop), len(pop), min_cpu / 2, 3)
+            npy, _, _ = _cpu_rate(lambda: numpy_path.evaluate(pop), len(pop), min_cpu / 2, 3)
             p1, _, _ = _cpu_rate(lambda: [batched.evaluate(pop[k:k + 1]) for k in range(20)],
                                  20, min_cpu / 4)
             t0 = time.process_time()

@@ -97,16 +97,42 @@ def route_objective(z, F0, F1, F2, c_fix, d1_fix, d2_fix, cv, cx0, cy0, ch, rv, 
 
     F0, F1, F2 (S, n): the free points' columns of the basis and its derivatives; c_fix,
     d1_fix, d2_fix (S, 2): what the fixed points contribute; (cv, cx0, cy0, ch) and (rv, rx0,
-    ry0, rh): the clearance and route-distance grids. Terms, gradients into points (gc) and
-    derivatives (gd1, gd2):
-    * 0.01 length, with d/d step 0.01 (plus the clearance term's half gap, below);
+    ry0, rh): the clearance and route-distance grids. Terms, with their gradients into the
+    samples (gc), their derivatives (gd1, gd2) and the step lengths (gs):
+    * 0.01 length;
     * clearance 1e4 sum (need + half the larger neighbouring step - clearance)_+^2;
     * route 100 sum (distance to the route - 8 cm)_+^2;
     * curvature 100 sum (kappa / kappa_max - 1)_+^2 where the curve moves."""
+    c, d1, d2 = _fit_samples(z, F0, F1, F2, c_fix, d1_fix, d2_fix)
+    s = c.shape[0]
+    gc, gd1, gd2 = np.zeros((s, 2)), np.zeros((s, 2)), np.zeros((s, 2))
+    step, ux, uy, f = _fit_steps(c)
+    gs = np.full(s - 1, 0.01)
+    f += 1e4 * _fit_clearance(c, step, cv, cx0, cy0, ch, need, gc, gs)
+    f += 100.0 * _fit_route(c, rv, rx0, ry0, rh, gc)
+    for k in range(s - 1):            # step lengths -> samples
+        gc[k + 1, 0] += gs[k] * ux[k]
+        gc[k + 1, 1] += gs[k] * uy[k]
+        gc[k, 0] -= gs[k] * ux[k]
+        gc[k, 1] -= gs[k] * uy[k]
+    f += 100.0 * _fit_curvature(d1, d2, kappa_max, gd1, gd2)
+    n = F0.shape[1]
+    grad = np.zeros(2 * n)
+    for j in range(n):                # samples and derivatives -> free points
+        for a in range(2):
+            g = 0.0
+            for k in range(s):
+                g += F0[k, j] * gc[k, a] + F1[k, j] * gd1[k, a] + F2[k, j] * gd2[k, a]
+            grad[2 * j + a] = g
+    return f, grad
+
+
+@njit(cache=True, inline="always")
+def _fit_samples(z, F0, F1, F2, c_fix, d1_fix, d2_fix):
+    """The samples (S, 2) of the curve with free points z, and its first and second
+    derivatives."""
     s, n = F0.shape
-    c = np.empty((s, 2))
-    d1 = np.empty((s, 2))
-    d2 = np.empty((s, 2))
+    c, d1, d2 = np.empty((s, 2)), np.empty((s, 2)), np.empty((s, 2))
     for k in range(s):
         for a in range(2):
             c0, e1, e2 = c_fix[k, a], d1_fix[k, a], d2_fix[k, a]
@@ -116,21 +142,29 @@ def route_objective(z, F0, F1, F2, c_fix, d1_fix, d2_fix, cv, cx0, cy0, ch, rv, 
                 e1 += F1[k, j] * p
                 e2 += F2[k, j] * p
             c[k, a], d1[k, a], d2[k, a] = c0, e1, e2
-    gc = np.zeros((s, 2))
-    gd1 = np.zeros((s, 2))
-    gd2 = np.zeros((s, 2))
-    step = np.empty(s - 1)
-    ux = np.empty(s - 1)
-    uy = np.empty(s - 1)
+    return c, d1, d2
+
+
+@njit(cache=True, inline="always")
+def _fit_steps(c):
+    """The step lengths between samples, their unit directions, and the length term 0.01 L."""
+    s = c.shape[0]
+    step, ux, uy = np.empty(s - 1), np.empty(s - 1), np.empty(s - 1)
     f = 0.0
     for k in range(s - 1):
         dx, dy = c[k + 1, 0] - c[k, 0], c[k + 1, 1] - c[k, 1]
         st = max(math.hypot(dx, dy), 1e-12)
         step[k], ux[k], uy[k] = st, dx / st, dy / st
         f += 0.01 * st
-    gs = np.full(s - 1, 0.01)
-    # clearance, with half the larger neighbouring step (as RobotProblem's h0)
-    clearance = 0.0
+    return step, ux, uy, f
+
+
+@njit(cache=True, inline="always")
+def _fit_clearance(c, step, cv, cx0, cy0, ch, need, gc, gs):
+    """sum (need + half the larger neighbouring step - clearance)_+^2 (as RobotProblem's h0);
+    its gradient (x 1e4) into gc and gs."""
+    s = c.shape[0]
+    total = 0.0
     for k in range(s):
         prev = step[k - 1] if k > 0 else 0.0
         nxt = step[k] if k < s - 1 else 0.0
@@ -144,30 +178,35 @@ def route_objective(z, F0, F1, F2, c_fix, d1_fix, d2_fix, cv, cx0, cy0, ch, rv, 
                 gs[k - 1] += 0.5 * dg
         elif k < s - 1:
             gs[k] += 0.5 * dg
-        clearance += gap * gap
-    f += 1e4 * clearance
-    # the route attraction
-    route = 0.0
-    for k in range(s):
+        total += gap * gap
+    return total
+
+
+@njit(cache=True, inline="always")
+def _fit_route(c, rv, rx0, ry0, rh, gc):
+    """sum (distance to the route - 8 cm)_+^2; its gradient (x 100) into gc."""
+    total = 0.0
+    for k in range(c.shape[0]):
         value, gx, gy = _bilinear(rv, rx0, ry0, rh, c[k, 0], c[k, 1])
         far = max(0.0, value - 0.08)
         gc[k, 0] += 200.0 * far * gx
         gc[k, 1] += 200.0 * far * gy
-        route += far * far
-    f += 100.0 * route
-    for k in range(s - 1):            # step lengths -> points
-        gc[k + 1, 0] += gs[k] * ux[k]
-        gc[k + 1, 1] += gs[k] * uy[k]
-        gc[k, 0] -= gs[k] * ux[k]
-        gc[k, 1] -= gs[k] * uy[k]
-    # curvature, where the curve moves
+        total += far * far
+    return total
+
+
+@njit(cache=True, inline="always")
+def _fit_curvature(d1, d2, kappa_max, gd1, gd2):
+    """sum (kappa / kappa_max - 1)_+^2 where the curve moves (its parametric speed above 1e-4
+    of the mean); its gradient (x 100) into gd1 and gd2."""
+    s = d1.shape[0]
     speed = np.empty(s)
     mean = 0.0
     for k in range(s):
         speed[k] = math.hypot(d1[k, 0], d1[k, 1])
         mean += speed[k]
     moving_above = 1e-4 * (mean / s)
-    curvature = 0.0
+    total = 0.0
     for k in range(s):
         sp = speed[k]
         if not sp > moving_above:
@@ -183,16 +222,8 @@ def route_objective(z, F0, F1, F2, c_fix, d1_fix, d2_fix, cv, cx0, cy0, ch, rv, 
         gd1[k, 1] += dk * (sgn * -d2[k, 0] / sp3 - 3.0 * (abs(cross) / sp5) * d1[k, 1])
         gd2[k, 0] += dk * sgn * -d1[k, 1] / sp3
         gd2[k, 1] += dk * sgn * d1[k, 0] / sp3
-        curvature += r * r
-    f += 100.0 * curvature
-    grad = np.zeros(2 * n)
-    for j in range(n):
-        for a in range(2):
-            g = 0.0
-            for k in range(s):
-                g += F0[k, j] * gc[k, a] + F1[k, j] * gd1[k, a] + F2[k, j] * gd2[k, a]
-            grad[2 * j + a] = g
-    return f, grad
+        total += r * r
+    return total
 
 
 class GridField:

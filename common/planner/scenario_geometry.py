@@ -41,7 +41,7 @@ class ScenarioGeometry:
             self.encodings[0].n_control, cfg.degree, cfg.samples, clamped=cfg.clamped_knots
         )
         # The same parameters refined REFINE times: sample j of `basis` is row j * REFINE
-        # here. Used only around curvature peaks (see RobotProblem._curvature).
+        # here. Used only around curvature peaks (see kernels._curvature_term).
         lo, hi = self.basis.params[0], self.basis.params[-1]
         fine = np.linspace(lo, hi, (cfg.samples - 1) * REFINE + 1)
         self.fine = NurbsBasis(self.encodings[0].n_control, cfg.degree, fine,
