@@ -348,3 +348,29 @@ def test_displacement_bound_grows_with_the_robot():
     assert paper.encodings[0].displacement_bound == 0.5      # displacement_bound, the paper's
     assert large.encodings[0].displacement_bound == pytest.approx(1.6)   # 4 rho
     assert large.encodings[0].upper[0] == pytest.approx(1.6)
+
+
+def test_a_goal_with_a_few_millimetres_to_spare_turns_in_and_plans():
+    """A goal of the generality benchmark (convex-03's r4): arriving along its heading runs
+    within 7 cm of an obstacle's corner, and the best turn of the grid keeps rho + separation
+    margin near the pose by less than the 5 mm the usual turns keep beyond it. The grid's last
+    try takes that turn; before it the goal was tight, the straight approach stayed, and every
+    run (seeds 1-3) ended 1 cm short of rho there."""
+    from common.world.scenario import scenario_from_dict
+    from common.plans.validate import validate_plan
+    from coordinator.outputs import build_plan
+    sc = scenario_from_dict({
+        "workspace": {"xmin": -1.6, "ymin": -1.0, "xmax": 1.6, "ymax": 1.0},
+        "obstacles": [{"polygon": [[-0.5413, 0.5538], [-0.6625, 0.6018], [-0.6729, 0.641],
+                                   [-0.4391, 0.6895]]}],
+        "robots": [{"id": "r4", "start": [0.1331, -0.7242, 2.76255],
+                    "goal": [-0.2933, 0.781, 0.56875]}]})
+    geo = ScenarioGeometry(sc)
+    assert geo.ends[0].tight == ()
+    goal, heading = np.array(sc.robots[0].goal[:2]), sc.robots[0].goal[2]
+    inner = geo.ends[0].goal[1]
+    behind = np.dot(inner - goal, -np.array([np.cos(heading), np.sin(heading)]))
+    assert np.hypot(*(inner - goal)) > behind + 1e-3        # off the heading line: a turn
+    sc = sc.with_planner(epochs=8)
+    plan = build_plan(run_coevolution(Coevolution(sc), InProcessPool(sc)))
+    assert plan["feasible"] and validate_plan(plan, sc).feasible

@@ -23,8 +23,9 @@ apart, as the seed plan's bends do), else to the other side. The turns of `_TURN
 at radii from the turning radius at v_pref down to v_min (on a short trip from v_min up, so
 that the turn stays on the robot's side of the trip), each judged on the spline it gives
 near the pose (clear of walls and obstacles, curvature within the bound at that speed). A pose
-with room for none of them tries tighter radii at v_min, then a grid of turns (`_grid_turn`);
-if none fits, lambda is cut to the straight room as before. Elsewhere nothing changes.
+with room for none of them tries tighter radii at v_min, then a grid of turns (`_grid_turn`),
+at last keeping only rho + separation margin near the pose; if none fits, lambda is cut to the
+straight room as before. Elsewhere nothing changes.
 """
 from __future__ import annotations
 
@@ -40,7 +41,8 @@ _ARC_SLACK = (1.25, 1.0)  # R = this x v / (omega_max (1 - curvature_margin)), w
 # candidate is judged on its own spline's curvature, so R is only where the search looks, and
 # the splines of a tighter R still keep the bound on the wide turns of `_TURNS`
 _LAST_SLACK = (0.9, 0.8, 0.7)
-_ARC_CLEAR = 0.005        # m beyond rho + separation_margin the turning curve must keep
+_ARC_CLEAR = 0.005        # m beyond rho + separation_margin the turning curve must keep (the
+#                           free points bend it too); the grid's last try keeps only the rest
 # (tangent distance, turn, distance of the second point) in units of R, tried in this order:
 # wide quarter and eighth turns (their splines peak at about 1.17 / R and 1.02 / R), then
 # tighter ones for poses with less room; each is judged on its spline (_turning_points)
@@ -95,8 +97,9 @@ def orientation_points(robot: Robot, config: PlannerConfig, clearance) -> Ends:
                 turned = _turning_points(p, d, [k * robot.v_min / omega for k in _LAST_SLACK],
                                          [robot.v_min] * len(_LAST_SLACK), omega, clearance,
                                          need + _ARC_CLEAR, other_p, config, side)
-                if turned is None:
-                    turned = _grid_turn(p, d, robot, omega, clearance, need + _ARC_CLEAR, config)
+                for keep in (_ARC_CLEAR, 0.0):   # the grid, at last without the 5 mm
+                    if turned is None:
+                        turned = _grid_turn(p, d, robot, omega, clearance, need + keep, config)
                 if turned is None:
                     tight.append(name)
         if turned is None:
