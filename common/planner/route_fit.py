@@ -1,9 +1,8 @@
 """Fitting a robot's free points to a route (`fit_route`), and the bilinear grid fields it
 follows (`GridField`): the last step of a route seed (common.planner.route_seed).
 
-Putting the free points evenly along a route gives a curve that cuts the route's corners (in
-scenario 3 such seeds had h0 ~ 0.7 and h1 up to ~120, so no initial individual was feasible).
-`fit_route` fits the curve instead, as a smooth penalty problem solved by BFGS:
+Putting the free points evenly along a route gives a curve that cuts the route's corners
+(clearance and curvature violated where the route turns). `fit_route` fits the curve instead, as a smooth penalty problem solved by BFGS:
 
     1e4 sum (need + half sample gap - clearance)_+^2  +  100 sum (kappa / kappa_max - 1)_+^2
     + 100 sum (distance to the route - 8 cm)_+^2 (keeps to the route's side of obstacles)

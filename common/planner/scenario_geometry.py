@@ -110,10 +110,10 @@ class ScenarioGeometry:
         the straight line crosses obstacles and local search from it stays stuck on the wrong
         side of them (or in a passage narrower than 2 rho, whose summed violation is small but
         never zero). Up to `_ROUTES` grid routes (each next one pays `_AVOID` times more within
-        0.3 m of the earlier ones; in scenario 3 that gives a variant, mostly not another
-        homotopy class), each turned into control points by `fit_route`, so that the *curve*
-        clears the obstacles, not just its control polygon. Deterministic (no randomness, no
-        fitness evaluations); cached per robot, about 0.2-0.3 s CPU per robot.
+        0.3 m of the earlier ones: a variant, not always another homotopy class), each turned
+        into control points by `fit_route`, so that the *curve* clears the obstacles, not just
+        its control polygon. Deterministic (no randomness, no fitness evaluations); cached per
+        robot, or taken from the coordinator's (`adopt_guide`).
         """
         if not self.scenario.obstacles:
             return None

@@ -24,12 +24,9 @@ _PLAN_EXHAUSTIVE = 1 << 18  # most combinations searched exhaustively (else gree
 class SeedPlan:
     """A route, a speed and a departure per robot, chosen jointly, for initialisation (epoch 0).
 
-    Each robot's initial population used to be judged alone, so in scenario 3 r2 and r4 both
-    took the corridor below polygon 8 at full speed, head-on. It is single-file and the only
-    way in or out of r4's start (= r2's goal), so r4 must pass first and r2 be slow or late.
-    In seed 5 the first epoch then ran r4 first, against full-speed r2: its least violating
-    move was the blocked gap between polygons 7 and 8 (h0 ~0.4), and it stayed there, since
-    r2's own problem was feasible and no single robot's move lowered the total violation.
+    Judged alone, every robot's initial population takes its best route at full speed, and
+    two robots meeting head-on in a single-file passage then stay stuck: no single robot's
+    move lowers the total violation (scenario 3's r2 and r4: docs/quality.md, 2026-12-13).
 
     The plan picks, for every robot, one of its route seeds (ScenarioGeometry.guide; in a room
     without obstacles the straight line and bends to the robot's right, `_right_bends`), one
@@ -39,10 +36,9 @@ class SeedPlan:
     judged on the robots' positions every time_step, like h2. A pair the plan resolves (both
     statically feasible, no conflict) is what epoch 0 evaluates each of the two against; pairs
     it cannot resolve by route and speed alone (r1/r3, who must pass each other side by side)
-    are left to the epochs, as before. Deterministic, from the scenario alone: the coordinator
-    computes it once and sends each robot its part (`initial_seed`); an agent asked
-    without one computes the same plan. About 0.3 s CPU on top of the route seeds for
-    scenario 3 and for the eight robots of scenario1-8.
+    are left to the epochs. Deterministic, from the scenario alone: the coordinator computes
+    it once and sends each robot its part (`initial_seed`); an agent asked without one
+    computes the same plan.
     """
 
     curves: tuple[Curve, ...]
