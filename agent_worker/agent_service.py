@@ -113,21 +113,21 @@ class AgentService(Worker):
         except MissingVersion as exc:
             self.to_coordinator("error", request=msg["request"], reason=str(exc))
             return
-        if "seed" in msg:     # epoch 0: the coordinator's seed plan
+        # The seed plan (epoch 0) and the route seeds are the coordinator's to spare the agent
+        # work: a malformed one is counted and left out, and the agent computes its own (the
+        # same, as both are deterministic) instead of leaving the request unanswered.
+        if "seed" in msg:
             try:
-                seed = P.seed_from_wire(msg["seed"], len(self.robot_ids),
-                                        self.core.encoding.n_control)
+                request = replace(request, seed=P.seed_from_wire(
+                    msg["seed"], len(self.robot_ids), self.core.encoding.n_control))
             except P.BadMessage as exc:
                 self.drop(str(exc))
-                return
-            request = replace(request, seed=seed)
-        if "routes" in msg:   # the coordinator's route seeds of this robot
+        if "routes" in msg:
             try:
-                routes = P.routes_from_wire(msg["routes"], self.core.encoding.n_free)
+                request = replace(request, routes=P.routes_from_wire(
+                    msg["routes"], self.core.encoding.n_free))
             except P.BadMessage as exc:
                 self.drop(str(exc))
-                return
-            request = replace(request, routes=routes)
         result = self.core.run(request)
         self.candidates = {msg["request"]: result.curve}
         self.to_coordinator("result", **P.result_body(msg["request"], result,

@@ -13,8 +13,9 @@ import numpy as np
 
 from common.curves.nurbs import CurveSamples
 from common.planner.constraints import clearance_needed, separation_needed, violation
-from common.planner.problem import (_COARSE, _REFINE, _REFINE_FROM, _REFINE_SLOW, _TOP,
-                                    Evaluation, RobotProblem)
+from common.planner.kernels import REFINE_SLOW as _REFINE_SLOW
+from common.planner.problem import (_COARSE, _REFINE, _REFINE_FROM, _TOP, Evaluation,
+                                    RobotProblem)
 from common.planner.trajectory import ArcLookup
 
 

@@ -158,10 +158,13 @@ class ZenohPool:
     def assign_all(self) -> None:
         """Give every robot an agent, all at once: each assignment goes out as soon as a spare
         agent is known, so the agents build their robots' geometry side by side; returns when
-        every robot's agent is ready, PoolError after agent_wait."""
+        every robot's agent is ready. PoolError after agent_wait without progress: the wait
+        starts again whenever an agent is assigned or turns ready (agent_wait is per robot, as
+        when robots were assigned one after another)."""
         n = len(self.scenario.robots)
         deadline = time.monotonic() + self.agent_wait
         resend: dict[str, float] = {}
+        ready = 0
         while True:
             for robot in range(n):
                 spares = self.spares()
@@ -172,8 +175,12 @@ class ZenohPool:
                 self.robot_agent[robot] = agent.id
                 self._send_assign(agent)
                 resend[agent.id] = time.monotonic() + 2.0
+                deadline = max(deadline, time.monotonic() + self.agent_wait)
             waiting = [self.agents[a] for a in self.robot_agent.values()
                        if not self.agents[a].ready]
+            if len(self.robot_agent) - len(waiting) > ready:
+                ready = len(self.robot_agent) - len(waiting)
+                deadline = max(deadline, time.monotonic() + self.agent_wait)
             if len(self.robot_agent) == n and not waiting:
                 for robot in range(n):
                     served = self.agents[self.robot_agent[robot]].robots_served
@@ -224,11 +231,10 @@ class ZenohPool:
             if time.monotonic() > resend:  # assignment is idempotent; a lost one is re-sent
                 resend = time.monotonic() + 2.0
                 self._send_assign(agent)
-            for msg in self.pump(0.1):
-                if msg["type"] == "ready" and msg["sender"] == agent.id:
-                    agent.pid, agent.host, agent.ready = msg["pid"], msg["host"], True
-                    return True
-                self._handle_stray(msg)
+            for msg in self.pump(0.1):      # the whole batch: the rest is not lost
+                self._handle_stray(msg)     # (a ready counts only for this assignment's robot)
+            if agent.ready:
+                return True
         return False
 
     def _handle_stray(self, msg: dict) -> None:

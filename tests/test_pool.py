@@ -172,3 +172,39 @@ def test_without_the_curve_an_agent_asks_and_then_reports_the_missing_version():
     agent._on_evolve(msg)
     assert agent.dropped == 1 and session.queries == 1
     assert session.sent[-1]["type"] == "error" and "no version 5" in session.sent[-1]["reason"]
+
+
+def test_an_agent_given_malformed_routes_or_seed_counts_them_and_still_answers():
+    """The seed plan and the route seeds only spare an agent work: a malformed one is counted
+    as dropped and the agent answers with what it computes itself (the coordinator would
+    otherwise wait request_timeout for nothing)."""
+    session = RecordingSession()
+    agent, coevo = assigned_agent(session)
+    msg = evolve_message(coevo, inline=True)
+    msg["routes"] = [{"free": [[0.0, float("nan")]], "weights": [1.0]}]
+    msg["seed"] = {"planned": None, "others": {"9": {}}}
+    agent._on_evolve(msg)
+    assert agent.dropped == 2
+    assert session.sent[-1]["type"] == "result" and session.sent[-1]["request"] == 7
+
+
+def test_a_late_ready_of_an_earlier_assignment_does_not_make_an_agent_ready():
+    """Agents are assigned all at once; an agent's ready counts only for the robot it has now,
+    and the wait for all of them starts again whenever one turns ready."""
+    scenario = load_scenario("scenario1-2")
+    agents = ScriptedAgents()
+    pool = ZenohPool(agents, RUN, scenario, request_timeout=5.0, agent_wait=5.0).open()
+    agents.pool = pool
+    agents.liveliness("a", zenoh.SampleKind.PUT)
+    agents.liveliness("b", zenoh.SampleKind.PUT)
+
+    def stale_then_lost(msg):   # a ready for robot 1 (an earlier assignment); this one lost
+        agents.ready("a", 1)(msg)
+        agents.on("assign", "a", agents.ready("a", 0))    # answered when it is re-sent
+    agents.on("assign", "a", stale_then_lost)
+    agents.on("assign", "b", agents.ready("b", 1))
+    pool.assign_all()
+    assert agents.sent.count(("assign", "a")) == 2        # not ready until the re-sent one
+    assert pool.robot_agent == {0: "a", 1: "b"}
+    assert all(a.ready for a in pool.agents.values())
+    assert [a.robots_served for a in (pool.agents["a"], pool.agents["b"])] == [["r1"], ["r2"]]

@@ -243,7 +243,7 @@ def _clearance_term(x, y, arc, base_needed, ws, grid, step, grid_error, a, b, ab
 def _curvature_term(fine_first, fine_band, hom, refine, refine_from, speed, cross, kappa, total,
                     stationary, km):
     """h1 at the samples of one curve, then re-sampled finer around the near-critical peaks
-    and around near-cusps (problem._curvature)."""
+    and around near-cusps (as benchmarks/numpy_evaluator.py does in numpy)."""
     n = speed.shape[0]
     acc = 0.0
     for s in range(n):

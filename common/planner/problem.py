@@ -26,8 +26,6 @@ _TOP = 4     # coarse windows per top window in the temporal check
 
 
 _REFINE_FROM = 0.8   # refine around local curvature maxima above this fraction of the bound
-_REFINE_SLOW = kernels.REFINE_SLOW  # ... and around local minima of the parametric speed
-#                      below this fraction of its mean (a near-cusp's spike between samples)
 
 
 @dataclass(frozen=True)
@@ -99,7 +97,7 @@ class RobotProblem:
                           arrival)
 
     def extend_others(self, steps: int) -> None:
-        """self.others_x / _others_y (J, >= steps): the other robots' positions at
+        """self.others_x / others_y (J, >= steps): the other robots' positions at
         t_k = k * dt (they rest at their goals); computed once per run, extended on demand."""
         if self.others_x.shape[1] < steps:
             t = self.geometry.config.time_step * np.arange(steps)

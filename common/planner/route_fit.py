@@ -36,6 +36,8 @@ def fit_route(encoding: PathEncoding, basis, clearance: "GridField", route_dista
     for start in starts:
         res = minimize(objective, np.asarray(start, float).ravel(), jac=True, method="BFGS",
                        options={"maxiter": iterations})
+        if not (np.isfinite(res.fun) and np.all(np.isfinite(res.x))):
+            continue       # (the compiled grid lookup does not check its index: no NaN seeds)
         if best is None or res.fun < best.fun:
             best = res
         # done once the penalties are ~0 (only the length term 0.01 L left): in the paper's
@@ -46,7 +48,8 @@ def fit_route(encoding: PathEncoding, basis, clearance: "GridField", route_dista
 
 
 class _RouteFit:
-    """The penalty objective of `fit_route` and its exact gradient, per term."""
+    """The penalty objective of `fit_route` and its exact gradient (`route_objective`), with
+    the basis columns and fixed points' contributions it needs."""
 
     def __init__(self, encoding: PathEncoding, basis, clearance, route_distance, need, kappa_max):
         self.n, sl = encoding.n_free, encoding.free_slice
@@ -57,7 +60,7 @@ class _RouteFit:
         rest[sl] = 0.0
         self.c_fix, self.d1_fix, self.d2_fix = basis.B0 @ rest, basis.B1 @ rest, basis.B2 @ rest
         self.clearance, self.route_distance = clearance, route_distance
-        self.need, self.kappa_max = need, kappa_max
+        self.need, self.kappa_max = float(need), float(kappa_max)   # the compiled types
 
     def __call__(self, z: np.ndarray) -> tuple[float, np.ndarray]:
         c, r = self.clearance, self.route_distance
@@ -229,7 +232,7 @@ class GridField:
     """Bilinear interpolation of a scalar field sampled on a regular grid (values (ny, nx))."""
 
     def __init__(self, x0: float, y0: float, h: float, values: np.ndarray):
-        self.x0, self.y0, self.h = x0, y0, h
+        self.x0, self.y0, self.h = float(x0), float(y0), float(h)   # route_objective's types
         self.values = np.ascontiguousarray(values, dtype=float)
 
     def value_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
