@@ -47,7 +47,8 @@ from common.curves.encoding import Curve
 from common.curves.nurbs import knot_vector, moving_domain
 from common.planner.scenario_geometry import REFINE as _REFINE
 from common.planner.scenario_geometry import ScenarioGeometry
-from common.planner.problem import _REFINE_FROM, _REFINE_SLOW
+from common.planner.kernels import REFINE_SLOW as _REFINE_SLOW
+from common.planner.problem import _REFINE_FROM
 
 _STATIONARY_FRACTION = 1e-4  # as common.curves.nurbs
 
