@@ -204,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
     args = worker_arguments("mapp-agent", __doc__.splitlines()[0]).parse_args(argv)
     from common.planner.kernels import CompiledUnavailable, warm
     try:
-        warm()   # fail here, not inside the first request
+        warm(route_seeds=False)   # fail here, not inside the first request
     except CompiledUnavailable as exc:
         print(f"mapp-agent: {exc}", file=sys.stderr)
         return 1

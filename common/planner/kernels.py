@@ -282,8 +282,10 @@ def _turning_term(speed, tx, ty, arc, stationary, km):
     return turning
 
 
-def warm() -> None:
-    """Compile (or load from the cache) every kernel with the argument types the planner uses.
+def warm(route_seeds: bool = True) -> None:
+    """Compile (or load from the cache) every kernel with the argument types the planner uses;
+    `route_seeds=False` leaves out the route fit (an agent gets its route seeds with its
+    requests: computing one here cost it 0.4 s, scipy.optimize's import included).
 
     Raises CompiledUnavailable with a one-line reason where numba cannot run."""
     if compiled.import_error() is not None:
@@ -305,7 +307,8 @@ def warm() -> None:
         x[1, 0:8] = 0.3        # a bend: curvature peaks to refine
         x[2, 8:12] = 5.0
         problem.evaluate(x)   # (and the clearance grid, kernels.clearance_grid)
-        geometry.guide(0)     # route seeds: route_fit.route_objective
+        if route_seeds:
+            geometry.guide(0)     # route seeds: route_fit.route_objective
         from common.planner.seed_plan import pair_conflicts
         a = np.zeros((2, 3))
         pair_conflicts(a, a, a, a, np.ones((2, 2)))   # the seed plan's conflict table
