@@ -138,9 +138,11 @@ WHERE_THE_TIME_GOES = (
     "numba 0.35 s of it: `python -X importtime`) and loading the cached kernels; the 20 "
     "epochs take about 0.4 s each. *Parallel vs ring*: not investigated since the evaluation "
     "became cheap. *Epoch 0 of eight robots in a 10 x 10 m arena with boxes* (boxes-03 of the "
-    "generality set; 2026-12-17, commit 2014a87 against 15632f0, side by side, idle machine): "
-    "over zenoh 8.7-9.4 s (was 16.9-17.7 s), in process 2.7-2.9 s (was 5.0-6.3 s). The "
-    "coordinator's seed plan now takes about 1.5 s (the route fit compiled; its route seeds "
-    "go to the agents with their requests instead of every agent searching its own); the "
-    "rest is the eight agent interpreters on two cores, about 1.6 s CPU each before any "
-    "work (imports 0.8 s, numba's first kernel load 0.8 s).")
+    "generality set; 2026-12-17, idle machine): over zenoh 5.6-5.7 s at commit 3942629 "
+    "(16.9-17.7 s at 15632f0, measured side by side with 2014a87's 8.7-9.4 s), in process "
+    "2.7-2.9 s (was 5.0-6.3 s). The coordinator's seed plan now takes about 1.5 s (the route "
+    "fit compiled; its route seeds go to the agents with their requests instead of every "
+    "agent searching its own); the rest is the eight agent interpreters on two cores, about "
+    "1 s CPU each before any work (imports 0.6 s, numba's first kernel load, a third of it "
+    "numba importing scipy.linalg for its BLAS check). *`mapp run scenario1-8 --no-track`* "
+    "at 3942629: 11.5-12.1 s, epoch 0 at 4.5-5.0 s.")
