@@ -156,17 +156,21 @@ class ZenohPool:
         return [a for a in self.agents.values() if a.alive and a.robot is None]
 
     def assign_all(self) -> None:
-        """Give every robot an agent, all at once: each assignment goes out as soon as a spare
-        agent is known, so the agents build their robots' geometry side by side; returns when
-        every robot's agent is ready. PoolError after agent_wait without progress: the wait
-        starts again whenever an agent is assigned or turns ready (agent_wait is per robot, as
-        when robots were assigned one after another)."""
-        n = len(self.scenario.robots)
+        """Give every robot an agent (`assign`)."""
+        self.assign(range(len(self.scenario.robots)))
+
+    def assign(self, robots) -> None:
+        """Give each of `robots` without an agent a spare one (at the start all robots, later
+        a lost agent's): each assignment goes out as soon as a spare agent is known, so the
+        agents build their robots' geometry side by side; returns when every one of them has
+        a ready agent. PoolError after agent_wait without progress: the wait starts again
+        whenever an agent is assigned or turns ready (agent_wait is per robot)."""
+        robots = list(robots)
         deadline = time.monotonic() + self.agent_wait
         resend: dict[str, float] = {}
         ready = 0
         while True:
-            for robot in range(n):
+            for robot in robots:
                 spares = self.spares()
                 if robot in self.robot_agent or not spares:
                     continue
@@ -176,20 +180,19 @@ class ZenohPool:
                 self._send_assign(agent)
                 resend[agent.id] = time.monotonic() + 2.0
                 deadline = max(deadline, time.monotonic() + self.agent_wait)
-            waiting = [self.agents[a] for a in self.robot_agent.values()
-                       if not self.agents[a].ready]
-            if len(self.robot_agent) - len(waiting) > ready:
-                ready = len(self.robot_agent) - len(waiting)
+            agents = [self.agents[self.robot_agent[r]] for r in robots if r in self.robot_agent]
+            waiting = [a for a in agents if not a.ready]
+            if len(agents) - len(waiting) > ready:
+                ready = len(agents) - len(waiting)
                 deadline = max(deadline, time.monotonic() + self.agent_wait)
-            if len(self.robot_agent) == n and not waiting:
-                for robot in range(n):
-                    served = self.agents[self.robot_agent[robot]].robots_served
-                    if self.scenario.robots[robot].id not in served:
-                        served.append(self.scenario.robots[robot].id)
+            if len(agents) == len(robots) and not waiting:
+                for robot, agent in zip(robots, agents):
+                    if self.scenario.robots[robot].id not in agent.robots_served:
+                        agent.robots_served.append(self.scenario.robots[robot].id)
                 return
             now = time.monotonic()
             if now > deadline:
-                missing = next(r for r in range(n) if r not in self.robot_agent
+                missing = next(r for r in robots if r not in self.robot_agent
                                or not self.agents[self.robot_agent[r]].ready)
                 raise PoolError(f"no agent for robot {self.scenario.robots[missing].id} within "
                                 f"{self.agent_wait:.0f} s ({sum(a.alive for a in self.agents.values())} "
@@ -204,38 +207,6 @@ class ZenohPool:
     def _send_assign(self, agent: AgentInfo) -> None:
         self._send(P.agent_inbox(self.run, agent.id), "assign", agent=agent.id,
                    robot=agent.robot, scenario=self.scenario.to_dict())
-
-    def _assign(self, robot: int) -> None:
-        """Give `robot` to a spare agent, waiting up to agent_wait for one to appear and be ready."""
-        deadline = time.monotonic() + self.agent_wait
-        while time.monotonic() < deadline:
-            spares = self.spares()
-            if spares:
-                agent = spares[0]
-                agent.robot, agent.ready = robot, False
-                self.robot_agent[robot] = agent.id
-                self._send_assign(agent)
-                if self._await_ready(agent, deadline):
-                    agent.robots_served.append(self.scenario.robots[robot].id)
-                    return
-                continue
-            for msg in self.pump(0.1):
-                self._handle_stray(msg)
-        raise PoolError(f"no agent for robot {self.scenario.robots[robot].id} within "
-                        f"{self.agent_wait:.0f} s ({sum(a.alive for a in self.agents.values())} "
-                        "alive)")
-
-    def _await_ready(self, agent: AgentInfo, deadline: float) -> bool:
-        resend = time.monotonic() + 2.0
-        while time.monotonic() < deadline and agent.alive:
-            if time.monotonic() > resend:  # assignment is idempotent; a lost one is re-sent
-                resend = time.monotonic() + 2.0
-                self._send_assign(agent)
-            for msg in self.pump(0.1):      # the whole batch: the rest is not lost
-                self._handle_stray(msg)     # (a ready counts only for this assignment's robot)
-            if agent.ready:
-                return True
-        return False
 
     def _handle_stray(self, msg: dict) -> None:
         if msg["type"] == "error":
@@ -276,7 +247,7 @@ class ZenohPool:
             now = time.monotonic()
             for rid, p in list(pending.items()):
                 if p.request.robot not in self.robot_agent:   # its agent was lost
-                    self._assign(p.request.robot)
+                    self.assign([p.request.robot])
                     pending[rid] = self._dispatch(rid, p.request)
                 elif now - p.sent > self.request_timeout:
                     raise PoolError(f"agent {p.agent} gave no result for robot "
@@ -286,7 +257,7 @@ class ZenohPool:
 
     def _dispatch(self, rid: int, request: EvolveRequest) -> Pending:
         if request.robot not in self.robot_agent:
-            self._assign(request.robot)
+            self.assign([request.robot])
         agent = self.robot_agent[request.robot]
         inline = None
         if self.last_accepted is not None:
