@@ -151,11 +151,20 @@ def run_outcome(result, out: Path, progress, started: float, *, figures: bool) -
     if result.coevo.feasible and check.get("violations"):
         progress.note(f"mapp run: the planner's solution fails the dense check: "
                       f"{check['violations'][0]}")
-    elif feasible and not result.coevo.feasible:
+    elif feasible and not result.coevo.feasible and "sequential" not in result.plan:
         progress.note("mapp run: the dense check passes the plan although the planner's own "
                       "check, with its margins, still counts a violation")
-    progress.note(f"{'feasible' if feasible else 'NO feasible plan'}: cost {result.coevo.cost:.3f}, "
-                  f"violation {result.coevo.violation:.4g}, first feasible epoch "
+    if "sequential" in result.plan:
+        seq = result.plan["sequential"]
+        progress.note(f"mapp run: the co-evolution ended without a feasible plan (violation "
+                      f"{result.coevo.violation:.4g}, {len(result.report['coevolution']['failures'])}"
+                      f" failures in report.json: coevolution); the plan is the solvability "
+                      f"certificate's instead: one robot at a time at v_min ({seq['moves']} moves, "
+                      f"{seq['parked']} to parking circles)")
+    elif result.plan.get("fallback"):
+        progress.note(f"mapp run: {result.plan['fallback']}")
+    progress.note(f"{'feasible' if feasible else 'NO feasible plan'}: cost {result.plan['cost']:.3f}, "
+                  f"violation {result.plan['violation']:.4g}, first feasible epoch "
                   f"{result.coevo.epochs_to_feasible}; wrote {out}/plan.json, report.json"
                   + (", paths.png, convergence.png" if figures else "")
                   + f" in {time.perf_counter() - started:.1f} s")

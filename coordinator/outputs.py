@@ -23,7 +23,41 @@ def build_plan(coevo: Coevolution) -> dict:
     violations = coevo.dense_violations(plan)
     plan["dense_check"] = {"passed": not violations, "violations": violations}
     plan["feasible"] = not violations
+    if violations and coevo.scenario.planner.fallback:
+        return sequential_fallback(coevo, plan)
     return plan
+
+
+def sequential_fallback(coevo: Coevolution, plan: dict) -> dict:
+    """The certificate's one-robot-at-a-time plan (common.planner.sequential_plan) when the
+    co-evolution's `plan` fails the dense check and that plan passes it; else `plan`, with
+    `fallback` saying why not. The co-evolution's result stays in `coevolution`."""
+    from common.planner.certificate import certify
+    from common.planner.sequential_plan import plan_sequentially
+
+    scenario = coevo.scenario
+    cert = certify(scenario)
+    if not cert.ok:
+        plan["fallback"] = f"no sequential plan: the scenario is not certified ({cert.reason})"
+        return plan
+    sequential = plan_sequentially(scenario, cert)
+    if sequential is None:
+        plan["fallback"] = "no sequential plan: a move of the witness found no drivable path"
+        return plan
+    fallback = {
+        "format": plan["format"], "scenario": plan["scenario"], "seed": plan["seed"],
+        "feasible": True, "cost": sequential.cost, "violation": 0.0, "method": "sequential",
+        "robots": sequential.robots,
+        "coevolution": {"cost": plan["cost"], "violation": plan["violation"],
+                        "dense_check": plan["dense_check"]},
+    }
+    violations = [v.message for v in validate_plan(fallback, scenario).violations]
+    if violations:
+        plan["fallback"] = f"the sequential plan fails the dense check: {violations[0]}"
+        return plan
+    fallback["dense_check"] = {"passed": True, "violations": []}
+    fallback["sequential"] = {"moves": sequential.moves, "parked": sequential.parked}
+    return fallback
 
 
 def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], started: float,
@@ -40,8 +74,9 @@ def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], started:
         "schedule": coevo.schedule,
         "transport": transport,
         "feasible": plan["feasible"],
-        "cost": coevo.cost,
-        "violation": coevo.violation,
+        "method": plan.get("method", "coevolution"),
+        "cost": plan["cost"],
+        "violation": plan["violation"],
         "epochs": coevo.epoch,
         "epochs_to_feasible": coevo.epochs_to_feasible,
         "evaluations": coevo.evaluations,
@@ -65,6 +100,13 @@ def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], started:
     }
     if not plan["feasible"]:
         report["failures"] = plan_failures(plan, coevo.scenario, coevo.dense_check(plan))
+    if "fallback" in plan:
+        report["fallback"] = plan["fallback"]
+    if plan.get("method") == "sequential":
+        # what the co-evolution had, and where it failed
+        report["coevolution"] = dict(plan["coevolution"], failures=plan_failures(
+            coevo.plan(), coevo.scenario, coevo.dense_check()))
+        report["sequential"] = plan["sequential"]
     if messages is not None:
         report["messages"] = messages
     if coordinator is not None:

@@ -67,6 +67,7 @@ def generality_section(results: dict) -> str:
     commit = meta.get("commit") or (results.get("machine") or {}).get("commit", "?")
     fam_rows = [[name, ", ".join(str(n) for n in v["robots"]),
                  f"{v['solved']}/{v['instances']}", f"{100 * v['rate']:.0f} %",
+                 v.get("by_coevolution", "-"),
                  sum(1 for r in g["rows"] if r["family"] == name and r["valid"]),
                  med(v["cpu_s"]), med(v["wall_s"]), med(v["cost_solved"])]
                 for name, v in g["summary"].items()]
@@ -83,6 +84,7 @@ def generality_section(results: dict) -> str:
     rows = [[r["name"], r["robots"], r["obstacles"],
              f"{num(r['arena_m'][0])} x {num(r['arena_m'][1])}", yes(r["solved"]).strip("*"),
              r["epochs_to_feasible"] if r["epochs_to_feasible"] is not None else "-",
+             r.get("method", "coevolution") if r["solved"] else "-",
              num(r["cost"], 4), num(r["violation"], 3), num(r["cpu_s"]), num(r["wall_s"]),
              verdict(r).replace("|", "/")]
             for r in g["rows"]]
@@ -94,7 +96,7 @@ def generality_section(results: dict) -> str:
             f"machine: wall times are loaded, CPU times less so). `python -m benchmarks --only "
             "generality` (add `--quick` for the first two instances of each family; the files "
             "alone: `python -m benchmarks.generality --out DIR`). Every instance is drawn from "
-            "fixed seeds and certified solvable before it is used (benchmarks/certificate.py: "
+            "fixed seeds and certified solvable before it is used (common/planner/certificate.py: "
             "turning circles free at every start and goal, starts and goals rho_i + rho_j + "
             "5 cm apart, and a one-robot-at-a-time witness whose turning disks slide through "
             "the free space; draws that fail are drawn again). The certificate is conservative (the "
@@ -103,11 +105,16 @@ def generality_section(results: dict) -> str:
             "room for one. `" + g["command"] + "`, "
             + g["budget"] + (f" ({meta['note']})" if meta.get("note") else "")
             + "; *solved* means the run reported a feasible plan and "
-            "`mapp validate` agreed. CPU is the whole run's (user + system).\n\n"
+            "`mapp validate` agreed. *By the co-evolution* counts the plans the planner's "
+            "co-evolution found; the others are its fallback (planner setting `fallback`): "
+            "the certificate's witness as a plan, one robot at a time at v_min, used only when "
+            "the co-evolution ends without a feasible plan (their cost is far higher). CPU is "
+            "the whole run's (user + system).\n\n"
             f"Solved {solved} of {total}.\n\n"
-            + table(["family", "robots", "solved", "rate", "mapp validate passes", "CPU s",
+            + table(["family", "robots", "solved", "rate", "by the co-evolution",
+                     "mapp validate passes", "CPU s",
                      "wall s", "cost of the solved"], fam_rows)
             + "\n\n" + table(["instance", "robots", "obstacles", "arena m", "solved",
-                               "epoch", "cost", "violation", "CPU s", "wall s",
+                               "epoch", "plan", "cost", "violation", "CPU s", "wall s",
                                "first violations (mapp validate)"], rows)
             + "\n\n![instances](figures/generality_instances.png)")

@@ -31,13 +31,16 @@ def _generality_case(cfg: BenchConfig, record: dict) -> dict:
            "obstacles": record["obstacles"], "arena_m": record["arena_m"],
            "returncode": m.returncode, "feasible": rep.get("feasible"),
            "valid": valid, "solved": bool(rep.get("feasible")) and valid,
+           # "sequential": the co-evolution failed and the certificate's plan was used
+           "method": rep.get("method", "coevolution"),
            "epochs": rep.get("epochs"), "evaluations": rep.get("evaluations"),
            "epochs_to_feasible": rep.get("epochs_to_feasible"), "cost": rep.get("cost"),
            "violation": rep.get("violation"), "sum_length_m": rep.get("sum_length_m"),
            "cpu_s": m.cpu_s, "wall_s": m.wall_s,
            "violations": [v for v in verdict if v.startswith("violation")][:5],
            "error": None if m.returncode in (0, 3) else m.stderr_tail[-800:]}
-    cfg.note(f"generality {record['name']}: solved {row['solved']} (feasible {row['feasible']}, "
+    cfg.note(f"generality {record['name']}: solved {row['solved']} by {row['method']} "
+             f"(feasible {row['feasible']}, "
              f"valid {valid}), cost {row['cost']}, cpu {m.cpu_s:.1f} s, wall {m.wall_s:.1f} s")
     return row
 
@@ -77,6 +80,8 @@ def generality_summary(rows: list[dict]) -> dict:
             "robots": sorted({r["robots"] for r in mine}),
             "cpu_s": stats(r["cpu_s"] for r in mine),
             "wall_s": stats(r["wall_s"] for r in mine),
+            "by_coevolution": sum(1 for r in solved if r.get("method", "coevolution")
+                                  == "coevolution"),
             "cost_solved": stats(r["cost"] for r in solved),
             "errors": sum(1 for r in mine if r["error"]),
         }

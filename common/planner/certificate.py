@@ -60,6 +60,8 @@ class Certificate:
     reason: str                                   # why not (empty when ok)
     moves: list[str] = field(default_factory=list)  # the witness, in order, for the record
     parked: int = 0                               # how many moves went to a parking circle
+    steps: list["Step"] = field(default_factory=list)  # the same moves, for a plan to follow
+    start_sides: list[int] = field(default_factory=list)  # each robot's first turning circle
 
     def summary(self) -> str:
         if not self.ok:
@@ -102,6 +104,17 @@ class _Space:
 class _Disk:
     centre: np.ndarray
     radius: float
+
+
+@dataclass
+class Step:
+    """One move of the witness: robot `robot` slides its turning disk to `target` (a goal
+    circle's centre, `side` +1 left / -1 right, or a parking circle's, side None) while the
+    other robots' disks are `others` (robot index -> disk)."""
+    robot: int
+    target: np.ndarray
+    side: int | None
+    others: dict[int, _Disk]
 
 
 class _Witness:
@@ -208,6 +221,7 @@ class _GreedyOrder:
         self.parked = [0] * n
         self.can_switch = [False] * n
         self.moves: list[str] = []
+        self.steps: list[Step] = []
         self.structure = np.ones((3, 3))
         self.cache: dict = {}
 
@@ -224,7 +238,10 @@ class _GreedyOrder:
             stuck = [self.robots[j].id for j in range(n) if not done[j]]
             return Certificate(False, f"no robot of {', '.join(stuck)} can move on", self.moves,
                                sum(self.parked))
-        return Certificate(True, "", self.moves, sum(self.parked))
+        return Certificate(True, "", self.moves, sum(self.parked), self.steps, self.rotation)
+
+    def _others(self, j: int) -> dict[int, _Disk]:
+        return {k: self.occupied[k] for k in range(self.n) if k != j}
 
     def components(self, j: int) -> tuple[np.ndarray, np.ndarray]:
         """Robot j's margin grid and its connected parts, the others where they are now."""
@@ -265,6 +282,7 @@ class _GreedyOrder:
             return False
         robot = self.robots[j]
         self.can_switch[j] = self.can_switch[j] or move[1]
+        self.steps.append(Step(j, self.goal_sides[j][move[0]], move[0], self._others(j)))
         self.occupied[j] = _Disk(np.array(robot.goal[:2], float),
                                  robot.safety_radius + CLEARANCE_MARGIN)
         self.done[j] = True
@@ -284,6 +302,7 @@ class _GreedyOrder:
             return False
         cell, switch = chosen
         self.can_switch[j] = self.can_switch[j] or switch
+        self.steps.append(Step(j, np.array(cell, float), None, self._others(j)))
         self.occupied[j] = _Disk(cell, self.w.D[j])
         self.parked[j] += 1
         self.moves.append(f"{self.robots[j].id} parks at ({cell[0]:.2f}, {cell[1]:.2f})")

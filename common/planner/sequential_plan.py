@@ -1,0 +1,350 @@
+"""A plan that follows the solvability certificate's witness: the planner's last resort when
+the co-evolution ends without a feasible plan (planner setting `fallback`).
+
+The witness (common.planner.certificate) moves one robot at a time: each robot's turning disk
+(radius D = R + rho + margin about the centre of a circle of radius R it can drive at v_min)
+slides through free space to a circle through its goal pose, or to a parking circle where it
+circles until its way is clear. This module turns that proof into a plan of the mapp-plan/1
+model, every robot at v_min:
+
+* each slide becomes a path for the disk's centre: the shortest chain of grid cells the
+  certificate found free, shortened where a straight segment is free too (checked exactly);
+* the robot drives circles of radius R about the chain's corners, joined by their common
+  tangents (the outer one keeps the rotation, the inner one, possible between centres at least
+  2R apart, reverses it), the rotations chosen for the shortest path. Every point of such a
+  path is within R of the centres' chain, so the body keeps rho from walls, obstacles and the
+  other robots' disks;
+* a robot waits at its start (its departure) until the robots before it have finished their
+  moves, and at a parking circle by driving it round (whole turns) until its next move;
+* the path is written exactly, as a rational quadratic NURBS (arcs and segments), so its
+  curvature is 1/R everywhere it turns.
+
+The result is slow (the robots move one at a time) but feasible by construction; it is still
+judged by the dense check like any plan, and used only if that check passes.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from common.world.model import Scenario
+
+from .certificate import SLACK, Certificate, Step, _Witness, certify
+
+MOVE_GAP = 0.2      # s between one robot's move ending and the next one's beginning
+
+
+@dataclass
+class _Arc:
+    centre: np.ndarray
+    rotation: int       # +1 counter-clockwise (a left circle), -1 clockwise
+    heading: float      # the robot's heading where the arc begins
+    sweep: float        # >= 0: how far it turns
+
+
+@dataclass
+class _Line:
+    a: np.ndarray
+    b: np.ndarray
+
+
+@dataclass
+class SequentialPlan:
+    """The plan's robot entries (mapp-plan/1) and how it was made."""
+    robots: list[dict]
+    cost: float
+    moves: int
+    parked: int
+
+
+def _left(theta: float) -> np.ndarray:
+    return np.array([-math.sin(theta), math.cos(theta)])
+
+
+def _dir(theta: float) -> np.ndarray:
+    return np.array([math.cos(theta), math.sin(theta)])
+
+
+def _on_circle(centre, rotation: int, radius: float, heading: float) -> np.ndarray:
+    """Where a robot driving the circle about `centre` is when it heads `heading`."""
+    return centre - rotation * radius * _left(heading)
+
+
+class _Mover:
+    """Centre paths of one robot's slides, the others standing as the witness has them."""
+
+    def __init__(self, w: _Witness, j: int, others):
+        self.w, self.j = w, j
+        self.others = list(others)
+        sp = w.space
+        self.margin = w.margin_grid(j, self.others)
+        self.free, _ = ndimage.label(self.margin >= sp.lipschitz_slack + SLACK,
+                                     structure=np.ones((3, 3)))
+
+    def exact_margin(self, points: np.ndarray) -> np.ndarray:
+        w, j = self.w, self.j
+        m = w.space.field.clearance(points) - w.D[j]
+        for d in self.others:
+            m = np.minimum(m, np.hypot(*(points - d.centre).T) - w.D[j] - d.radius)
+        return m
+
+    def segment_free(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Whether the disk's centre can move straight from a to b (1-Lipschitz margin,
+        sampled finely enough to certify the stretches between samples)."""
+        step = 0.25 * self.w.space.step
+        n = max(2, int(math.ceil(np.hypot(*(b - a)) / step)) + 1)
+        pts = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+        gap = np.hypot(*(b - a)) / (n - 1)
+        return bool(np.all(self.exact_margin(pts) >= 0.5 * gap + SLACK))
+
+    def _attached(self, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Flat indices of the free cells a centre at `point` joins by a free segment, and
+        the segments' lengths (the certificate's `attach`)."""
+        sp = self.w.space
+        d = np.hypot(sp.gx - point[0], sp.gy - point[1])
+        near = (d <= 3 * sp.step) & (self.free > 0) & (self.margin >= d + SLACK)
+        idx = np.flatnonzero(near.ravel())
+        return idx, d.ravel()[idx]
+
+    def centre_path(self, a: np.ndarray, b: np.ndarray) -> list[np.ndarray] | None:
+        """A chain of centres from a to b through free cells, shortened; None if none."""
+        sp = self.w.space
+        src, src_d = self._attached(a)
+        dst, dst_d = self._attached(b)
+        if not (src.size and dst.size):
+            return None
+        nx, ny = self.free.shape
+        ncell = nx * ny
+        free = (self.free > 0).ravel()
+        ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+        rows, cols, lens = [], [], []
+        cells = sp.cells.reshape(-1, 2)
+        for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):
+            i2, j2 = ii + di, jj + dj
+            ok = (i2 < nx) & (j2 >= 0) & (j2 < ny)
+            p = (ii * ny + jj)[ok]
+            q = (i2 * ny + j2)[ok]
+            keep = free[p] & free[q]
+            p, q = p[keep], q[keep]
+            rows.append(p)
+            cols.append(q)
+            lens.append(np.hypot(*(cells[p] - cells[q]).T))
+        s, t = ncell, ncell + 1
+        rows += [np.full(src.size, s), dst]
+        cols += [src, np.full(dst.size, t)]
+        lens += [src_d + 1e-9, dst_d + 1e-9]
+        graph = coo_matrix((np.concatenate(lens), (np.concatenate(rows), np.concatenate(cols))),
+                           shape=(ncell + 2, ncell + 2)).tocsr()
+        dist, pred = dijkstra(graph, directed=False, indices=s, return_predecessors=True)
+        if not np.isfinite(dist[t]):
+            return None
+        chain, k = [], pred[t]
+        while k != s:
+            chain.append(cells[k])
+            k = pred[k]
+        points = [np.asarray(a, float)] + chain[::-1] + [np.asarray(b, float)]
+        return self._shorten(points)
+
+    def _shorten(self, points: list[np.ndarray]) -> list[np.ndarray]:
+        """Skip corners while the straight segment past them is free (greedy, forward)."""
+        out, i = [points[0]], 0
+        while i < len(points) - 1:
+            k = i + 1
+            while k + 1 < len(points) and self.segment_free(points[i], points[k + 1]):
+                k += 1
+            out.append(points[k])
+            i = k
+        return out
+
+
+def _tangent(ca, ra: int, cb, rb: int, radius: float) -> tuple[float, float] | None:
+    """(heading, length) of the common tangent from the circle about ca (rotation ra) to the
+    one about cb (rotation rb); None if there is none (inner tangent, centres < 2R apart)."""
+    d = cb - ca
+    dist = float(np.hypot(*d))
+    phi = math.atan2(d[1], d[0])
+    if ra == rb:
+        return phi, dist
+    if dist < 2 * radius + 1e-9:
+        return None
+    return phi + math.asin(2 * ra * radius / dist), math.sqrt(dist * dist - 4 * radius * radius)
+
+
+def _sweep(rotation: int, heading_in: float, heading_out: float) -> float:
+    return (rotation * (heading_out - heading_in)) % (2 * math.pi)
+
+
+def _rotations(centres, radius: float, first: int, last: int, h_in: float, h_out: float
+               ) -> list[int] | None:
+    """The rotations about the centres (first and last given) that make the path shortest:
+    a dynamic programme over consecutive pairs of rotations."""
+    n = len(centres)
+    if n == 1:
+        return [first] if first == last else None
+    sides = (1, -1)
+    tangents = [{(a, b): _tangent(centres[i], a, centres[i + 1], b, radius)
+                 for a in sides for b in sides} for i in range(n - 1)]
+
+    def allowed(i, s):
+        return (i > 0 or s == first) and (i < n - 1 or s == last)
+
+    # best[(a, b)] for edge i: the shortest path up to the end of tangent i
+    best: dict = {}
+    for a in sides:
+        for b in sides:
+            tg = tangents[0][(a, b)]
+            if tg is not None and allowed(0, a) and allowed(1, b):
+                best[(a, b)] = (radius * _sweep(a, h_in, tg[0]) + tg[1], [a, b])
+    for i in range(1, n - 1):
+        nxt: dict = {}
+        for (a, b), (cost, rots) in best.items():
+            heading = tangents[i - 1][(a, b)][0]
+            for c in sides:
+                tg = tangents[i][(b, c)]
+                if tg is None or not allowed(i + 1, c):
+                    continue
+                total = cost + radius * _sweep(b, heading, tg[0]) + tg[1]
+                if (b, c) not in nxt or total < nxt[(b, c)][0]:
+                    nxt[(b, c)] = (total, rots + [c])
+        best = nxt
+    finals = [(cost + radius * _sweep(b, tangents[-1][(a, b)][0], h_out), rots)
+              for (a, b), (cost, rots) in best.items()]
+    return min(finals, key=lambda f: f[0])[1] if finals else None
+
+
+def _robot_pieces(centres, rotations, radius: float, h_in: float, h_out: float):
+    """Arcs about every centre joined by tangents: a list of (vertex index, arc, line|None)."""
+    out = []
+    heading = h_in
+    for i, c in enumerate(centres):
+        if i + 1 < len(centres):
+            th, _ = _tangent(c, rotations[i], centres[i + 1], rotations[i + 1], radius)
+        else:
+            th = h_out
+        arc = _Arc(np.asarray(c, float), rotations[i], heading, _sweep(rotations[i], heading, th))
+        line = None
+        if i + 1 < len(centres):
+            a = _on_circle(c, rotations[i], radius, th)
+            b = _on_circle(centres[i + 1], rotations[i + 1], radius, th)
+            line = _Line(a, b)
+        out.append((i, arc, line))
+        heading = th
+    return out
+
+
+def plan_sequentially(scenario: Scenario, certificate: Certificate | None = None
+                      ) -> SequentialPlan | None:
+    """The witness's plan (module docstring), or None when the certificate refuses the
+    scenario or a slide finds no path the robot can drive."""
+    cert = certificate or certify(scenario)
+    if not cert.ok:
+        return None
+    w = _Witness(scenario)
+    robots = scenario.robots
+    n = len(robots)
+    # every robot's chain of centres, and the chain vertex each step ends at
+    chains = [[np.asarray(_start_centre(w, i, cert.start_sides[i]), float)] for i in range(n)]
+    step_ends: list[int] = []
+    for step in cert.steps:
+        chain = chains[step.robot]
+        path = _Mover(w, step.robot, step.others.values()).centre_path(
+            chain[-1], np.asarray(step.target, float))
+        if path is None:
+            return None
+        chain.extend(c for c in path[1:] if np.hypot(*(c - chain[-1])) > 1e-9)
+        step_ends.append(len(chain) - 1)
+    goal_side = {s.robot: s.side for s in cert.steps if s.side is not None}
+    pieces = []
+    for i, r in enumerate(robots):
+        rot = _rotations(chains[i], w.R[i], cert.start_sides[i], goal_side[i], r.start[2],
+                         r.goal[2])
+        if rot is None:
+            return None
+        pieces.append(_robot_pieces(chains[i], rot, w.R[i], r.start[2], r.goal[2]))
+    entries = _schedule(scenario, w, cert.steps, step_ends, pieces)
+    alpha1, alpha2 = scenario.planner.alpha1, scenario.planner.alpha2
+    cost = sum(alpha1 * (e.get("departure", 0.0) + e["travel_time"])
+               + alpha2 * (e["speed"] - r.v_pref) ** 2 for e, r in zip(entries, robots))
+    return SequentialPlan(entries, float(cost), len(cert.steps), cert.parked)
+
+
+def _start_centre(w: _Witness, i: int, side: int) -> np.ndarray:
+    return w.free_circles(i, w.sc.robots[i].start)[side]
+
+
+def _schedule(scenario, w, steps: list[Step], step_ends: list[int], pieces) -> list[dict]:
+    """Departures and the turns at parking circles, one move after the other; the entries."""
+    robots = scenario.robots
+    speed = [r.v_min for r in robots]
+    clock = 0.0
+    departure = [0.0] * len(robots)
+    turns: list[dict[int, int]] = [{} for _ in robots]   # parking vertex -> whole extra turns
+    arrived_at: list[float | None] = [None] * len(robots)
+    at_vertex = [0] * len(robots)
+    for step, b in zip(steps, step_ends):
+        j = step.robot
+        R, v, segs, a = w.R[j], speed[j], pieces[j], at_vertex[j]
+        if arrived_at[j] is None:           # first move: leave the start now
+            departure[j] = begin = clock
+            length = R * segs[a][1].sweep
+        else:                               # leave the parking circle at the next chance
+            earliest = arrived_at[j] + R * segs[a][1].sweep / v
+            period = 2 * math.pi * R / v
+            turns[j][a] = max(0, math.ceil((clock - earliest) / period - 1e-12))
+            begin = earliest + turns[j][a] * period
+            length = 0.0
+        length += sum(float(np.hypot(*(line.b - line.a))) for _, _, line in segs[a:b])
+        length += sum(R * arc.sweep for _, arc, _ in segs[a + 1:b])
+        if step.side is not None:           # to the goal: round its circle to the pose
+            length += R * segs[b][1].sweep
+        arrived_at[j] = begin + length / v
+        clock = arrived_at[j] + MOVE_GAP
+        at_vertex[j] = b
+    entries = []
+    for i, r in enumerate(robots):
+        ctrl, wts, knots, length = _nurbs(pieces[i], w.R[i], turns[i])
+        entry = {"id": r.id, "degree": 2, "knots": knots, "control_points": ctrl,
+                 "weights": wts, "speed": speed[i], "length": length,
+                 "travel_time": length / speed[i]}
+        if departure[i] > 0.0:
+            entry["departure"] = departure[i]
+        entries.append(entry)
+    return entries
+
+
+def _nurbs(segs, radius: float, turns: dict[int, int]):
+    """Control points, weights, knots and length of the arcs and lines, as a degree-2
+    rational curve with a double knot between pieces (exact circles and segments)."""
+    beziers: list[tuple[np.ndarray, np.ndarray, np.ndarray, float, float]] = []
+    for idx, arc, line in segs:
+        sweep = arc.sweep + 2 * math.pi * turns.get(idx, 0)
+        if sweep > 1e-9:
+            parts = max(1, int(math.ceil(sweep / (math.pi / 2) - 1e-9)))
+            step = sweep / parts
+            h = arc.heading
+            for _ in range(parts):
+                h2 = h + arc.rotation * step
+                p0 = _on_circle(arc.centre, arc.rotation, radius, h)
+                p2 = _on_circle(arc.centre, arc.rotation, radius, h2)
+                p1 = p0 + radius * math.tan(step / 2) * _dir(h)
+                beziers.append((p0, p1, p2, math.cos(step / 2), radius * step))
+                h = h2
+        if line is not None:
+            seg = float(np.hypot(*(line.b - line.a)))
+            if seg > 1e-9:
+                beziers.append((line.a, 0.5 * (line.a + line.b), line.b, 1.0, seg))
+    ctrl = [beziers[0][0]]
+    wts = [1.0]
+    for p0, p1, p2, w1, _ in beziers:
+        ctrl += [p1, p2]
+        wts += [w1, 1.0]
+    lengths = np.array([b[4] for b in beziers])
+    total = float(lengths.sum())
+    cuts = np.cumsum(lengths)[:-1] / total
+    knots = [0.0, 0.0, 0.0] + [float(c) for c in cuts for _ in range(2)] + [1.0, 1.0, 1.0]
+    return [[float(x), float(y)] for x, y in ctrl], wts, knots, total
