@@ -33,7 +33,7 @@ def sequential_fallback(coevo: Coevolution, plan: dict) -> dict:
     co-evolution's `plan` fails the dense check and that plan passes it; else `plan`, with
     `fallback` saying why not. The co-evolution's result stays in `coevolution`."""
     from common.planner.certificate import certify
-    from common.planner.sequential_plan import plan_sequentially
+    from common.planner.sequential_plan import plan_cost, plan_sequentially
 
     scenario = coevo.scenario
     cert = certify(scenario)
@@ -44,20 +44,23 @@ def sequential_fallback(coevo: Coevolution, plan: dict) -> dict:
     if sequential is None:
         plan["fallback"] = "no sequential plan: a move of the witness found no drivable path"
         return plan
-    fallback = {
-        "format": plan["format"], "scenario": plan["scenario"], "seed": plan["seed"],
-        "feasible": True, "cost": sequential.cost, "violation": 0.0, "method": "sequential",
-        "robots": sequential.robots,
-        "coevolution": {"cost": plan["cost"], "violation": plan["violation"],
-                        "dense_check": plan["dense_check"]},
-    }
-    violations = [v.message for v in validate_plan(fallback, scenario).violations]
-    if violations:
-        plan["fallback"] = f"the sequential plan fails the dense check: {violations[0]}"
-        return plan
-    fallback["dense_check"] = {"passed": True, "violations": []}
-    fallback["sequential"] = {"moves": sequential.moves, "parked": sequential.parked}
-    return fallback
+    # earlier departures where they stay clear first; else strictly one robot at a time
+    for robots, compacted in ((sequential.compacted(), True), (sequential.robots, False)):
+        fallback = {
+            "format": plan["format"], "scenario": plan["scenario"], "seed": plan["seed"],
+            "feasible": True, "cost": plan_cost(scenario, robots), "violation": 0.0,
+            "method": "sequential", "robots": robots,
+            "coevolution": {"cost": plan["cost"], "violation": plan["violation"],
+                            "dense_check": plan["dense_check"]},
+        }
+        violations = [v.message for v in validate_plan(fallback, scenario).violations]
+        if not violations:
+            fallback["dense_check"] = {"passed": True, "violations": []}
+            fallback["sequential"] = {"moves": sequential.moves, "parked": sequential.parked,
+                                      "departures_compacted": compacted}
+            return fallback
+    plan["fallback"] = f"the sequential plan fails the dense check: {violations[0]}"
+    return plan
 
 
 def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], started: float,

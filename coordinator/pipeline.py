@@ -109,7 +109,9 @@ def track_options(plan: dict, scenario: Scenario, disturbance: float | None, *,
     problems = margin_problems(list(scenario.robots), speeds, du, shared_clock=shared_clock)
     if problems:
         raise MarginError("; ".join(problems) + f" (largest safe Du for this plan: {safe:.4f} m/s)")
-    t_max = max(r["travel_time"] + departure(r) for r in plan["robots"]) + 10.0
+    horizon = max(r["travel_time"] + departure(r) for r in plan["robots"])
+    # trackers run a few per cent late under a disturbance: room for that on long plans
+    t_max = horizon + max(10.0, 0.1 * horizon)
     return TrackOptions(disturbance=du, mode=mode, t_max=t_max, seed=plan["seed"],
                         schedule_keeping=schedule_keeping, time_scale=time_scale,
                         shared_clock=shared_clock)

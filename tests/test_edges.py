@@ -237,7 +237,7 @@ def test_a_path_that_doubles_back_is_not_reported_feasible(tmp_path):
     reported feasible and names the reversal (the dense check's, or its own)."""
     path = scenario_file(tmp_path, "same", lambda t: t.replace(
         "goal = [1.3, 0.7, 0.4939413689195812]", "goal = [-1.3, -0.7, 0.4939413689195812]")
-        + "\n[planner]\nturning_ends = false\n")
+        + "\n[planner]\nturning_ends = false\nfallback = false\n")
     out = tmp_path / "o"
     proc = mapp("run", str(path), "--transport", "inprocess", "--no-track", "--no-figures",
                 "--out", str(out), "--epochs", "1", "--evaluations", "100")

@@ -85,8 +85,9 @@ def test_paths_figure_marks_the_failures(tmp_path):
 def test_mapp_run_without_a_feasible_plan_lists_the_failures(tmp_path):
     # two large, slow-turning robots swapping head-on: no plan in one epoch of 50 evaluations
     # from the paper's initialisation (the default seed plan resolves this pair at epoch 0)
+    # and without the fallback (the certificate's plan would solve it, one robot at a time)
     doc = {"name": "head-on", "workspace": {"xmin": -2.5, "ymin": -2.5, "xmax": 2.5, "ymax": 2.5},
-           "robot_defaults": LARGE, "planner": {"seed_plan": False},
+           "robot_defaults": LARGE, "planner": {"seed_plan": False, "fallback": False},
            "robots": [{"id": "left", "start": [-1.8, 0.0, 0.0], "goal": [1.8, 0.0, 0.0]},
                       {"id": "right", "start": [1.8, 0.0, math.pi],
                        "goal": [-1.8, 0.0, math.pi]}]}

@@ -104,7 +104,8 @@ def test_the_generality_section_renders_from_results(tmp_path):
              "valid": True, "solved": k == 0, "epochs": 20, "evaluations": 1,
              "epochs_to_feasible": 1 if k == 0 else None, "cost": 30.0 + k,
              "violation": 0.0 if k == 0 else 0.2, "sum_length_m": 3.0, "cpu_s": 5.0,
-             "wall_s": 9.0, "violations": [], "error": None} for k in (0, 1)]
+             "wall_s": 9.0, "violations": [], "error": None, "method": "coevolution"}
+            for k in (0, 1)]
     doc, record = draw(Instance("boxes", 0, instances(True)[6].params))
     results = {"machine": {"commit": "abc"}, "generality": {
         "command": "c", "budget": "default settings", "instances": "quick",
@@ -112,11 +113,12 @@ def test_the_generality_section_renders_from_results(tmp_path):
         "rows": rows, "summary": {"boxes": {
             "instances": 2, "solved": 1, "rate": 0.5, "robots": [2],
             "cpu_s": suites.stats([5.0, 5.0]), "wall_s": suites.stats([9.0, 9.0]),
-            "cost_solved": suites.stats([30.0]), "errors": 0}},
+            "by_coevolution": 1, "cost_solved": suites.stats([30.0]), "errors": 0}},
         "meta": {"date": "2026-12-16 20:00 UTC"}}}
     text = report.render(results)
     assert "## 8. Generality" in text and "at commit abc" in text
-    assert "| boxes | 2 | 1/2 | 50 % | 2 |" in text
+    assert "| boxes | 2 | 1/2 | 50 % | 1 | 2 |" in text   # solved, by the co-evolution, valid
+    assert "| yes | 1 | coevolution | 30.00 |" in text          # boxes-00: how it was solved
     assert "passes mapp validate; the planner's own check" in text
     paths = report.figures(results, tmp_path)
     assert (tmp_path / "generality_instances.png") in paths

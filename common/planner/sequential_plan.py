@@ -55,11 +55,30 @@ class _Line:
 
 @dataclass
 class SequentialPlan:
-    """The plan's robot entries (mapp-plan/1) and how it was made."""
+    """The plan's robot entries (mapp-plan/1), one robot at a time, and how it was made."""
+    scenario: Scenario
     robots: list[dict]
-    cost: float
     moves: int
     parked: int
+    parking: set[int]           # robots that wait on a parking circle
+
+    @property
+    def cost(self) -> float:
+        return plan_cost(self.scenario, self.robots)
+
+    def compacted(self) -> list[dict]:
+        """The same paths with earlier departures where they stay clear
+        (common.planner.departure_compaction); robots that park keep their times."""
+        from .departure_compaction import compact_departures
+        return compact_departures(self.scenario, self.robots, self.parking)
+
+
+def plan_cost(scenario: Scenario, entries: list[dict]) -> float:
+    """alpha1 x the arrivals + alpha2 x (v - v_pref)^2, summed over the robots."""
+    a1, a2 = scenario.planner.alpha1, scenario.planner.alpha2
+    return float(sum(a1 * (e.get("departure", 0.0) + e["travel_time"])
+                     + a2 * (e["speed"] - r.v_pref) ** 2
+                     for e, r in zip(entries, scenario.robots)))
 
 
 def _left(theta: float) -> np.ndarray:
@@ -226,7 +245,10 @@ def _robot_pieces(centres, rotations, radius: float, h_in: float, h_out: float):
             th, _ = _tangent(c, rotations[i], centres[i + 1], rotations[i + 1], radius)
         else:
             th = h_out
-        arc = _Arc(np.asarray(c, float), rotations[i], heading, _sweep(rotations[i], heading, th))
+        sweep = _sweep(rotations[i], heading, th)
+        if len(centres) == 1 and sweep < 1e-9:
+            sweep = 2 * math.pi         # a goal on the start: one turn of its circle
+        arc = _Arc(np.asarray(c, float), rotations[i], heading, sweep)
         line = None
         if i + 1 < len(centres):
             a = _on_circle(c, rotations[i], radius, th)
@@ -267,10 +289,8 @@ def plan_sequentially(scenario: Scenario, certificate: Certificate | None = None
             return None
         pieces.append(_robot_pieces(chains[i], rot, w.R[i], r.start[2], r.goal[2]))
     entries = _schedule(scenario, w, cert.steps, step_ends, pieces)
-    alpha1, alpha2 = scenario.planner.alpha1, scenario.planner.alpha2
-    cost = sum(alpha1 * (e.get("departure", 0.0) + e["travel_time"])
-               + alpha2 * (e["speed"] - r.v_pref) ** 2 for e, r in zip(entries, robots))
-    return SequentialPlan(entries, float(cost), len(cert.steps), cert.parked)
+    parking = {s.robot for s in cert.steps if s.side is None}
+    return SequentialPlan(scenario, entries, len(cert.steps), cert.parked, parking)
 
 
 def _start_centre(w: _Witness, i: int, side: int) -> np.ndarray:
