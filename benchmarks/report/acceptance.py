@@ -15,7 +15,7 @@ TARGETS = {
 def targets(results: dict) -> list[list[str]]:
     """The table's rows, suite by suite (a suite not measured yet has none)."""
     return [*_throughput_targets(results), *_e2e_targets(results), *_quality_targets(results),
-            *_scaling_targets(results), *_paper_targets(results)]
+            *_scaling_targets(results), *_paper_targets(results), *_generality_targets(results)]
 
 
 def _throughput_targets(results: dict) -> list[list[str]]:
@@ -125,6 +125,23 @@ def _paper_targets(results: dict) -> list[list[str]]:
                          f"{num(mean, 6)} cm" if mean is not None else "not all feasible",
                          yes(mean is not None and mean <= v["paper_length_cm"])])
     return rows
+
+
+def _generality_targets(results: dict) -> list[list[str]]:
+    """The generality families (section 8): at least 95 % of every family solved."""
+    summary = (results.get("generality") or {}).get("summary") or {}
+    if not summary:
+        return []
+    worst = min(summary.items(), key=lambda kv: kv[1]["rate"])
+    solved = sum(v["solved"] for v in summary.values())
+    total = sum(v["instances"] for v in summary.values())
+    by_coevolution = sum(v.get("by_coevolution", v["solved"]) for v in summary.values())
+    return [["generality families (section 8): >= 95 % of the instances of every family solved "
+             "at the default settings (`mapp validate` agreeing)",
+             f"{solved}/{total} ({by_coevolution} by the co-evolution, the others by its "
+             f"fallback); " + ("every family 100 %" if worst[1]["rate"] == 1.0 else
+                               f"lowest family {worst[0]} {100 * worst[1]['rate']:.0f} %"),
+             yes(all(v["rate"] >= 0.95 for v in summary.values()))]]
 
 
 # Why the targets above that are not met are not, in words (not re-measured by a run: dated)
