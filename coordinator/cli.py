@@ -156,11 +156,16 @@ def run_outcome(result, out: Path, progress, started: float, *, figures: bool) -
                       "check, with its margins, still counts a violation")
     if "sequential" in result.plan:
         seq = result.plan["sequential"]
+        replanned = seq["replanned"]
+        kept = len(result.plan["robots"]) - len(replanned)
         progress.note(f"mapp run: the co-evolution ended without a feasible plan (violation "
                       f"{result.coevo.violation:.4g}, {len(result.report['coevolution']['failures'])}"
-                      f" failures in report.json: coevolution); the plan is the solvability "
-                      f"certificate's instead: one robot at a time at v_min ({seq['moves']} moves, "
-                      f"{seq['parked']} to parking circles)")
+                      f" failures in report.json: coevolution); fallback: "
+                      f"{', '.join(replanned)} follow the solvability certificate's witness "
+                      f"instead, one robot at a time at v_min ({seq['moves']} moves, "
+                      f"{seq['parked']} to parking circles)"
+                      + (f", after the {kept} others, which keep their co-evolved paths"
+                         if kept else ""))
     elif result.plan.get("fallback"):
         progress.note(f"mapp run: {result.plan['fallback']}")
     progress.note(f"{'feasible' if feasible else 'NO feasible plan'}: cost {result.plan['cost']:.3f}, "

@@ -29,22 +29,52 @@ def build_plan(coevo: Coevolution) -> dict:
 
 
 def sequential_fallback(coevo: Coevolution, plan: dict) -> dict:
-    """The certificate's one-robot-at-a-time plan (common.planner.sequential_plan) when the
-    co-evolution's `plan` fails the dense check and that plan passes it; else `plan`, with
-    `fallback` saying why not. The co-evolution's result stays in `coevolution`."""
+    """When the co-evolution's `plan` fails the dense check: the certificate's witness as a
+    plan (common.planner.sequential_plan) for the robots that fail, the others keeping their
+    co-evolved paths, more robots replanned while the dense check still finds one failing (all
+    of them at last); `plan` itself, with `fallback` saying why, if no such plan passes. The
+    co-evolution's result stays in the new plan's `coevolution`."""
     from common.planner.certificate import certify
-    from common.planner.sequential_plan import plan_cost, plan_sequentially
 
     scenario = coevo.scenario
     cert = certify(scenario)
     if not cert.ok:
         plan["fallback"] = f"no sequential plan: the scenario is not certified ({cert.reason})"
         return plan
-    sequential = plan_sequentially(scenario, cert)
+    ids = scenario.robot_ids
+    n = len(ids)
+    replan = {ids.index(r) for v in coevo.dense_check(plan) for r in v.robots}
+    why = "a move of the witness found no drivable path"
+    for attempt in range(_FALLBACK_ATTEMPTS):
+        if attempt == _FALLBACK_ATTEMPTS - 1 or len(replan) == n:
+            replan = set(range(n))
+        keep = {i: plan["robots"][i] for i in range(n) if i not in replan}
+        fallback, failing, why = _sequential_plan(scenario, plan, keep,
+                                                  cert if not keep else None)
+        if fallback is not None:
+            return fallback
+        if len(replan) == n:
+            break
+        replan |= failing or set(range(n))
+    plan["fallback"] = f"no sequential plan: {why}"
+    return plan
+
+
+_FALLBACK_ATTEMPTS = 4     # replanning more robots each time; the last one replans them all
+
+
+def _sequential_plan(scenario, plan: dict, keep: dict[int, dict], cert
+                     ) -> tuple[dict | None, set[int], str]:
+    """(the fallback plan, None, "") if the witness plan for the robots not in `keep` passes
+    the dense check, with earlier departures where they stay clear or else as it is; else
+    (None, the robots the dense check names, why)."""
+    from common.planner.sequential_plan import plan_cost, plan_sequentially
+
+    sequential = plan_sequentially(scenario, cert, keep)
     if sequential is None:
-        plan["fallback"] = "no sequential plan: a move of the witness found no drivable path"
-        return plan
-    # earlier departures where they stay clear first; else strictly one robot at a time
+        return None, set(), "a move of the witness found no drivable path"
+    ids = scenario.robot_ids
+    failing: set[int] = set()
     for robots, compacted in ((sequential.compacted(), True), (sequential.robots, False)):
         fallback = {
             "format": plan["format"], "scenario": plan["scenario"], "seed": plan["seed"],
@@ -53,14 +83,16 @@ def sequential_fallback(coevo: Coevolution, plan: dict) -> dict:
             "coevolution": {"cost": plan["cost"], "violation": plan["violation"],
                             "dense_check": plan["dense_check"]},
         }
-        violations = [v.message for v in validate_plan(fallback, scenario).violations]
+        violations = validate_plan(fallback, scenario).violations
         if not violations:
             fallback["dense_check"] = {"passed": True, "violations": []}
-            fallback["sequential"] = {"moves": sequential.moves, "parked": sequential.parked,
-                                      "departures_compacted": compacted}
-            return fallback
-    plan["fallback"] = f"the sequential plan fails the dense check: {violations[0]}"
-    return plan
+            fallback["sequential"] = {
+                "moves": sequential.moves, "parked": sequential.parked,
+                "replanned": [ids[i] for i in range(len(ids)) if i not in keep],
+                "departures_compacted": compacted}
+            return fallback, set(), ""
+        failing |= {ids.index(r) for v in violations for r in v.robots}
+    return None, failing, f"the sequential plan fails the dense check: {violations[0].message}"
 
 
 def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], started: float,

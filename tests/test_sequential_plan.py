@@ -123,11 +123,19 @@ def test_mapp_run_falls_back_to_the_witness_plan_and_says_so(tmp_path):
     out = tmp_path / "o"
     proc = mapp("run", str(path), "--transport", "inprocess", "--no-track", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
-    assert "the plan is the solvability certificate's instead: one robot at a time" in proc.stderr
+    assert "follow the solvability certificate's witness instead, one robot at a time" \
+        in proc.stderr
     plan = json.loads((out / "plan.json").read_text())
     report = json.loads((out / "report.json").read_text())
     assert plan["method"] == "sequential" and plan["feasible"]
     assert plan["sequential"]["departures_compacted"] is True
+    # the robots the dense check named are replanned (more if needed); the others keep their
+    # co-evolved curves (degree 3, the planner's), the replanned get the witness's (degree 2)
+    failing = {r for f in report["coevolution"]["failures"] for r in f["robots"]}
+    replanned = set(plan["sequential"]["replanned"])
+    assert failing <= replanned
+    for entry in plan["robots"]:
+        assert entry["degree"] == (2 if entry["id"] in replanned else 3)
     assert report["method"] == "sequential" and report["cost"] == plan["cost"]
     # what the co-evolution had is kept, with where it failed
     assert report["coevolution"]["violation"] > 0 and report["coevolution"]["failures"]

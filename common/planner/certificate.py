@@ -160,13 +160,15 @@ class _Refusal(Exception):
     """Why the certificate is refused before any robot moves (the Certificate's reason)."""
 
 
-def certify(scenario: Scenario) -> Certificate:
-    """Whether the scenario is solvable by the one-robot-at-a-time witness (module docstring)."""
+def certify(scenario: Scenario, finished: frozenset[int] = frozenset()) -> Certificate:
+    """Whether the scenario is solvable by the one-robot-at-a-time witness (module docstring).
+    `finished`: robots (indices) already standing at their goals, which the witness does not
+    move (the fallback plan keeps their co-evolved paths)."""
     try:
         _check_pose_spacing(scenario.robots)
         w = _Witness(scenario)
         start_sides, goal_sides = _free_end_circles(w, scenario.robots)
-        order = _GreedyOrder(w, start_sides, goal_sides)
+        order = _GreedyOrder(w, start_sides, goal_sides, finished)
     except _Refusal as refusal:
         return Certificate(False, str(refusal))
     return order.run()
@@ -203,7 +205,8 @@ class _GreedyOrder:
     """The witness's moves, found greedily: a robot to its goal whenever one can get there,
     else one to a parking circle (module docstring). State: where every disk is now."""
 
-    def __init__(self, w: _Witness, start_sides: list[dict], goal_sides: list[dict]):
+    def __init__(self, w: _Witness, start_sides: list[dict], goal_sides: list[dict],
+                 finished: frozenset[int] = frozenset()):
         self.w, self.robots = w, w.sc.robots
         self.n = n = len(self.robots)
         self.start_sides, self.goal_sides = start_sides, goal_sides
@@ -218,6 +221,11 @@ class _GreedyOrder:
                     raise _Refusal(f"{self.robots[i].id} and {self.robots[j].id}: start turning "
                                    "circles overlap")
         self.done = [False] * n
+        for i in finished:
+            goal = self.robots[i].goal
+            self.occupied[i] = _Disk(np.array(goal[:2], float),
+                                     self.robots[i].safety_radius + CLEARANCE_MARGIN)
+            self.done[i] = True
         self.parked = [0] * n
         self.can_switch = [False] * n
         self.moves: list[str] = []

@@ -60,7 +60,7 @@ class SequentialPlan:
     robots: list[dict]
     moves: int
     parked: int
-    parking: set[int]           # robots that wait on a parking circle
+    fixed: set[int]             # robots whose times stay: kept ones, and those that park
 
     @property
     def cost(self) -> float:
@@ -68,9 +68,10 @@ class SequentialPlan:
 
     def compacted(self) -> list[dict]:
         """The same paths with earlier departures where they stay clear
-        (common.planner.departure_compaction); robots that park keep their times."""
+        (common.planner.departure_compaction); kept robots and robots that park keep their
+        times."""
         from .departure_compaction import compact_departures
-        return compact_departures(self.scenario, self.robots, self.parking)
+        return compact_departures(self.scenario, self.robots, self.fixed)
 
 
 def plan_cost(scenario: Scenario, entries: list[dict]) -> float:
@@ -259,18 +260,21 @@ def _robot_pieces(centres, rotations, radius: float, h_in: float, h_out: float):
     return out
 
 
-def plan_sequentially(scenario: Scenario, certificate: Certificate | None = None
-                      ) -> SequentialPlan | None:
+def plan_sequentially(scenario: Scenario, certificate: Certificate | None = None,
+                      keep: dict[int, dict] | None = None) -> SequentialPlan | None:
     """The witness's plan (module docstring), or None when the certificate refuses the
-    scenario or a slide finds no path the robot can drive."""
-    cert = certificate or certify(scenario)
+    scenario or a slide finds no path the robot can drive. `keep`: plan entries (robot index
+    -> mapp-plan/1 entry) of robots whose paths stay as they are; the witness (certified with
+    them `finished`) then moves the others once the kept robots have all arrived."""
+    keep = keep or {}
+    cert = certificate or certify(scenario, frozenset(keep))
     if not cert.ok:
         return None
     w = _Witness(scenario)
     robots = scenario.robots
-    n = len(robots)
+    moving = [i for i in range(len(robots)) if i not in keep]
     # every robot's chain of centres, and the chain vertex each step ends at
-    chains = [[np.asarray(_start_centre(w, i, cert.start_sides[i]), float)] for i in range(n)]
+    chains = {i: [np.asarray(_start_centre(w, i, cert.start_sides[i]), float)] for i in moving}
     step_ends: list[int] = []
     for step in cert.steps:
         chain = chains[step.robot]
@@ -281,27 +285,32 @@ def plan_sequentially(scenario: Scenario, certificate: Certificate | None = None
         chain.extend(c for c in path[1:] if np.hypot(*(c - chain[-1])) > 1e-9)
         step_ends.append(len(chain) - 1)
     goal_side = {s.robot: s.side for s in cert.steps if s.side is not None}
-    pieces = []
-    for i, r in enumerate(robots):
+    pieces = {}
+    for i in moving:
+        r = robots[i]
         rot = _rotations(chains[i], w.R[i], cert.start_sides[i], goal_side[i], r.start[2],
                          r.goal[2])
         if rot is None:
             return None
-        pieces.append(_robot_pieces(chains[i], rot, w.R[i], r.start[2], r.goal[2]))
-    entries = _schedule(scenario, w, cert.steps, step_ends, pieces)
+        pieces[i] = _robot_pieces(chains[i], rot, w.R[i], r.start[2], r.goal[2])
+    begin = max((e.get("departure", 0.0) + e["travel_time"] + MOVE_GAP for e in keep.values()),
+                default=0.0)
+    entries = _schedule(scenario, w, cert.steps, step_ends, pieces, begin)
+    entries = [keep[i] if i in keep else entries[i] for i in range(len(robots))]
     parking = {s.robot for s in cert.steps if s.side is None}
-    return SequentialPlan(scenario, entries, len(cert.steps), cert.parked, parking)
+    return SequentialPlan(scenario, entries, len(cert.steps), cert.parked, parking | set(keep))
 
 
 def _start_centre(w: _Witness, i: int, side: int) -> np.ndarray:
     return w.free_circles(i, w.sc.robots[i].start)[side]
 
 
-def _schedule(scenario, w, steps: list[Step], step_ends: list[int], pieces) -> list[dict]:
-    """Departures and the turns at parking circles, one move after the other; the entries."""
+def _schedule(scenario, w, steps: list[Step], step_ends: list[int], pieces: dict,
+              clock: float) -> dict[int, dict]:
+    """Departures and the turns at parking circles, one move after the other from `clock`
+    on; the entries of the robots in `pieces`."""
     robots = scenario.robots
     speed = [r.v_min for r in robots]
-    clock = 0.0
     departure = [0.0] * len(robots)
     turns: list[dict[int, int]] = [{} for _ in robots]   # parking vertex -> whole extra turns
     arrived_at: list[float | None] = [None] * len(robots)
@@ -325,15 +334,16 @@ def _schedule(scenario, w, steps: list[Step], step_ends: list[int], pieces) -> l
         arrived_at[j] = begin + length / v
         clock = arrived_at[j] + MOVE_GAP
         at_vertex[j] = b
-    entries = []
-    for i, r in enumerate(robots):
+    entries = {}
+    for i in pieces:
+        r = robots[i]
         ctrl, wts, knots, length = _nurbs(pieces[i], w.R[i], turns[i])
         entry = {"id": r.id, "degree": 2, "knots": knots, "control_points": ctrl,
                  "weights": wts, "speed": speed[i], "length": length,
                  "travel_time": length / speed[i]}
         if departure[i] > 0.0:
             entry["departure"] = departure[i]
-        entries.append(entry)
+        entries[i] = entry
     return entries
 
 
