@@ -102,7 +102,9 @@ def plot_paths(plan: dict, scenario: Scenario, path: Path, title: str | None = N
         draw_failures(ax, failures, scenario)
     status = "feasible" if plan.get("feasible") else "NOT feasible"
     if plan.get("method") == "sequential":
-        status += " (sequential fallback: one robot at a time)"
+        replanned = (plan.get("sequential") or {}).get("replanned") or []
+        who = ", ".join(replanned) if len(replanned) < len(plan["robots"]) else "every robot"
+        status += f"\n(fallback: {who} one at a time, on the certificate's witness)"
     ax.set_title(title or f"{scenario.name}: paths with safety tubes (rho = {rho:g} m), {status}")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     _save(fig, path)

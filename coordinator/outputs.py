@@ -49,13 +49,17 @@ def sequential_fallback(coevo: Coevolution, plan: dict) -> dict:
         if attempt == _FALLBACK_ATTEMPTS - 1 or len(replan) == n:
             replan = set(range(n))
         keep = {i: plan["robots"][i] for i in range(n) if i not in replan}
-        fallback, failing, why = _sequential_plan(scenario, plan, keep,
-                                                  cert if not keep else None)
-        if fallback is not None:
-            return fallback
+        failing: set[int] = set()
+        # the kept robots first, then the replanned ones; else the other way round
+        for keep_first in ((True, False) if keep else (True,)):
+            fallback, named, why = _sequential_plan(scenario, plan, keep, keep_first,
+                                                    cert if not keep else None)
+            if fallback is not None:
+                return fallback
+            failing |= named
         if len(replan) == n:
             break
-        replan |= failing or set(range(n))
+        replan |= failing or _nearest_kept(scenario, replan)
     plan["fallback"] = f"no sequential plan: {why}"
     return plan
 
@@ -63,16 +67,29 @@ def sequential_fallback(coevo: Coevolution, plan: dict) -> dict:
 _FALLBACK_ATTEMPTS = 4     # replanning more robots each time; the last one replans them all
 
 
-def _sequential_plan(scenario, plan: dict, keep: dict[int, dict], cert
+def _nearest_kept(scenario, replan: set[int], count: int = 2) -> set[int]:
+    """The `count` robots not in `replan` whose start or goal is nearest to a start or goal of
+    one in it: the likeliest to block the witness when it cannot move the replanned ones."""
+    import numpy as np
+
+    ends = [np.array([r.start[:2], r.goal[:2]], float) for r in scenario.robots]
+    mine = np.concatenate([ends[i] for i in replan])
+    others = [i for i in range(len(ends)) if i not in replan]
+    gap = {i: float(np.min(np.hypot(*(ends[i][:, None] - mine[None]).transpose(2, 0, 1))))
+           for i in others}
+    return set(sorted(others, key=gap.get)[:count])
+
+
+def _sequential_plan(scenario, plan: dict, keep: dict[int, dict], keep_first: bool, cert
                      ) -> tuple[dict | None, set[int], str]:
     """(the fallback plan, None, "") if the witness plan for the robots not in `keep` passes
     the dense check, with earlier departures where they stay clear or else as it is; else
     (None, the robots the dense check names, why)."""
     from common.planner.sequential_plan import plan_cost, plan_sequentially
 
-    sequential = plan_sequentially(scenario, cert, keep)
+    sequential = plan_sequentially(scenario, cert, keep, keep_first)
     if sequential is None:
-        return None, set(), "a move of the witness found no drivable path"
+        return None, set(), "the certificate's witness found no plan for these robots"
     ids = scenario.robot_ids
     failing: set[int] = set()
     for robots, compacted in ((sequential.compacted(), True), (sequential.robots, False)):
@@ -89,6 +106,7 @@ def _sequential_plan(scenario, plan: dict, keep: dict[int, dict], cert
             fallback["sequential"] = {
                 "moves": sequential.moves, "parked": sequential.parked,
                 "replanned": [ids[i] for i in range(len(ids)) if i not in keep],
+                "replanned_first": bool(keep) and not keep_first,
                 "departures_compacted": compacted}
             return fallback, set(), ""
         failing |= {ids.index(r) for v in violations for r in v.robots}

@@ -2,6 +2,8 @@
 `mapp validate` accepts, used by a run only when the co-evolution ends without one."""
 from __future__ import annotations
 
+import copy
+import functools
 import json
 import math
 import sys
@@ -28,6 +30,12 @@ CASES = [i for i in instances(quick=True) if i.index == 0] + [
     i for i in instances() if i.name in ("boxes-02", "boxes-05", "convex-04")]
 
 
+@functools.lru_cache(maxsize=None)
+def _drawn(name: str) -> dict:
+    """An instance's scenario document (drawing one certifies every attempt: cached)."""
+    return draw(next(i for i in instances() if i.name == name))[0]
+
+
 def _as_plan(scenario, sequential) -> dict:
     return {"format": PLAN_FORMAT, "scenario": scenario.to_dict(), "seed": 1, "feasible": True,
             "cost": sequential.cost, "violation": 0.0, "robots": sequential.robots}
@@ -35,8 +43,7 @@ def _as_plan(scenario, sequential) -> dict:
 
 @pytest.mark.parametrize("inst", CASES, ids=lambda i: i.name)
 def test_the_witness_plan_of_a_certified_instance_passes_the_dense_check(inst):
-    doc, _ = draw(inst)
-    scenario = scenario_from_dict(doc, file=inst.name)
+    scenario = scenario_from_dict(_drawn(inst.name), file=inst.name)
     cert = certify(scenario)
     assert cert.ok
     sequential = plan_sequentially(scenario, cert)
@@ -108,8 +115,7 @@ def test_common_tangents_touch_both_circles_and_the_arcs_are_exact(x, y, ra, rb,
 
 def _failing_run_file(tmp_path, **planner) -> Path:
     """boxes-02 (r3 starts facing a box) with a budget far too small for the co-evolution."""
-    inst = next(i for i in instances() if i.name == "boxes-02")
-    doc, _ = draw(inst)
+    doc = copy.deepcopy(_drawn("boxes-02"))
     doc["planner"] = dict(doc.get("planner", {}), epochs=1, evaluations=60, extra_epochs=0,
                           **planner)
     path = tmp_path / "boxes-02.json"
@@ -154,3 +160,22 @@ def test_without_the_fallback_the_run_ends_infeasible(tmp_path):
     assert proc.returncode == 3, proc.stderr
     plan = json.loads((out / "plan.json").read_text())
     assert "method" not in plan and not plan["feasible"]
+
+
+@pytest.mark.parametrize("keep_first", [True, False])
+def test_kept_robots_keep_their_paths_and_the_replanned_ones_wait_for_them(keep_first):
+    """The fallback's partial plan: kept robots' curves unchanged, and strictly one group
+    after the other (before the departures are compacted)."""
+    scenario = scenario_from_dict(_drawn("boxes-02"), file="boxes-02")
+    full = plan_sequentially(scenario)
+    kept = (0, 1, 2)                      # r4 replanned: the witness can move it either way
+    keep = {i: full.robots[i] for i in kept}
+    part = plan_sequentially(scenario, keep=keep, keep_first=keep_first)
+    assert part is not None
+    shift = {part.robots[i].get("departure", 0.0) - keep[i].get("departure", 0.0) for i in keep}
+    assert all(part.robots[i]["control_points"] == keep[i]["control_points"] for i in keep)
+    assert len({round(s, 9) for s in shift}) == 1 and (min(shift) == 0) == keep_first
+    arrive = {i: e.get("departure", 0.0) + e["travel_time"] for i, e in enumerate(part.robots)}
+    leave = {i: e.get("departure", 0.0) for i, e in enumerate(part.robots)}
+    first, then = (kept, (3,)) if keep_first else ((3,), kept)
+    assert min(leave[i] for i in then) >= max(arrive[i] for i in first)

@@ -160,15 +160,16 @@ class _Refusal(Exception):
     """Why the certificate is refused before any robot moves (the Certificate's reason)."""
 
 
-def certify(scenario: Scenario, finished: frozenset[int] = frozenset()) -> Certificate:
+def certify(scenario: Scenario, finished: frozenset[int] = frozenset(),
+            waiting: frozenset[int] = frozenset()) -> Certificate:
     """Whether the scenario is solvable by the one-robot-at-a-time witness (module docstring).
-    `finished`: robots (indices) already standing at their goals, which the witness does not
-    move (the fallback plan keeps their co-evolved paths)."""
+    Robots (indices) the witness does not move, for a fallback plan that keeps their
+    co-evolved paths: `finished` ones stand at their goals, `waiting` ones at their starts."""
     try:
         _check_pose_spacing(scenario.robots)
         w = _Witness(scenario)
         start_sides, goal_sides = _free_end_circles(w, scenario.robots)
-        order = _GreedyOrder(w, start_sides, goal_sides, finished)
+        order = _GreedyOrder(w, start_sides, goal_sides, finished, waiting)
     except _Refusal as refusal:
         return Certificate(False, str(refusal))
     return order.run()
@@ -206,7 +207,7 @@ class _GreedyOrder:
     else one to a parking circle (module docstring). State: where every disk is now."""
 
     def __init__(self, w: _Witness, start_sides: list[dict], goal_sides: list[dict],
-                 finished: frozenset[int] = frozenset()):
+                 finished: frozenset[int] = frozenset(), waiting: frozenset[int] = frozenset()):
         self.w, self.robots = w, w.sc.robots
         self.n = n = len(self.robots)
         self.start_sides, self.goal_sides = start_sides, goal_sides
@@ -226,6 +227,8 @@ class _GreedyOrder:
             self.occupied[i] = _Disk(np.array(goal[:2], float),
                                      self.robots[i].safety_radius + CLEARANCE_MARGIN)
             self.done[i] = True
+        for i in waiting:
+            self.done[i] = True         # on its start circle for good
         self.parked = [0] * n
         self.can_switch = [False] * n
         self.moves: list[str] = []

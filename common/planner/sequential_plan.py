@@ -60,7 +60,7 @@ class SequentialPlan:
     robots: list[dict]
     moves: int
     parked: int
-    fixed: set[int]             # robots whose times stay: kept ones, and those that park
+    fixed: set[int]             # robots whose times stay: those that park
 
     @property
     def cost(self) -> float:
@@ -68,8 +68,7 @@ class SequentialPlan:
 
     def compacted(self) -> list[dict]:
         """The same paths with earlier departures where they stay clear
-        (common.planner.departure_compaction); kept robots and robots that park keep their
-        times."""
+        (common.planner.departure_compaction); robots that park keep their times."""
         from .departure_compaction import compact_departures
         return compact_departures(self.scenario, self.robots, self.fixed)
 
@@ -261,13 +260,18 @@ def _robot_pieces(centres, rotations, radius: float, h_in: float, h_out: float):
 
 
 def plan_sequentially(scenario: Scenario, certificate: Certificate | None = None,
-                      keep: dict[int, dict] | None = None) -> SequentialPlan | None:
+                      keep: dict[int, dict] | None = None, keep_first: bool = True
+                      ) -> SequentialPlan | None:
     """The witness's plan (module docstring), or None when the certificate refuses the
     scenario or a slide finds no path the robot can drive. `keep`: plan entries (robot index
-    -> mapp-plan/1 entry) of robots whose paths stay as they are; the witness (certified with
-    them `finished`) then moves the others once the kept robots have all arrived."""
+    -> mapp-plan/1 entry) of robots whose paths stay as they are; the witness moves the others
+    after the kept robots have all arrived (`keep_first`; certified with them finished), or
+    before the kept robots leave, their departures put back by as long (certified with them
+    waiting)."""
     keep = keep or {}
-    cert = certificate or certify(scenario, frozenset(keep))
+    held = frozenset(keep)
+    cert = certificate or (certify(scenario, finished=held) if keep_first
+                           else certify(scenario, waiting=held))
     if not cert.ok:
         return None
     w = _Witness(scenario)
@@ -293,12 +297,18 @@ def plan_sequentially(scenario: Scenario, certificate: Certificate | None = None
         if rot is None:
             return None
         pieces[i] = _robot_pieces(chains[i], rot, w.R[i], r.start[2], r.goal[2])
-    begin = max((e.get("departure", 0.0) + e["travel_time"] + MOVE_GAP for e in keep.values()),
-                default=0.0)
+    begin = 0.0
+    if keep_first:
+        begin = max((e.get("departure", 0.0) + e["travel_time"] + MOVE_GAP
+                     for e in keep.values()), default=0.0)
     entries = _schedule(scenario, w, cert.steps, step_ends, pieces, begin)
+    if not keep_first and entries:
+        later = max(e.get("departure", 0.0) + e["travel_time"] for e in entries.values())
+        keep = {i: dict(e, departure=e.get("departure", 0.0) + later + MOVE_GAP)
+                for i, e in keep.items()}
     entries = [keep[i] if i in keep else entries[i] for i in range(len(robots))]
     parking = {s.robot for s in cert.steps if s.side is None}
-    return SequentialPlan(scenario, entries, len(cert.steps), cert.parked, parking | set(keep))
+    return SequentialPlan(scenario, entries, len(cert.steps), cert.parked, parking)
 
 
 def _start_centre(w: _Witness, i: int, side: int) -> np.ndarray:
