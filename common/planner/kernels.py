@@ -312,6 +312,12 @@ def warm(route_seeds: bool = True) -> None:
         from common.planner.seed_plan import pair_conflicts
         a = np.zeros((2, 3))
         pair_conflicts(a, a, a, a, np.ones((2, 2)))   # the seed plan's conflict table
+        from common.planner.lshade import LshadeCop
+        opt = LshadeCop(np.zeros(2), np.ones(2), max_nfe=16, rng=np.random.default_rng(0),
+                        pop_init=6)
+        while not opt.done:   # LSHADE-COP's generation steps (common.planner.lshade_kernels)
+            trial = opt.ask()
+            opt.tell(trial.sum(axis=1), np.zeros(len(trial)))
         from common.tracking.nearest_segment import warm as warm_tracker
         warm_tracker()        # the trackers' nearest-segment descent
     except CompiledUnavailable:

@@ -52,6 +52,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from common.planner.lshade_kernels import select, trial_vectors
+
 TERMINAL_CR = -1.0  # the terminal value of M_CR (the paper's "bottom"): individuals then use CR = 0
 
 __all__ = [
@@ -261,33 +263,17 @@ class LshadeCop:
             bad = bad[f[bad] <= 0.0]
         np.minimum(f, 1.0, out=f)
 
-        # p-best, r1, r2
+        # p-best, r1, r2 (drawn here; trial_vectors skips i and r1 as the reference does)
         p_num = min(n, max(2, _round(self.p_best * n)))
         order = deb_order(self.population_cost, self.population_violation)
         pbest = order[rng.integers(0, p_num, m)]
-        idx = np.arange(m)
         r1 = rng.integers(0, n - 1, m)
-        r1 += r1 >= idx
-        n_arc = len(self.archive)
-        r2 = rng.integers(0, n + n_arc - 2, m)
-        lo = np.minimum(idx, r1)
-        hi = np.maximum(idx, r1)
-        r2 += r2 >= lo
-        r2 += r2 >= hi
-        union = np.concatenate((pop, self.archive)) if n_arc else pop
-
-        x = pop[:m]
-        fc = f[:, None]
-        v = x + fc * (pop[pbest] - x) + fc * (pop[r1] - union[r2])
-
-        # binomial crossover with one forced component
-        take = rng.random((m, d)) < cr[:, None]
-        take[idx, rng.integers(0, d, m)] = True
-        u = np.where(take, v, x)
-
-        # out of bounds -> halfway between the bound and the parent
-        u = np.where(u < self.lower, 0.5 * (self.lower + x), u)
-        u = np.where(u > self.upper, 0.5 * (self.upper + x), u)
+        r2 = rng.integers(0, n + len(self.archive) - 2, m)
+        # binomial crossover with one forced component, out-of-box components halfway back
+        rand = rng.random((m, d))
+        forced = rng.integers(0, d, m)
+        u = trial_vectors(pop, self.archive, f, cr, pbest, r1, r2, rand, forced,
+                          self.lower, self.upper)
 
         self._trial_f = f
         self._trial_cr = cr
@@ -317,24 +303,13 @@ class LshadeCop:
             self.population_violation = vio
             return
 
-        pop, pc, pv = self.population, self.population_cost, self.population_violation
-        pc_m, pv_m = pc[:m], pv[:m]
-        success = deb_better(c, vio, pc_m, pv_m)
-        replace = ~deb_better(pc_m, pv_m, c, vio)  # child <= parent
-        s = np.flatnonzero(success)
+        s, improvement, parents = select(self.population, self.population_cost,
+                                         self.population_violation, X, c, vio)
         if s.size:
-            parents = pop[s]  # copies, taken before the replacement
-            dv = np.abs(pv_m[s] - vio[s])
-            dc = np.abs(pc_m[s] - c[s])
-            improvement = np.where(dv > 0, dv, dc)
             update_memory(self.memory_f, self.memory_cr, self.memory_pos,
                           self._trial_f[s], self._trial_cr[s], improvement)
             self.memory_pos = (self.memory_pos + 1) % self.memory_size
             self._archive_insert(parents)
-        rep = np.flatnonzero(replace)
-        pop[rep] = X[rep]
-        pc[rep] = c[rep]
-        pv[rep] = vio[rep]
         self.generation += 1
         self._trial_f = self._trial_cr = None
         self._reduce_population()
