@@ -298,3 +298,22 @@ def test_compiled_clearance_grid_equals_the_obstacle_fields_bit_for_bit(seed, bo
     geometry = ScenarioGeometry(Scenario("grid", ws, tuple(polygons), robots, PlannerConfig()))
     geometry.compiled_field                      # computes the grid compiled
     assert np.array_equal(geometry.field._grid(), ObstacleField(ws, tuple(polygons))._grid())
+
+
+def test_the_compiled_decode_equals_the_encodings_exactly():
+    """kernels.decode (RobotProblem's) against PathEncoding.decode and .departures."""
+    from common.planner.kernels import decode
+    from common.planner.scenario_geometry import geometry_of
+    from common.world.scenario import load_scenario
+
+    geo = geometry_of(load_scenario("scenario1-4"))
+    enc = geo.encodings[1]
+    reference = enc.straight_reference()
+    rng = np.random.default_rng(3)
+    x = enc.lower + rng.random((40, enc.dimension)) * (enc.upper - enc.lower)
+    points, weights, speed, departure = decode(x, reference.control_points,
+                                               enc.free_slice.start, enc.n_free, enc.departs)
+    want_points, want_weights, want_speed = enc.decode(x, reference)
+    assert np.array_equal(points, want_points) and np.array_equal(weights, want_weights)
+    assert np.array_equal(speed, want_speed)
+    assert np.array_equal(departure, enc.departures(x))

@@ -419,3 +419,18 @@ def test_compiled_trials_and_selection_equal_the_numpy_steps_exactly(n, n_arc, d
     assert np.array_equal(got_imp, np.where(dv > 0, dv, dc), equal_nan=True)
     assert np.array_equal(pop, ref_pop) and np.array_equal(pc, ref_pc)
     assert np.array_equal(pv, ref_pv)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(1, 60), st.integers(0, 2**32 - 1), st.data())
+def test_compiled_deb_order_picks_equal_numpys_lexsort(n, seed, data):
+    """The best and the best `count` by Deb's order, ties to the lower index, as lexsort."""
+    from common.planner.lshade_kernels import best_index, best_rows
+
+    rng = np.random.default_rng(seed)
+    choices = np.array([0.0, 0.0, 0.25, 1.0, np.inf])
+    cost = rng.choice(choices, n) + rng.integers(0, 3, n)
+    viol = rng.choice(choices, n)
+    count = data.draw(st.integers(1, n))
+    assert best_index(cost, viol) == deb_order(cost, viol)[0]
+    assert np.array_equal(best_rows(cost, viol, count), np.sort(deb_order(cost, viol)[:count]))

@@ -282,6 +282,30 @@ def _turning_term(speed, tx, ty, arc, stationary, km):
     return turning
 
 
+@njit(cache=True, nogil=True)
+def decode(x, reference_points, first_free, n_free, departs):
+    """PathEncoding.decode and .departures of a population in one pass: control points
+    (P, Np, 2), the reference's with the free points displaced; weights (P, Np), 1 but the free
+    points'; speeds (P,); departures (P,), 0 without the variable."""
+    pop, dim = x.shape
+    n_control = reference_points.shape[0]
+    points = np.empty((pop, n_control, 2))
+    weights = np.ones((pop, n_control))
+    speed = np.empty(pop)
+    departure = np.zeros(pop)
+    for p in range(pop):
+        points[p] = reference_points
+        for f in range(n_free):
+            k = first_free + f
+            points[p, k, 0] = reference_points[k, 0] + x[p, 2 * f]
+            points[p, k, 1] = reference_points[k, 1] + x[p, 2 * f + 1]
+            weights[p, k] = x[p, 2 * n_free + f]
+        speed[p] = x[p, 3 * n_free]
+        if departs:
+            departure[p] = x[p, dim - 1]
+    return points, weights, speed, departure
+
+
 def warm(route_seeds: bool = True) -> None:
     """Compile (or load from the cache) every kernel with the argument types the planner uses;
     `route_seeds=False` leaves out the route fit (an agent gets its route seeds with its

@@ -52,7 +52,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from common.planner.lshade_kernels import select, trial_vectors
+from common.planner.lshade_kernels import best_index, best_rows, select, trial_vectors
 
 TERMINAL_CR = -1.0  # the terminal value of M_CR (the paper's "bottom"): individuals then use CR = 0
 
@@ -315,7 +315,7 @@ class LshadeCop:
         self._reduce_population()
 
     def _update_best(self, X: np.ndarray, c: np.ndarray, vio: np.ndarray) -> None:
-        i = int(deb_order(c, vio)[0])
+        i = int(best_index(c, vio))
         if self.best_x is None or deb_better(c[i], vio[i], self.best_cost, self.best_violation):
             self.best_x = X[i].copy()
             self.best_cost = float(c[i])
@@ -337,7 +337,7 @@ class LshadeCop:
     def _reduce_population(self) -> None:
         target = self.planned_pop_size()
         if self.pop_size > target:
-            keep = np.sort(deb_order(self.population_cost, self.population_violation)[:target])
+            keep = best_rows(self.population_cost, self.population_violation, target)
             self.population = self.population[keep]
             self.population_cost = self.population_cost[keep]
             self.population_violation = self.population_violation[keep]

@@ -76,3 +76,23 @@ def select(pop, pop_cost, pop_viol, X, cost, viol):
             pop_cost[i] = cc
             pop_viol[i] = vc
     return success[:k], improvement[:k], parents[:k]
+
+
+@njit(cache=True, nogil=True)
+def best_index(cost, viol):
+    """The first index of the best by Deb's order (lexicographic (violation, cost)): what
+    np.lexsort((cost, viol))[0] gives."""
+    best = 0
+    for i in range(1, cost.shape[0]):
+        if viol[i] < viol[best] or (viol[i] == viol[best] and cost[i] < cost[best]):
+            best = i
+    return best
+
+
+@njit(cache=True, nogil=True)
+def best_rows(cost, viol, count):
+    """The indices, ascending, of the `count` best by Deb's order, ties to the lower index:
+    np.sort(np.lexsort((cost, viol))[:count])."""
+    by_cost = np.argsort(cost, kind="mergesort")
+    order = by_cost[np.argsort(viol[by_cost], kind="mergesort")]
+    return np.sort(order[:count])

@@ -67,9 +67,10 @@ class RobotProblem:
         cfg = self.geometry.config
         robot = self.robot
         geo = self.geometry
-        points, weights, speed = self.encoding.decode(x, self.reference)
-        speed = speed.astype(float, copy=False)   # the kernels' argument types, whatever x's
-        departure = self.encoding.departures(x).astype(float, copy=False)
+        enc = self.encoding
+        x = np.ascontiguousarray(np.atleast_2d(x), dtype=float)   # the kernels' types
+        points, weights, speed, departure = kernels.decode(
+            x, self.reference.control_points, enc.free_slice.start, enc.n_free, enc.departs)
         kappa_max = (1.0 - cfg.curvature_margin) * robot.omega_max / speed
         xs, ys, arc, h0, h1 = kernels.own_terms(
             points, weights, *geo.basis_band, geo.basis.params, *geo.fine_band, _REFINE,
