@@ -425,7 +425,7 @@ def test_compiled_trials_and_selection_equal_the_numpy_steps_exactly(n, n_arc, d
 @given(st.integers(1, 60), st.integers(0, 2**32 - 1), st.data())
 def test_compiled_deb_order_picks_equal_numpys_lexsort(n, seed, data):
     """The best and the best `count` by Deb's order, ties to the lower index, as lexsort."""
-    from common.planner.lshade_kernels import best_index, best_rows
+    from common.planner.lshade_kernels import best_index, best_rows, deb_sorted
 
     rng = np.random.default_rng(seed)
     choices = np.array([0.0, 0.0, 0.25, 1.0, np.inf])
@@ -433,4 +433,5 @@ def test_compiled_deb_order_picks_equal_numpys_lexsort(n, seed, data):
     viol = rng.choice(choices, n)
     count = data.draw(st.integers(1, n))
     assert best_index(cost, viol) == deb_order(cost, viol)[0]
+    assert np.array_equal(deb_sorted(cost, viol), deb_order(cost, viol))
     assert np.array_equal(best_rows(cost, viol, count), np.sort(deb_order(cost, viol)[:count]))

@@ -52,7 +52,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from common.planner.lshade_kernels import best_index, best_rows, select, trial_vectors
+from common.planner.lshade_kernels import best_index, best_rows, deb_sorted, select, trial_vectors
 
 TERMINAL_CR = -1.0  # the terminal value of M_CR (the paper's "bottom"): individuals then use CR = 0
 
@@ -265,7 +265,7 @@ class LshadeCop:
 
         # p-best, r1, r2 (drawn here; trial_vectors skips i and r1 as the reference does)
         p_num = min(n, max(2, _round(self.p_best * n)))
-        order = deb_order(self.population_cost, self.population_violation)
+        order = deb_sorted(self.population_cost, self.population_violation)
         pbest = order[rng.integers(0, p_num, m)]
         r1 = rng.integers(0, n - 1, m)
         r2 = rng.integers(0, n + len(self.archive) - 2, m)

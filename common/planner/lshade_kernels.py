@@ -90,9 +90,14 @@ def best_index(cost, viol):
 
 
 @njit(cache=True, nogil=True)
-def best_rows(cost, viol, count):
-    """The indices, ascending, of the `count` best by Deb's order, ties to the lower index:
-    np.sort(np.lexsort((cost, viol))[:count])."""
+def deb_sorted(cost, viol):
+    """Indices best-first by Deb's order, ties to the lower index: np.lexsort((cost, viol))
+    (two stable sorts)."""
     by_cost = np.argsort(cost, kind="mergesort")
-    order = by_cost[np.argsort(viol[by_cost], kind="mergesort")]
-    return np.sort(order[:count])
+    return by_cost[np.argsort(viol[by_cost], kind="mergesort")]
+
+
+@njit(cache=True, nogil=True)
+def best_rows(cost, viol, count):
+    """The indices, ascending, of the `count` best by Deb's order (the LPSR cut)."""
+    return np.sort(deb_sorted(cost, viol)[:count])
