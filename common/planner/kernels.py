@@ -306,6 +306,22 @@ def decode(x, reference_points, first_free, n_free, departs):
     return points, weights, speed, departure
 
 
+@njit(cache=True, nogil=True)
+def timing_and_cost(arc, speed, departure, alpha1, alpha2, v_pref):
+    """Length, travel time, arrival and cost (eq. 7 with the arrival for the travel time:
+    waiting costs what it delays) of a population from its arc-length tables."""
+    pop = speed.shape[0]
+    last = arc.shape[1] - 1
+    length, travel, arrival, cost = np.empty(pop), np.empty(pop), np.empty(pop), np.empty(pop)
+    for p in range(pop):
+        length[p] = arc[p, last]
+        travel[p] = length[p] / speed[p]
+        arrival[p] = departure[p] + travel[p]
+        d = speed[p] - v_pref
+        cost[p] = alpha1 * arrival[p] + alpha2 * (d * d)
+    return length, travel, arrival, cost
+
+
 def warm(route_seeds: bool = True) -> None:
     """Compile (or load from the cache) every kernel with the argument types the planner uses;
     `route_seeds=False` leaves out the route fit (an agent gets its route seeds with its

@@ -52,7 +52,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from common.planner.lshade_kernels import best_index, best_rows, deb_sorted, select, trial_vectors
+from common.planner.lshade_kernels import (best_index, best_rows, clean_fitness, deb_sorted,
+                                            select, trial_vectors)
 
 TERMINAL_CR = -1.0  # the terminal value of M_CR (the paper's "bottom"): individuals then use CR = 0
 
@@ -289,9 +290,7 @@ class LshadeCop:
         vio = np.array(violation, dtype=float).reshape(-1)
         if c.shape != (m,) or vio.shape != (m,):
             raise ValueError(f"expected {m} costs and {m} violations, got {c.shape} and {vio.shape}")
-        c[np.isnan(c)] = np.inf
-        vio[np.isnan(vio)] = np.inf
-        if np.any(vio < 0):
+        if clean_fitness(c, vio):      # NaN -> inf
             raise ValueError("violations must be >= 0")
         self._pending = None
         self.nfe += m

@@ -101,3 +101,17 @@ def deb_sorted(cost, viol):
 def best_rows(cost, viol, count):
     """The indices, ascending, of the `count` best by Deb's order (the LPSR cut)."""
     return np.sort(deb_sorted(cost, viol)[:count])
+
+
+@njit(cache=True, nogil=True)
+def clean_fitness(cost, viol):
+    """NaN cost or violation counts as +inf (in place); whether any violation is negative."""
+    negative = False
+    for i in range(cost.shape[0]):
+        if np.isnan(cost[i]):
+            cost[i] = np.inf
+        if np.isnan(viol[i]):
+            viol[i] = np.inf
+        elif viol[i] < 0:
+            negative = True
+    return negative

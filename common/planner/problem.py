@@ -76,11 +76,8 @@ class RobotProblem:
             points, weights, *geo.basis_band, geo.basis.params, *geo.fine_band, _REFINE,
             _REFINE_FROM, _STATIONARY_FRACTION, kappa_max,
             clearance_needed(robot.safety_radius, cfg), *geo.compiled_field)
-        length = arc[:, -1]
-        travel_time = length / speed
-        arrival = departure + travel_time
-        # the paper's cost with the arrival for the travel time: waiting costs what it delays
-        cost = cfg.alpha1 * arrival + cfg.alpha2 * (speed - robot.v_pref) ** 2
+        length, travel_time, arrival, cost = kernels.timing_and_cost(
+            arc, speed, departure, cfg.alpha1, cfg.alpha2, robot.v_pref)
         pop = len(speed)
         if self.others:
             dt = cfg.time_step
