@@ -146,10 +146,19 @@ def _generality_targets(results: dict) -> list[list[str]]:
 
 # Why the targets above that are not met are not, in words (not re-measured by a run: dated)
 WHERE_THE_TIME_GOES = (
-    "Where the time goes for the targets not met (2026-12-17, commit c1632af, an idle two-core "
-    "machine): *evaluations per agent CPU s*: inside an agent's LSHADE-COP run the optimiser's "
-    "own bookkeeping (ask/tell, archive, Deb's sorting, in numpy) now costs about as much as the "
-    "compiled evaluation of the candidates (section 6). *`mapp run scenario1-8 --no-track`*: "
+    "Where the time goes for the targets not met: *evaluations per agent CPU s* (2026-12-18, "
+    "commit 65d9694, cProfile of AgentCore.run on scenario1-8): LSHADE-COP's generation "
+    "arithmetic, Deb's sorting and the population's decoding and cost are compiled now "
+    "(common/planner/lshade_kernels.py, kernels.decode and timing_and_cost; plans "
+    "bit-identical), which took the rate inside an agent run from 40k to 48k evaluations per "
+    "CPU s. Of a 1000-evaluation run (about 21 ms) the compiled evaluation takes 11-12 ms; "
+    "the rest is spread over 27 generations (the population shrinks from 117 to 4, so late "
+    "generations evaluate a handful of candidates for the same fixed cost): numpy's random "
+    "draws (kept, so that every plan stays as it was; each Generator.integers call alone "
+    "spends about 9 us in np.prod), the memory update, the archive and the ranking, about "
+    "0.3 ms per generation. The numbers before this (2026-12-17, c1632af): the bookkeeping in "
+    "numpy cost about as much as the evaluation (section 6). "
+    "*`mapp run scenario1-8 --no-track`*: "
     "about 7 s of it is start-up, eight fresh `mapp-agent` interpreters on two cores, each "
     "importing numpy, scipy and numba (0.68 s per process for `agent_worker.agent_service`, "
     "numba 0.35 s of it: `python -X importtime`) and loading the cached kernels; the 20 "
