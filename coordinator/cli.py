@@ -147,7 +147,8 @@ def run_outcome(result, out: Path, progress, started: float, *, figures: bool) -
     from .execution_report import tracking_line
     from .pipeline import execution_exit
     feasible = result.feasible
-    check = result.plan.get("dense_check") or {}
+    # the co-evolution's own plan's verdict (kept under `coevolution` when the fallback won)
+    check = (result.plan.get("coevolution") or result.plan).get("dense_check") or {}
     if result.coevo.feasible and check.get("violations"):
         progress.note(f"mapp run: the planner's solution fails the dense check: "
                       f"{check['violations'][0]}")
@@ -162,10 +163,12 @@ def run_outcome(result, out: Path, progress, started: float, *, figures: bool) -
                       f"{result.coevo.violation:.4g}, {len(result.report['coevolution']['failures'])}"
                       f" failures in report.json: coevolution); fallback: "
                       f"{', '.join(replanned)} follow the solvability certificate's witness "
-                      f"instead, one robot at a time at v_min ({seq['moves']} moves, "
+                      f"instead, one at a time at v_min ({seq['moves']} moves, "
                       f"{seq['parked']} to parking circles)"
-                      + (f", after the {kept} others, which keep their co-evolved paths"
-                         if kept else ""))
+                      + (f", {'before' if seq.get('replanned_first') else 'after'} the {kept} "
+                         "others, which keep their co-evolved paths" if kept else "")
+                      + (", each leaving as early as it stays clear"
+                         if seq.get("departures_compacted") else ""))
     elif result.plan.get("fallback"):
         progress.note(f"mapp run: {result.plan['fallback']}")
     progress.note(f"{'feasible' if feasible else 'NO feasible plan'}: cost {result.plan['cost']:.3f}, "

@@ -24,7 +24,10 @@ def build_plan(coevo: Coevolution) -> dict:
     plan["dense_check"] = {"passed": not violations, "violations": violations}
     plan["feasible"] = not violations
     if violations and coevo.scenario.planner.fallback:
-        return sequential_fallback(coevo, plan)
+        try:
+            return sequential_fallback(coevo, plan)
+        except Exception as exc:   # a failing fallback must not lose the co-evolution's plan
+            plan["fallback"] = f"the fallback failed: {type(exc).__name__}: {exc}"
     return plan
 
 
@@ -59,7 +62,7 @@ def sequential_fallback(coevo: Coevolution, plan: dict) -> dict:
             failing |= named
         if len(replan) == n:
             break
-        replan |= failing or _nearest_kept(scenario, replan)
+        replan |= (failing - replan) or _nearest_kept(scenario, replan)
     plan["fallback"] = f"no sequential plan: {why}"
     return plan
 
@@ -82,9 +85,10 @@ def _nearest_kept(scenario, replan: set[int], count: int = 2) -> set[int]:
 
 def _sequential_plan(scenario, plan: dict, keep: dict[int, dict], keep_first: bool, cert
                      ) -> tuple[dict | None, set[int], str]:
-    """(the fallback plan, None, "") if the witness plan for the robots not in `keep` passes
-    the dense check, with earlier departures where they stay clear or else as it is; else
-    (None, the robots the dense check names, why)."""
+    """(the fallback plan, an empty set, "") if the witness plan for the robots not in `keep`
+    passes the dense check, with earlier departures where they stay clear or else as it is;
+    else (None, the robots the dense check names, why). The plan's `violation` is 0: it is
+    judged by the dense check alone (the planner's own check is the co-evolution's)."""
     from common.planner.sequential_plan import plan_cost, plan_sequentially
 
     sequential = plan_sequentially(scenario, cert, keep, keep_first)

@@ -129,7 +129,7 @@ def test_mapp_run_falls_back_to_the_witness_plan_and_says_so(tmp_path):
     out = tmp_path / "o"
     proc = mapp("run", str(path), "--transport", "inprocess", "--no-track", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
-    assert "follow the solvability certificate's witness instead, one robot at a time" \
+    assert "follow the solvability certificate's witness instead, one at a time at v_min" \
         in proc.stderr
     plan = json.loads((out / "plan.json").read_text())
     report = json.loads((out / "report.json").read_text())
@@ -179,3 +179,77 @@ def test_kept_robots_keep_their_paths_and_the_replanned_ones_wait_for_them(keep_
     leave = {i: e.get("departure", 0.0) for i, e in enumerate(part.robots)}
     first, then = (kept, (3,)) if keep_first else ((3,), kept)
     assert min(leave[i] for i in then) >= max(arrive[i] for i in first)
+
+
+def _one_robot_doc(start, goal, obstacles=(), workspace=(-2.0, -2.0, 2.0, 2.0), more=()):
+    robot = dict(radius=0.055, safety_radius=0.1075, omega_max=0.8, v_pref=0.1, v_min=0.05,
+                 v_max=0.1)
+    robots = [dict(robot, id="a", start=list(start), goal=list(goal))]
+    robots += [dict(robot, id=f"b{k}", start=list(s), goal=list(g)) for k, (s, g) in
+               enumerate(more)]
+    return {"workspace": dict(zip(("xmin", "ymin", "xmax", "ymax"), workspace)),
+            "obstacles": [{"polygon": p} for p in obstacles], "robots": robots}
+
+
+def _checked(scenario) -> list[dict]:
+    sequential = plan_sequentially(scenario)
+    assert sequential is not None
+    report = validate_plan(_as_plan(scenario, sequential), scenario)
+    assert report.feasible, [v.message for v in report.violations[:3]]
+    return sequential.robots
+
+
+def test_a_rotation_the_chain_cannot_reverse_detours_where_there_is_room():
+    """Start and goal circles of opposite rotation, a chain too short to reverse on (centres
+    closer than 2R): the slide detours through the corridor's wide end, where two circles fit
+    side by side (the certificate allowed it for that room)."""
+    from common.planner.certificate import TURN_FACTOR
+    R = TURN_FACTOR * 0.05 / 0.8
+    D = R + 0.1075 + 0.01
+    low, high = R - D - 0.04, R + D + 0.04
+    walls = [[[-1.5, -1.5], [1, -1.5], [1, low], [-1.5, low]],
+             [[-1.5, high], [1, high], [1, 1.5], [-1.5, 1.5]]]
+    sc = scenario_from_dict(_one_robot_doc((0, 0, 0), (0.1, 2 * R, 0), walls, (-1.5, -1.5, 3, 1.5)))
+    assert certify(sc).ok
+    (entry,) = _checked(sc)
+    assert max(p[0] for p in entry["control_points"]) > 1.0     # it went to the wide end
+
+
+@pytest.mark.parametrize("k", range(0, 200, 7))
+def test_driving_straight_on_turns_no_extra_circle(k):
+    """A heading difference rounded to just below zero is no turn, not a whole one."""
+    h = -math.pi + 2 * math.pi * k / 200
+    sc = scenario_from_dict(_one_robot_doc((0, 0, h), (math.cos(h), math.sin(h), h)))
+    (entry,) = _checked(sc)
+    assert entry["length"] == pytest.approx(1.0, abs=1e-6)
+
+
+def test_a_goal_on_the_start_takes_one_turn_and_the_next_robot_leaves_after_it():
+    sc = scenario_from_dict(_one_robot_doc((0, 0, 0), (0, 0, 0), more=[((-1.5, -1, 0),
+                                                                       (1.5, 1, 0))]))
+    a, b = plan_sequentially(sc).robots
+    assert b["departure"] == pytest.approx(a["travel_time"] + 0.2)   # MOVE_GAP
+    _checked(sc)
+
+
+def test_a_failing_fallback_keeps_the_coevolutions_plan(monkeypatch):
+    """An exception in the fallback must not abort the run: the co-evolution's plan stays,
+    with `fallback` saying what went wrong."""
+    from coordinator import outputs
+
+    class Stub:
+        scenario = load_scenario("scenario1-2")
+
+        def plan(self):
+            return {"format": PLAN_FORMAT, "robots": [], "cost": 1.0, "violation": 0.5}
+
+        def dense_violations(self, plan):
+            return ["r1: clearance"]
+
+    def broken(coevo, plan):
+        raise MemoryError("dense check of a very long plan")
+
+    monkeypatch.setattr(outputs, "sequential_fallback", broken)
+    plan = outputs.build_plan(Stub())
+    assert plan["feasible"] is False and "method" not in plan
+    assert plan["fallback"].startswith("the fallback failed: MemoryError")

@@ -61,7 +61,7 @@ class Certificate:
     moves: list[str] = field(default_factory=list)  # the witness, in order, for the record
     parked: int = 0                               # how many moves went to a parking circle
     steps: list["Step"] = field(default_factory=list)  # the same moves, for a plan to follow
-    start_sides: list[int] = field(default_factory=list)  # each robot's first turning circle
+    start_rotations: list[int] = field(default_factory=list)  # each robot's first circle: +1 left
 
     def summary(self) -> str:
         if not self.ok:

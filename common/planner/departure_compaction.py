@@ -5,10 +5,11 @@ the order they leave, each is given the earliest departure (on a grid of COMPACT
 never later than the one it had) at which it keeps rho_i + rho_j + a margin from every other
 robot at every instant: while it waits at its start, while it drives, and once it stands at
 its goal, the others moving as they now do. Each robot is checked against all the others'
-current motions, and robots decided earlier do not move again, so every pair is checked once
-with both motions final. Paths do not change; robots that wait on a parking circle keep their
-times (their whole turns were counted for them). The result is still judged by the dense
-check before it is used.
+current motions, and robots decided earlier do not move again, so every pair with a robot
+that moves is checked once with both motions final (pairs of robots that keep their times
+stay as the input plan had them). Paths do not change; robots that wait on a parking circle
+keep their times (their whole turns were counted for them). The result is still judged by the
+dense check before it is used.
 """
 from __future__ import annotations
 

@@ -169,6 +169,27 @@ class _Mover:
         points = [np.asarray(a, float)] + chain[::-1] + [np.asarray(b, float)]
         return self._shorten(points)
 
+    def switch_path(self, a: np.ndarray, b: np.ndarray, radius: float
+                    ) -> list[np.ndarray] | None:
+        """A chain from a to b through the reachable cell x with the most margin, where the
+        rotation can reverse: centres x -/+ (R + e) u about it (its margin >= R + e keeps both
+        disks free), joined by an inner tangent; None without such a cell."""
+        src, _ = self._attached(a)
+        if not src.size:
+            return None
+        reach = np.isin(self.free, np.unique(self.free.ravel()[src]))
+        need = radius * (1.0 + 1e-3)
+        roomy = np.flatnonzero((reach & (self.margin >= need + SLACK)).ravel())
+        if not roomy.size:
+            return None
+        x = self.w.space.cells.reshape(-1, 2)[roomy[np.argmax(self.margin.ravel()[roomy])]]
+        there, back = self.centre_path(a, x), self.centre_path(x, b)
+        if there is None or back is None:
+            return None
+        come = x - there[-2] if len(there) > 1 else np.array([1.0, 0.0])
+        u = np.array([-come[1], come[0]]) / max(float(np.hypot(*come)), 1e-12)
+        return there + [x - need * u, x + need * u] + back
+
     def _shorten(self, points: list[np.ndarray]) -> list[np.ndarray]:
         """Skip corners while the straight segment past them is free (greedy, forward)."""
         out, i = [points[0]], 0
@@ -195,7 +216,10 @@ def _tangent(ca, ra: int, cb, rb: int, radius: float) -> tuple[float, float] | N
 
 
 def _sweep(rotation: int, heading_in: float, heading_out: float) -> float:
-    return (rotation * (heading_out - heading_in)) % (2 * math.pi)
+    """How far a circle of `rotation` turns from one heading to the other, in [0, 2 pi)
+    (a difference rounded to just below 0 is no turn, not a whole one)."""
+    sweep = (rotation * (heading_out - heading_in)) % (2 * math.pi)
+    return 0.0 if sweep > 2 * math.pi - 1e-9 else sweep
 
 
 def _rotations(centres, radius: float, first: int, last: int, h_in: float, h_out: float
@@ -267,48 +291,76 @@ def plan_sequentially(scenario: Scenario, certificate: Certificate | None = None
     -> mapp-plan/1 entry) of robots whose paths stay as they are; the witness moves the others
     after the kept robots have all arrived (`keep_first`; certified with them finished), or
     before the kept robots leave, their departures put back by as long (certified with them
-    waiting)."""
+    waiting). A given `certificate` must be of that kind."""
     keep = keep or {}
     held = frozenset(keep)
     cert = certificate or (certify(scenario, finished=held) if keep_first
                            else certify(scenario, waiting=held))
-    if not cert.ok:
+    if not cert.ok or any(step.robot in keep for step in cert.steps):
         return None
     w = _Witness(scenario)
     robots = scenario.robots
     moving = [i for i in range(len(robots)) if i not in keep]
-    # every robot's chain of centres, and the chain vertex each step ends at
-    chains = {i: [np.asarray(_start_centre(w, i, cert.start_sides[i]), float)] for i in moving}
-    step_ends: list[int] = []
+    start = {i: np.asarray(_start_centre(w, i, cert.start_rotations[i]), float) for i in moving}
+    where = dict(start)
+    slides = []         # per step: its _Mover and its chain of centres
     for step in cert.steps:
-        chain = chains[step.robot]
-        path = _Mover(w, step.robot, step.others.values()).centre_path(
-            chain[-1], np.asarray(step.target, float))
+        mover = _Mover(w, step.robot, step.others.values())
+        path = mover.centre_path(where[step.robot], np.asarray(step.target, float))
         if path is None:
             return None
-        chain.extend(c for c in path[1:] if np.hypot(*(c - chain[-1])) > 1e-9)
-        step_ends.append(len(chain) - 1)
+        slides.append((mover, path))
+        where[step.robot] = np.asarray(step.target, float)
     goal_side = {s.robot: s.side for s in cert.steps if s.side is not None}
-    pieces = {}
+    pieces, step_ends = {}, [0] * len(cert.steps)
     for i in moving:
         r = robots[i]
-        rot = _rotations(chains[i], w.R[i], cert.start_sides[i], goal_side[i], r.start[2],
+        mine = [k for k, step in enumerate(cert.steps) if step.robot == i]
+        chain, ends = _chain(start[i], [slides[k][1] for k in mine])
+        rot = _rotations(chain, w.R[i], cert.start_rotations[i], goal_side[i], r.start[2],
                          r.goal[2])
-        if rot is None:
-            return None
-        pieces[i] = _robot_pieces(chains[i], rot, w.R[i], r.start[2], r.goal[2])
+        for k in reversed(mine):            # no rotation fits: reverse it on one slide
+            if rot is not None:
+                break
+            mover, path = slides[k]
+            detour = mover.switch_path(path[0], path[-1], w.R[i])
+            if detour is None:
+                continue
+            chain, ends = _chain(start[i], [detour if kk == k else slides[kk][1] for kk in mine])
+            rot = _rotations(chain, w.R[i], cert.start_rotations[i], goal_side[i], r.start[2],
+                             r.goal[2])
+        if rot is None or any(b <= a for a, b in zip(ends, ends[1:])):
+            return None     # (a slide that ends where it began: the schedule cannot time it)
+        pieces[i] = _robot_pieces(chain, rot, w.R[i], r.start[2], r.goal[2])
+        for k, end in zip(mine, ends):
+            step_ends[k] = end
     begin = 0.0
     if keep_first:
-        begin = max((e.get("departure", 0.0) + e["travel_time"] + MOVE_GAP
-                     for e in keep.values()), default=0.0)
+        begin = max((_arrival(robots[i], e) + MOVE_GAP for i, e in keep.items()), default=0.0)
     entries = _schedule(scenario, w, cert.steps, step_ends, pieces, begin)
     if not keep_first and entries:
-        later = max(e.get("departure", 0.0) + e["travel_time"] for e in entries.values())
+        later = max(_arrival(robots[i], e) for i, e in entries.items())
         keep = {i: dict(e, departure=e.get("departure", 0.0) + later + MOVE_GAP)
                 for i, e in keep.items()}
     entries = [keep[i] if i in keep else entries[i] for i in range(len(robots))]
     parking = {s.robot for s in cert.steps if s.side is None}
     return SequentialPlan(scenario, entries, len(cert.steps), cert.parked, parking)
+
+
+def _chain(start: np.ndarray, paths: list[list[np.ndarray]]) -> tuple[list, list[int]]:
+    """One robot's slides joined into one chain of centres (repeats dropped), and the chain
+    vertex each slide ends at."""
+    chain, ends = [start], []
+    for path in paths:
+        chain.extend(c for c in path[1:] if np.hypot(*(c - chain[-1])) > 1e-9)
+        ends.append(len(chain) - 1)
+    return chain, ends
+
+
+def _arrival(robot, entry: dict) -> float:
+    """When a plan entry's robot arrives, by the dense check's own arc length."""
+    from common.plans.validate import dense_curve
+    return dense_curve(robot, entry).arrival
 
 
 def _start_centre(w: _Witness, i: int, side: int) -> np.ndarray:
@@ -339,7 +391,7 @@ def _schedule(scenario, w, steps: list[Step], step_ends: list[int], pieces: dict
             length = 0.0
         length += sum(float(np.hypot(*(line.b - line.a))) for _, _, line in segs[a:b])
         length += sum(R * arc.sweep for _, arc, _ in segs[a + 1:b])
-        if step.side is not None:           # to the goal: round its circle to the pose
+        if step.side is not None and b != a:   # to the goal: round its circle to the pose
             length += R * segs[b][1].sweep
         arrived_at[j] = begin + length / v
         clock = arrived_at[j] + MOVE_GAP
