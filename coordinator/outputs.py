@@ -40,10 +40,7 @@ def sequential_fallback(coevo: Coevolution, plan: dict) -> dict:
     from common.planner.certificate import certify
 
     scenario = coevo.scenario
-    cert = certify(scenario)
-    if not cert.ok:
-        plan["fallback"] = f"no sequential plan: the scenario is not certified ({cert.reason})"
-        return plan
+    cert = certify(scenario)      # for replanning every robot (the last attempt)
     ids = scenario.robot_ids
     n = len(ids)
     replan = {ids.index(r) for v in coevo.dense_check(plan) for r in v.robots}
@@ -51,6 +48,9 @@ def sequential_fallback(coevo: Coevolution, plan: dict) -> dict:
     for attempt in range(_FALLBACK_ATTEMPTS):
         if attempt == _FALLBACK_ATTEMPTS - 1 or len(replan) == n:
             replan = set(range(n))
+            if not cert.ok:
+                why = f"the scenario is not certified ({cert.reason})"
+                break
         keep = {i: plan["robots"][i] for i in range(n) if i not in replan}
         failing: set[int] = set()
         # the kept robots first, then the replanned ones; else the other way round

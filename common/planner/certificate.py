@@ -168,7 +168,7 @@ def certify(scenario: Scenario, finished: frozenset[int] = frozenset(),
     try:
         _check_pose_spacing(scenario.robots)
         w = _Witness(scenario)
-        start_sides, goal_sides = _free_end_circles(w, scenario.robots)
+        start_sides, goal_sides = _free_end_circles(w, scenario.robots, finished | waiting)
         order = _GreedyOrder(w, start_sides, goal_sides, finished, waiting)
     except _Refusal as refusal:
         return Certificate(False, str(refusal))
@@ -188,10 +188,16 @@ def _check_pose_spacing(robots) -> None:
                                    f"closer than rho_i + rho_j + {POSE_MARGIN} m")
 
 
-def _free_end_circles(w: _Witness, robots) -> tuple[list[dict], list[dict]]:
-    """Every robot's free turning circles (side -> centre) at its start and at its goal."""
+def _free_end_circles(w: _Witness, robots, still: frozenset[int] = frozenset()
+                      ) -> tuple[list[dict], list[dict]]:
+    """Every robot's free turning circles (side -> centre) at its start and at its goal (none
+    for the robots in `still`, which the witness does not move)."""
     start_sides, goal_sides = [], []
     for i, r in enumerate(robots):
+        if i in still:
+            start_sides.append({})
+            goal_sides.append({})
+            continue
         s, g = w.free_circles(i, r.start), w.free_circles(i, r.goal)
         if not s:
             raise _Refusal(f"{r.id}: no free turning circle at the start")
@@ -211,24 +217,23 @@ class _GreedyOrder:
         self.w, self.robots = w, w.sc.robots
         self.n = n = len(self.robots)
         self.start_sides, self.goal_sides = start_sides, goal_sides
+        still = finished | waiting
         # start on the side of a free goal circle when there is a choice: no switch needed then
-        self.rotation = [next((side for side in s if side in g), next(iter(s)))
+        self.rotation = [next((side for side in s if side in g), next(iter(s))) if s else 0
                          for s, g in zip(start_sides, goal_sides)]
-        self.occupied = [_Disk(start_sides[i][self.rotation[i]], w.D[i]) for i in range(n)]
+        # a robot the witness does not move stands at its pose (finished: the goal)
+        self.occupied = [
+            _Disk(np.array((self.robots[i].goal if i in finished else self.robots[i].start)[:2],
+                           float), self.robots[i].safety_radius + CLEARANCE_MARGIN)
+            if i in still else _Disk(start_sides[i][self.rotation[i]], w.D[i])
+            for i in range(n)]
         for j in range(n):
             for i in range(j):
                 if (np.hypot(*(self.occupied[i].centre - self.occupied[j].centre))
-                        < w.D[i] + w.D[j] + SLACK):
+                        < self.occupied[i].radius + self.occupied[j].radius + SLACK):
                     raise _Refusal(f"{self.robots[i].id} and {self.robots[j].id}: start turning "
                                    "circles overlap")
-        self.done = [False] * n
-        for i in finished:
-            goal = self.robots[i].goal
-            self.occupied[i] = _Disk(np.array(goal[:2], float),
-                                     self.robots[i].safety_radius + CLEARANCE_MARGIN)
-            self.done[i] = True
-        for i in waiting:
-            self.done[i] = True         # on its start circle for good
+        self.done = [i in still for i in range(n)]
         self.parked = [0] * n
         self.can_switch = [False] * n
         self.moves: list[str] = []
