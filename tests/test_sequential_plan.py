@@ -129,7 +129,7 @@ def test_mapp_run_falls_back_to_the_witness_plan_and_says_so(tmp_path):
     out = tmp_path / "o"
     proc = mapp("run", str(path), "--transport", "inprocess", "--no-track", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
-    assert "follow the solvability certificate's witness instead, one at a time at v_min" \
+    assert "the solvability certificate's witness instead, one at a time at v_min" \
         in proc.stderr
     plan = json.loads((out / "plan.json").read_text())
     report = json.loads((out / "report.json").read_text())
