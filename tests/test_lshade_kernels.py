@@ -70,16 +70,13 @@ def test_compiled_trials_and_selection_equal_the_numpy_steps_exactly(n, n_arc, d
 
 
 @settings(max_examples=150, deadline=None)
-@given(st.integers(1, 60), st.integers(0, 2**32 - 1), st.data())
-def test_compiled_deb_order_picks_equal_numpys_lexsort(n, seed, data):
-    """The best and the best `count` by Deb's order, ties to the lower index, as lexsort."""
-    from common.planner.lshade_kernels import best_index, best_rows, deb_sorted
+@given(st.integers(1, 60), st.integers(0, 2**32 - 1))
+def test_compiled_deb_order_pick_equals_numpys_lexsort(n, seed):
+    """The best by Deb's order, ties to the lower index, as lexsort's first."""
+    from common.planner.lshade_kernels import best_index
 
     rng = np.random.default_rng(seed)
     choices = np.array([0.0, 0.0, 0.25, 1.0, np.inf])
     cost = rng.choice(choices, n) + rng.integers(0, 3, n)
     viol = rng.choice(choices, n)
-    count = data.draw(st.integers(1, n))
     assert best_index(cost, viol) == deb_order(cost, viol)[0]
-    assert np.array_equal(deb_sorted(cost, viol), deb_order(cost, viol))
-    assert np.array_equal(best_rows(cost, viol, count), np.sort(deb_order(cost, viol)[:count]))

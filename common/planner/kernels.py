@@ -290,11 +290,14 @@ def decode(x, reference_points, first_free, n_free, departs):
     pop, dim = x.shape
     n_control = reference_points.shape[0]
     points = np.empty((pop, n_control, 2))
-    weights = np.ones((pop, n_control))
+    weights = np.empty((pop, n_control))
     speed = np.empty(pop)
     departure = np.zeros(pop)
     for p in range(pop):
-        points[p] = reference_points
+        for k in range(n_control):
+            points[p, k, 0] = reference_points[k, 0]
+            points[p, k, 1] = reference_points[k, 1]
+            weights[p, k] = 1.0
         for f in range(n_free):
             k = first_free + f
             points[p, k, 0] = reference_points[k, 0] + x[p, 2 * f]

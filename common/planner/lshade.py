@@ -52,8 +52,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from common.planner.lshade_kernels import (best_index, best_rows, clean_fitness, deb_sorted,
-                                            select, trial_vectors)
+from common.planner.lshade_kernels import best_index, clean_fitness, select, trial_vectors
 
 TERMINAL_CR = -1.0  # the terminal value of M_CR (the paper's "bottom"): individuals then use CR = 0
 
@@ -266,7 +265,7 @@ class LshadeCop:
 
         # p-best, r1, r2 (drawn here; trial_vectors skips i and r1 as the reference does)
         p_num = min(n, max(2, _round(self.p_best * n)))
-        order = deb_sorted(self.population_cost, self.population_violation)
+        order = deb_order(self.population_cost, self.population_violation)
         pbest = order[rng.integers(0, p_num, m)]
         r1 = rng.integers(0, n - 1, m)
         r2 = rng.integers(0, n + len(self.archive) - 2, m)
@@ -336,7 +335,7 @@ class LshadeCop:
     def _reduce_population(self) -> None:
         target = self.planned_pop_size()
         if self.pop_size > target:
-            keep = best_rows(self.population_cost, self.population_violation, target)
+            keep = np.sort(deb_order(self.population_cost, self.population_violation)[:target])
             self.population = self.population[keep]
             self.population_cost = self.population_cost[keep]
             self.population_violation = self.population_violation[keep]

@@ -90,20 +90,6 @@ def best_index(cost, viol):
 
 
 @njit(cache=True, nogil=True)
-def deb_sorted(cost, viol):
-    """Indices best-first by Deb's order, ties to the lower index: np.lexsort((cost, viol))
-    (two stable sorts)."""
-    by_cost = np.argsort(cost, kind="mergesort")
-    return by_cost[np.argsort(viol[by_cost], kind="mergesort")]
-
-
-@njit(cache=True, nogil=True)
-def best_rows(cost, viol, count):
-    """The indices, ascending, of the `count` best by Deb's order (the LPSR cut)."""
-    return np.sort(deb_sorted(cost, viol)[:count])
-
-
-@njit(cache=True, nogil=True)
 def clean_fitness(cost, viol):
     """NaN cost or violation counts as +inf (in place); whether any violation is negative."""
     negative = False
