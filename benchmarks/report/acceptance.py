@@ -148,7 +148,7 @@ def _generality_targets(results: dict) -> list[list[str]]:
 WHERE_THE_TIME_GOES = (
     "Where the time goes for the targets not met: *evaluations per agent CPU s* (2026-12-18, "
     "commit 65d9694, cProfile of AgentCore.run on scenario1-8): LSHADE-COP's generation "
-    "arithmetic, Deb's sorting and the population's decoding and cost are compiled now "
+    "arithmetic (trial vectors, selection, the best's pick) and the population's decoding and cost are compiled now "
     "(common/planner/lshade_kernels.py, kernels.decode and timing_and_cost; plans "
     "bit-identical), which took the rate inside an agent run from 40k to 48k evaluations per "
     "CPU s. Of a 1000-evaluation run (about 21 ms) the compiled evaluation takes 11-12 ms; "
