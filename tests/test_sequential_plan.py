@@ -253,3 +253,31 @@ def test_a_failing_fallback_keeps_the_coevolutions_plan(monkeypatch):
     plan = outputs.build_plan(Stub())
     assert plan["feasible"] is False and "method" not in plan
     assert plan["fallback"].startswith("the fallback failed: MemoryError")
+
+
+def test_the_certificate_can_hold_robots_still_at_their_goals_or_starts():
+    """certify(finished=...) / (waiting=...): the witness moves only the other robots, the held
+    ones standing at their goal (or start) poses, and needs no turning circle of theirs."""
+    scenario = scenario_from_dict(_drawn("boxes-02"), file="boxes-02")
+    n = len(scenario.robots)
+    proved = 0
+    for held in ({0}, {1, 3}):
+        for kind in ("finished", "waiting"):
+            cert = certify(scenario, **{kind: frozenset(held)})
+            if not cert.ok:
+                continue
+            proved += 1
+            assert {s.robot for s in cert.steps} <= set(range(n)) - held
+            assert {s.robot for s in cert.steps if s.side is not None} == set(range(n)) - held
+            for step in cert.steps:
+                for k in held:
+                    pose = scenario.robots[k].goal if kind == "finished" else \
+                        scenario.robots[k].start
+                    assert np.allclose(step.others[k].centre, pose[:2])
+    assert proved >= 2
+    # a start facing a wall has no turning circle, which a held robot does not need
+    doc = _one_robot_doc((0, 0, 0), (1.0, 0.5, 0), more=[((-1.87, 0.0, math.pi),
+                                                          (0.0, -1.5, 0.0))])
+    sc = scenario_from_dict(doc)
+    assert not certify(sc).ok
+    assert certify(sc, waiting=frozenset({1})).ok
