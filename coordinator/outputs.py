@@ -40,14 +40,15 @@ def sequential_fallback(coevo: Coevolution, plan: dict) -> dict:
     from common.planner.certificate import certify
 
     scenario = coevo.scenario
-    cert = certify(scenario)      # for replanning every robot (the last attempt)
     ids = scenario.robot_ids
     n = len(ids)
     replan = {ids.index(r) for v in coevo.dense_check(plan) for r in v.robots}
     why = "a move of the witness found no drivable path"
+    cert = None       # the whole scenario's certificate, for replanning every robot
     for attempt in range(_FALLBACK_ATTEMPTS):
         if attempt == _FALLBACK_ATTEMPTS - 1 or len(replan) == n:
             replan = set(range(n))
+            cert = certify(scenario)
             if not cert.ok:
                 why = f"the scenario is not certified ({cert.reason})"
                 break
@@ -55,8 +56,7 @@ def sequential_fallback(coevo: Coevolution, plan: dict) -> dict:
         failing: set[int] = set()
         # the kept robots first, then the replanned ones; else the other way round
         for keep_first in ((True, False) if keep else (True,)):
-            fallback, named, why = _sequential_plan(scenario, plan, keep, keep_first,
-                                                    cert if not keep else None)
+            fallback, named, why = _sequential_plan(scenario, plan, keep, keep_first, cert)
             if fallback is not None:
                 return fallback
             failing |= named

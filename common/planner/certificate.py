@@ -62,6 +62,7 @@ class Certificate:
     parked: int = 0                               # how many moves went to a parking circle
     steps: list["Step"] = field(default_factory=list)  # the same moves, for a plan to follow
     start_rotations: list[int] = field(default_factory=list)  # each robot's first circle: +1 left
+    witness: "_Witness | None" = field(default=None, repr=False, compare=False)  # its grids
 
     def summary(self) -> str:
         if not self.ok:
@@ -115,6 +116,7 @@ class Step:
     target: np.ndarray
     side: int | None
     others: dict[int, _Disk]
+    grid: tuple[np.ndarray, np.ndarray]   # the robot's margin grid then, and its free parts
 
 
 class _Witness:
@@ -136,14 +138,20 @@ class _Witness:
             np.minimum(m, dist - self.D[i] - d.radius, out=m)
         return m
 
-    def margin_at(self, i: int, point, others: list[_Disk]) -> float:
-        m = self.space.clearance(point) - self.D[i]
+    def margins(self, i: int, points: np.ndarray, others) -> np.ndarray:
+        """Robot i's exact margin m at each of `points` (n, 2), the `others` standing."""
+        m = self.space.field.clearance(points) - self.D[i]
         for d in others:
-            m = min(m, float(np.hypot(*(np.asarray(point) - d.centre))) - self.D[i] - d.radius)
+            m = np.minimum(m, np.hypot(*(points - d.centre).T) - self.D[i] - d.radius)
         return m
 
-    def attach(self, point, margin: np.ndarray, labels: np.ndarray) -> set[int]:
-        """Labels of the cells a circle centre at `point` joins by a segment with m >= 0."""
+    def margin_at(self, i: int, point, others: list[_Disk]) -> float:
+        return float(self.margins(i, np.asarray(point, float)[None], others)[0])
+
+    def attached_cells(self, point, margin: np.ndarray, labels: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """Flat indices of the free cells a circle centre at `point` joins by a segment with
+        m >= 0, and the segments' lengths."""
         sp = self.space
         xs, ys = sp.gx[:, 0], sp.gy[0, :]
         reach = 3 * sp.step
@@ -151,9 +159,14 @@ class _Witness:
         j0, j1 = np.searchsorted(ys, [point[1] - reach, point[1] + reach])
         window = (slice(i0, i1), slice(j0, j1))
         d = np.hypot(sp.gx[window] - point[0], sp.gy[window] - point[1])
-        lab = labels[window]
-        near = (d <= reach) & (lab > 0) & (margin[window] >= d + SLACK)
-        return set(np.unique(lab[near]).tolist())
+        near = (d <= reach) & (labels[window] > 0) & (margin[window] >= d + SLACK)
+        ii, jj = np.nonzero(near)
+        return (ii + i0) * labels.shape[1] + (jj + j0), d[ii, jj]
+
+    def attach(self, point, margin: np.ndarray, labels: np.ndarray) -> set[int]:
+        """Labels of the cells a circle centre at `point` joins by a segment with m >= 0."""
+        cells, _ = self.attached_cells(point, margin, labels)
+        return set(np.unique(labels.ravel()[cells]).tolist())
 
 
 class _Refusal(Exception):
@@ -254,7 +267,8 @@ class _GreedyOrder:
             stuck = [self.robots[j].id for j in range(n) if not done[j]]
             return Certificate(False, f"no robot of {', '.join(stuck)} can move on", self.moves,
                                sum(self.parked))
-        return Certificate(True, "", self.moves, sum(self.parked), self.steps, self.rotation)
+        return Certificate(True, "", self.moves, sum(self.parked), self.steps, self.rotation,
+                           self.w)
 
     def _others(self, j: int) -> dict[int, _Disk]:
         return {k: self.occupied[k] for k in range(self.n) if k != j}
@@ -298,7 +312,8 @@ class _GreedyOrder:
             return False
         robot = self.robots[j]
         self.can_switch[j] = self.can_switch[j] or move[1]
-        self.steps.append(Step(j, self.goal_sides[j][move[0]], move[0], self._others(j)))
+        self.steps.append(Step(j, self.goal_sides[j][move[0]], move[0], self._others(j),
+                               self.components(j)))
         self.occupied[j] = _Disk(np.array(robot.goal[:2], float),
                                  robot.safety_radius + CLEARANCE_MARGIN)
         self.done[j] = True
@@ -318,7 +333,7 @@ class _GreedyOrder:
             return False
         cell, switch = chosen
         self.can_switch[j] = self.can_switch[j] or switch
-        self.steps.append(Step(j, np.array(cell, float), None, self._others(j)))
+        self.steps.append(Step(j, np.array(cell, float), None, self._others(j), (m, labels)))
         self.occupied[j] = _Disk(cell, self.w.D[j])
         self.parked[j] += 1
         self.moves.append(f"{self.robots[j].id} parks at ({cell[0]:.2f}, {cell[1]:.2f})")

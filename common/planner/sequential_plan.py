@@ -28,7 +28,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -95,22 +94,13 @@ def _on_circle(centre, rotation: int, radius: float, heading: float) -> np.ndarr
 
 
 class _Mover:
-    """Centre paths of one robot's slides, the others standing as the witness has them."""
+    """Centre paths of one robot's slide, the others standing as the witness had them (its
+    step's margin grid and free parts, as the certificate found them)."""
 
-    def __init__(self, w: _Witness, j: int, others):
-        self.w, self.j = w, j
-        self.others = list(others)
-        sp = w.space
-        self.margin = w.margin_grid(j, self.others)
-        self.free, _ = ndimage.label(self.margin >= sp.lipschitz_slack + SLACK,
-                                     structure=np.ones((3, 3)))
-
-    def exact_margin(self, points: np.ndarray) -> np.ndarray:
-        w, j = self.w, self.j
-        m = w.space.field.clearance(points) - w.D[j]
-        for d in self.others:
-            m = np.minimum(m, np.hypot(*(points - d.centre).T) - w.D[j] - d.radius)
-        return m
+    def __init__(self, w: _Witness, step: Step):
+        self.w, self.j = w, step.robot
+        self.others = list(step.others.values())
+        self.margin, self.free = step.grid
 
     def segment_free(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Whether the disk's centre can move straight from a to b (1-Lipschitz margin,
@@ -119,16 +109,10 @@ class _Mover:
         n = max(2, int(math.ceil(np.hypot(*(b - a)) / step)) + 1)
         pts = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
         gap = np.hypot(*(b - a)) / (n - 1)
-        return bool(np.all(self.exact_margin(pts) >= 0.5 * gap + SLACK))
+        return bool(np.all(self.w.margins(self.j, pts, self.others) >= 0.5 * gap + SLACK))
 
     def _attached(self, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Flat indices of the free cells a centre at `point` joins by a free segment, and
-        the segments' lengths (the certificate's `attach`)."""
-        sp = self.w.space
-        d = np.hypot(sp.gx - point[0], sp.gy - point[1])
-        near = (d <= 3 * sp.step) & (self.free > 0) & (self.margin >= d + SLACK)
-        idx = np.flatnonzero(near.ravel())
-        return idx, d.ravel()[idx]
+        return self.w.attached_cells(point, self.margin, self.free)
 
     def centre_path(self, a: np.ndarray, b: np.ndarray) -> list[np.ndarray] | None:
         """A chain of centres from a to b through free cells, shortened; None if none."""
@@ -298,14 +282,14 @@ def plan_sequentially(scenario: Scenario, certificate: Certificate | None = None
                            else certify(scenario, waiting=held))
     if not cert.ok or any(step.robot in keep for step in cert.steps):
         return None
-    w = _Witness(scenario)
+    w = cert.witness
     robots = scenario.robots
     moving = [i for i in range(len(robots)) if i not in keep]
     start = {i: np.asarray(_start_centre(w, i, cert.start_rotations[i]), float) for i in moving}
     where = dict(start)
     slides = []         # per step: its _Mover and its chain of centres
     for step in cert.steps:
-        mover = _Mover(w, step.robot, step.others.values())
+        mover = _Mover(w, step)
         path = mover.centre_path(where[step.robot], np.asarray(step.target, float))
         if path is None:
             return None
