@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -80,6 +80,7 @@ def test_an_uncertified_scenario_has_no_witness_plan():
 @settings(max_examples=200, deadline=None)
 @given(st.floats(-3, 3), st.floats(-3, 3), st.sampled_from([1, -1]), st.sampled_from([1, -1]),
        st.floats(0.05, 0.5), st.floats(-math.pi, math.pi))
+@example(3.0, -1e-05, 1, 1, 0.25, -1e-05)   # a 2.5 um start arc: its curvature was noise
 def test_common_tangents_touch_both_circles_and_the_arcs_are_exact(x, y, ra, rb, radius, h_in):
     """Every tangent the planner joins circles with is one (both ends on their circles, the
     direction perpendicular to both radii), and the rational quadratic arcs lie on the circle:

@@ -36,6 +36,7 @@ from common.world.model import Scenario
 from .certificate import SLACK, Certificate, Step, _Witness, certify
 
 MOVE_GAP = 0.2      # s between one robot's move ending and the next one's beginning
+MIN_ARC = 1e-5      # m: a shorter arc is left out of the curve (_nurbs)
 
 
 @dataclass
@@ -395,11 +396,19 @@ def _schedule(scenario, w, steps: list[Step], step_ends: list[int], pieces: dict
 
 def _nurbs(segs, radius: float, turns: dict[int, int]):
     """Control points, weights, knots and length of the arcs and lines, as a degree-2
-    rational curve with a double knot between pieces (exact circles and segments)."""
+    rational curve with a double knot between pieces (exact circles and segments). An arc
+    shorter than MIN_ARC is left out (its curvature would be rounding noise): the line after
+    it starts where it began, or the line before it, at the curve's end, ends where it ended."""
     beziers: list[tuple[np.ndarray, np.ndarray, np.ndarray, float, float]] = []
+    here = None        # where the curve is so far
     for idx, arc, line in segs:
         sweep = arc.sweep + 2 * math.pi * turns.get(idx, 0)
-        if sweep > 1e-9:
+        start = _on_circle(arc.centre, arc.rotation, radius, arc.heading)
+        end = _on_circle(arc.centre, arc.rotation, radius, arc.heading + arc.rotation * sweep)
+        here = start if here is None else here
+        # (at the curve's end a short arc stays unless a line before it can take its place)
+        ends_on_line = line is None and bool(beziers) and beziers[-1][3] == 1.0  # a line's
+        if radius * sweep >= MIN_ARC or (line is None and not ends_on_line and sweep > 1e-9):
             parts = max(1, int(math.ceil(sweep / (math.pi / 2) - 1e-9)))
             step = sweep / parts
             h = arc.heading
@@ -410,10 +419,15 @@ def _nurbs(segs, radius: float, turns: dict[int, int]):
                 p1 = p0 + radius * math.tan(step / 2) * _dir(h)
                 beziers.append((p0, p1, p2, math.cos(step / 2), radius * step))
                 h = h2
+            here = beziers[-1][2]
+        elif ends_on_line and radius * sweep > 0.0:
+            here = beziers.pop()[0]           # the last line, to the curve's end instead
+            line = _Line(here, end)
         if line is not None:
-            seg = float(np.hypot(*(line.b - line.a)))
+            seg = float(np.hypot(*(line.b - here)))
             if seg > 1e-9:
-                beziers.append((line.a, 0.5 * (line.a + line.b), line.b, 1.0, seg))
+                beziers.append((here, 0.5 * (here + line.b), line.b, 1.0, seg))
+                here = line.b
     ctrl = [beziers[0][0]]
     wts = [1.0]
     for p0, p1, p2, w1, _ in beziers:
