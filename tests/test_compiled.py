@@ -317,3 +317,14 @@ def test_the_compiled_decode_equals_the_encodings_exactly():
     assert np.array_equal(points, want_points) and np.array_equal(weights, want_weights)
     assert np.array_equal(speed, want_speed)
     assert np.array_equal(departure, enc.departures(x))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(-1.0, 1.0), st.floats(1e-9, 4.0))
+def test_the_turning_terms_shortcut_skips_only_zero_terms(c, allowed):
+    """The turning term skips acos where (pi^2 / 2)(1 - c) bounds acos(c)^2 within `allowed`:
+    there max(0, acos(c) - allowed) is 0, so the shortcut changes no result."""
+    import math
+    bound = kernels._HALF_PI_SQUARED * (1.0 - c) * (1.0 + 1e-12)
+    if bound <= allowed * allowed:
+        assert max(0.0, math.acos(c) - allowed) == 0.0

@@ -80,3 +80,118 @@ def test_compiled_deb_order_pick_equals_numpys_lexsort(n, seed):
     cost = rng.choice(choices, n) + rng.integers(0, 3, n)
     viol = rng.choice(choices, n)
     assert best_index(cost, viol) == deb_order(cost, viol)[0]
+
+
+def _numpy_generation_trials(rng, pop, archive, memory_f, memory_cr, cost, viol, m, p_num,
+                             lower, upper):
+    """The numpy draws and expressions common.planner.lshade_kernels.generation_trials
+    replaced (LshadeCop._trials before it was compiled)."""
+    from common.planner.lshade import TERMINAL_CR
+    n = len(pop)
+    r = rng.integers(0, len(memory_f), m)
+    mu_f, mu_cr = memory_f[r], memory_cr[r]
+    cr = np.clip(rng.normal(mu_cr, 0.1), 0.0, 1.0)
+    cr[mu_cr == TERMINAL_CR] = 0.0
+    f = mu_f + 0.1 * rng.standard_cauchy(m)
+    bad = np.flatnonzero(f <= 0.0)
+    while bad.size:
+        f[bad] = mu_f[bad] + 0.1 * rng.standard_cauchy(bad.size)
+        bad = bad[f[bad] <= 0.0]
+    np.minimum(f, 1.0, out=f)
+    pbest = deb_order(cost, viol)[rng.integers(0, p_num, m)]
+    r1 = rng.integers(0, n - 1, m)
+    r2 = rng.integers(0, n + len(archive) - 2, m)
+    rand = rng.random((m, pop.shape[1]))
+    forced = rng.integers(0, pop.shape[1], m)
+    u, _ = _numpy_trials(pop, archive, f, cr, pbest, r1, r2, rand, forced, lower, upper)
+    return u, f, cr
+
+
+@settings(max_examples=120, deadline=None)
+@given(st.integers(4, 150), st.integers(0, 300), st.integers(1, 12), st.integers(1, 8),
+       st.integers(0, 2**32 - 1), st.floats(0.0, 1.0))
+def test_compiled_generation_draws_what_numpy_drew(n, n_arc, d, memory, seed, cut):
+    """The trial vectors, F and CR of a generation, and the generator's state after it, are
+    those of the numpy draws: numba's Generator shares the stream and its algorithms."""
+    from common.planner.lshade import TERMINAL_CR
+    from common.planner.lshade_kernels import generation_trials
+
+    setup = np.random.default_rng(seed)
+    lower, upper = -setup.random(d) * 3, setup.random(d) * 3
+    pop = lower + setup.random((n, d)) * (upper - lower)
+    archive = lower + setup.random((n_arc, d)) * (upper - lower)
+    memory_f = setup.choice([0.5, 0.05, 0.9, 1e-3], memory)   # small M_F: F redrawn often
+    memory_cr = setup.choice([0.5, TERMINAL_CR, 0.0, 1.0], memory)
+    choices = np.array([0.0, 0.0, 0.5, 1.0, np.inf])
+    cost, viol = setup.choice(choices, n) + setup.integers(0, 2, n), setup.choice(choices, n)
+    m = max(1, int(round(cut * n)))
+    p_num = min(n, max(2, int(np.floor(0.11 * n + 0.5))))
+    a, b = np.random.default_rng(seed + 1), np.random.default_rng(seed + 1)
+    got = generation_trials(a, pop, archive, memory_f, memory_cr, cost, viol, m, p_num,
+                            TERMINAL_CR, lower, upper)
+    want = _numpy_generation_trials(b, pop, archive, memory_f, memory_cr, cost, viol, m, p_num,
+                                    lower, upper)
+    for g, w in zip(got, want):
+        assert np.array_equal(g, w)
+    assert a.bit_generator.state == b.bit_generator.state
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(1, 400), st.integers(0, 2**32 - 1))
+def test_compiled_deb_order_equals_numpys_lexsort(n, seed):
+    """Stable, ties in order of index: the whole order, not only its first."""
+    from common.planner.lshade_kernels import deb_order as compiled_order
+
+    rng = np.random.default_rng(seed)
+    choices = np.array([0.0, -0.0, 0.25, 1.0, np.inf])
+    cost = rng.choice(choices, n) + rng.integers(0, 3, n)
+    viol = rng.choice(choices, n)
+    assert np.array_equal(compiled_order(cost, viol), deb_order(cost, viol))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 10_000), st.floats(0.0, 1.0), st.integers(0, 2**32 - 1))
+def test_sorted_sample_draws_what_numpys_choice_draws(n, fraction, seed):
+    """np.sort(rng.choice(n, k, replace=False)), and the same generator state after."""
+    from common.planner.lshade_kernels import sorted_sample
+
+    k = int(round(fraction * n))
+    a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+    assert np.array_equal(sorted_sample(a, n, k), np.sort(b.choice(n, k, replace=False)))
+    assert a.bit_generator.state == b.bit_generator.state
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(4, 120), st.integers(0, 200), st.integers(0, 60), st.integers(0, 300),
+       st.integers(0, 2**32 - 1))
+def test_end_of_generation_equals_the_numpy_archive_and_reduction(n, n_arc, n_parents, cap,
+                                                                 seed):
+    """Archive insertion (append, then random slots), population reduction and the archive's
+    random cut, as the numpy code before end_generation did them."""
+    from common.planner.lshade_kernels import end_generation
+
+    setup = np.random.default_rng(seed)
+    d = 3
+    pop, archive = setup.random((n, d)), setup.random((n_arc, d))
+    parents = setup.random((n_parents, d))
+    choices = np.array([0.0, 0.0, 0.5, 1.0, np.inf])
+    cost, viol = setup.choice(choices, n) + setup.integers(0, 2, n), setup.choice(choices, n)
+    target = int(setup.integers(1, n + 1))
+    cap_after = int(setup.integers(0, cap + 1))
+    a, b = np.random.default_rng(seed + 1), np.random.default_rng(seed + 1)
+    got = end_generation(a, archive.copy(), parents, cap, pop, cost, viol, target, cap_after)
+    want_archive = archive.copy()
+    if cap > 0:
+        room = max(0, cap - len(want_archive))
+        head, tail = parents[:room], parents[room:]
+        if len(head):
+            want_archive = np.concatenate((want_archive, head))
+        if len(tail):
+            want_archive[b.integers(0, cap, len(tail))] = tail
+    keep = np.sort(deb_order(cost, viol)[:target]) if n > target else np.arange(n)
+    if len(want_archive) > cap_after:
+        want_archive = want_archive[np.sort(b.choice(len(want_archive), cap_after,
+                                                     replace=False))]
+    for g, w in zip(got, (want_archive, pop[keep], cost[keep], viol[keep])):
+        assert np.array_equal(g, w)
+    assert a.bit_generator.state == b.bit_generator.state

@@ -28,6 +28,7 @@ from common.compiled import CompiledUnavailable, njit
 # h1 is also refined around local minima of the parametric speed below this fraction of its
 # mean: a near-cusp whose curvature spike is narrower than a sample gap (problem._REFINE_SLOW)
 REFINE_SLOW = 0.25
+_HALF_PI_SQUARED = 0.5 * math.pi * math.pi
 
 
 def compact_basis(stacked: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -278,6 +279,10 @@ def _turning_term(speed, tx, ty, arc, stationary, km):
             ux1, uy1 = tx[s] / speed[s], ty[s] / speed[s]
             c = min(max(ux1 * ux0 + uy1 * uy0, -1.0), 1.0)
             allowed = 1.05 * km * (arc[s] - arc[s - 1]) + 1e-9
+            # acos(c)^2 <= (pi^2 / 2)(1 - c) (asin t <= pi t / 2 on [0, 1]): where that bound
+            # is within `allowed`, the term is 0 without the acos, a fifth of a sample's time
+            if _HALF_PI_SQUARED * (1.0 - c) * (1.0 + 1e-12) <= allowed * allowed:
+                continue
             turning += max(0.0, math.acos(c) - allowed)
     return turning
 

@@ -52,7 +52,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from common.planner.lshade_kernels import best_index, clean_fitness, select, trial_vectors
+from common.planner.lshade_kernels import (best_index, clean_fitness, end_generation,
+                                           generation_trials, select, survivors)
 
 TERMINAL_CR = -1.0  # the terminal value of M_CR (the paper's "bottom"): individuals then use CR = 0
 
@@ -245,38 +246,13 @@ class LshadeCop:
         return X[:n]
 
     def _trials(self) -> np.ndarray:
-        rng = self.rng
-        pop = self.population
-        n, d = pop.shape
+        n = len(self.population)
         m = min(n, self.max_nfe - self.nfe)  # the last generation asks for what the budget allows
-
-        # parameters from the historical memory
-        r = rng.integers(0, self.memory_size, m)
-        mu_f = self.memory_f[r]
-        mu_cr = self.memory_cr[r]
-        cr = np.clip(rng.normal(mu_cr, 0.1), 0.0, 1.0)
-        cr[mu_cr == TERMINAL_CR] = 0.0
-        f = mu_f + 0.1 * rng.standard_cauchy(m)
-        bad = np.flatnonzero(f <= 0.0)
-        while bad.size:
-            f[bad] = mu_f[bad] + 0.1 * rng.standard_cauchy(bad.size)
-            bad = bad[f[bad] <= 0.0]
-        np.minimum(f, 1.0, out=f)
-
-        # p-best, r1, r2 (drawn here; trial_vectors skips i and r1 as the reference does)
         p_num = min(n, max(2, _round(self.p_best * n)))
-        order = deb_order(self.population_cost, self.population_violation)
-        pbest = order[rng.integers(0, p_num, m)]
-        r1 = rng.integers(0, n - 1, m)
-        r2 = rng.integers(0, n + len(self.archive) - 2, m)
-        # binomial crossover with one forced component, out-of-box components halfway back
-        rand = rng.random((m, d))
-        forced = rng.integers(0, d, m)
-        u = trial_vectors(pop, self.archive, f, cr, pbest, r1, r2, rand, forced,
-                          self.lower, self.upper)
-
-        self._trial_f = f
-        self._trial_cr = cr
+        u, self._trial_f, self._trial_cr = generation_trials(
+            self.rng, self.population, self.archive, self.memory_f, self.memory_cr,
+            self.population_cost, self.population_violation, m, p_num, TERMINAL_CR,
+            self.lower, self.upper)
         return u
 
     # ------------------------------------------------------------------ tell
@@ -307,17 +283,27 @@ class LshadeCop:
             update_memory(self.memory_f, self.memory_cr, self.memory_pos,
                           self._trial_f[s], self._trial_cr[s], improvement)
             self.memory_pos = (self.memory_pos + 1) % self.memory_size
-            self._archive_insert(parents)
         self.generation += 1
         self._trial_f = self._trial_cr = None
-        self._reduce_population()
+        # the parents to the archive, then linear population size reduction
+        if len(self.archive) + len(parents) > 10_000:   # past sorted_sample's match of numpy
+            self._archive_insert(parents)
+            self._reduce_population()
+            return
+        size = min(self.pop_size, self.planned_pop_size())
+        self.archive, self.population, self.population_cost, self.population_violation = \
+            end_generation(self.rng, self.archive, parents, self.archive_capacity,
+                           self.population, self.population_cost, self.population_violation,
+                           size, _round(self.archive_rate * size))
 
     def _update_best(self, X: np.ndarray, c: np.ndarray, vio: np.ndarray) -> None:
         i = int(best_index(c, vio))
-        if self.best_x is None or deb_better(c[i], vio[i], self.best_cost, self.best_violation):
+        cost, violation = float(c[i]), float(vio[i])
+        if self.best_x is None or (violation < self.best_violation or (
+                violation == self.best_violation and cost < self.best_cost)):   # Deb's rules
             self.best_x = X[i].copy()
-            self.best_cost = float(c[i])
-            self.best_violation = float(vio[i])
+            self.best_cost = cost
+            self.best_violation = violation
 
     def _archive_insert(self, parents: np.ndarray) -> None:
         """Append while there is room, then each further parent overwrites a random slot."""
@@ -335,10 +321,8 @@ class LshadeCop:
     def _reduce_population(self) -> None:
         target = self.planned_pop_size()
         if self.pop_size > target:
-            keep = np.sort(deb_order(self.population_cost, self.population_violation)[:target])
-            self.population = self.population[keep]
-            self.population_cost = self.population_cost[keep]
-            self.population_violation = self.population_violation[keep]
+            self.population, self.population_cost, self.population_violation = survivors(
+                self.population, self.population_cost, self.population_violation, target)
         cap = self.archive_capacity
         if len(self.archive) > cap:
             keep = np.sort(self.rng.choice(len(self.archive), cap, replace=False))

@@ -101,3 +101,123 @@ def clean_fitness(cost, viol):
         elif viol[i] < 0:
             negative = True
     return negative
+
+
+@njit(cache=True, nogil=True)
+def _deb_less(cost, viol, a, b):
+    return viol[a] < viol[b] or (viol[a] == viol[b] and cost[a] < cost[b])
+
+
+@njit(cache=True, nogil=True)
+def deb_order(cost, viol):
+    """Indices best-first by Deb's order, stable: what np.lexsort((cost, viol)) gives (a
+    bottom-up merge sort; cost and violation hold no NaN, clean_fitness saw to that)."""
+    n = cost.shape[0]
+    order = np.arange(n)
+    spare = np.empty(n, np.int64)
+    width = 1
+    while width < n:
+        for lo in range(0, n, 2 * width):
+            mid, hi = min(lo + width, n), min(lo + 2 * width, n)
+            i, j = lo, mid
+            for k in range(lo, hi):
+                # the right run's head goes first only if strictly better: equal keys keep order
+                if j < hi and (i >= mid or _deb_less(cost, viol, order[j], order[i])):
+                    spare[k] = order[j]
+                    j += 1
+                else:
+                    spare[k] = order[i]
+                    i += 1
+        order, spare = spare, order
+        width *= 2
+    return order
+
+
+@njit(cache=True, nogil=True)
+def generation_trials(rng, pop, archive, memory_f, memory_cr, cost, viol, m, p_num,
+                      terminal_cr, lower, upper):
+    """One generation's trial vectors for the first m rows of `pop`, with the random numbers
+    drawn from `rng` here, in the order and shapes LSHADE-COP always drew them (numba's
+    Generator shares the numpy Generator's stream and produces the same numbers): memory slots,
+    CR ~ N(M_CR, 0.1), F ~ Cauchy(M_F, 0.1) redrawn while <= 0, the p-best, r1, r2, the
+    crossover uniforms and the forced components. Returns (trials, F, CR)."""
+    n, d = pop.shape
+    slot = rng.integers(0, memory_f.shape[0], m)
+    gauss = rng.standard_normal(m)
+    cr = np.empty(m)
+    mu_f = np.empty(m)
+    for i in range(m):
+        mu_cr = memory_cr[slot[i]]
+        mu_f[i] = memory_f[slot[i]]
+        value = mu_cr + 0.1 * gauss[i]
+        cr[i] = 0.0 if mu_cr == terminal_cr else min(max(value, 0.0), 1.0)
+    f = mu_f + 0.1 * rng.standard_cauchy(m)
+    bad = np.flatnonzero(f <= 0.0)
+    while bad.size:
+        again = rng.standard_cauchy(bad.size)
+        for k in range(bad.size):
+            f[bad[k]] = mu_f[bad[k]] + 0.1 * again[k]
+        bad = bad[f[bad] <= 0.0]
+    for i in range(m):
+        if f[i] > 1.0:
+            f[i] = 1.0
+    order = deb_order(cost, viol)
+    pbest = order[rng.integers(0, p_num, m)]
+    r1 = rng.integers(0, n - 1, m)
+    r2 = rng.integers(0, n + archive.shape[0] - 2, m)
+    rand = rng.random((m, d))
+    forced = rng.integers(0, d, m)
+    return trial_vectors(pop, archive, f, cr, pbest, r1, r2, rand, forced, lower, upper), f, cr
+
+
+@njit(cache=True, nogil=True)
+def sorted_sample(rng, n, k):
+    """k of range(n) without replacement, ascending: np.sort(rng.choice(n, k, replace=False))
+    for n <= 10000, drawing what numpy draws (Floyd's algorithm, then the shuffle numpy
+    applies to its result, whose order the sort discards)."""
+    chosen = np.zeros(n, np.bool_)
+    for j in range(n - k, n):
+        value = rng.integers(0, j + 1)
+        if chosen[value]:
+            value = j
+        chosen[value] = True
+    for i in range(k - 1, 0, -1):
+        rng.integers(0, i + 1)
+    return np.flatnonzero(chosen)
+
+
+@njit(cache=True, nogil=True)
+def survivors(pop, cost, viol, target):
+    """The best `target` rows by Deb's order, in their population order (linear population
+    size reduction: np.sort(np.lexsort((cost, viol))[:target]) as rows, costs, violations)."""
+    keep = np.zeros(cost.shape[0], np.bool_)
+    order = deb_order(cost, viol)
+    for k in range(target):
+        keep[order[k]] = True
+    rows = np.flatnonzero(keep)
+    return pop[rows], cost[rows], viol[rows]
+
+
+@njit(cache=True, nogil=True)
+def end_generation(rng, archive, parents, capacity, pop, cost, viol, target, capacity_after):
+    """The end of a generation after selection: the replaced parents go to the archive
+    (appended while it holds fewer than `capacity`, then each overwrites a random slot: the
+    last write wins), the population shrinks to its `target` best, and the archive is cut at
+    random to `capacity_after`. Returns (archive, population, costs, violations)."""
+    if capacity > 0 and parents.shape[0] > 0:
+        room = min(max(0, capacity - archive.shape[0]), parents.shape[0])
+        if room > 0:
+            grown = np.empty((archive.shape[0] + room, archive.shape[1]))
+            grown[:archive.shape[0]] = archive
+            grown[archive.shape[0]:] = parents[:room]
+            archive = grown
+        rest = parents.shape[0] - room
+        if rest > 0:
+            slots = rng.integers(0, capacity, rest)
+            for k in range(rest):
+                archive[slots[k]] = parents[room + k]
+    if pop.shape[0] > target:
+        pop, cost, viol = survivors(pop, cost, viol, target)
+    if archive.shape[0] > capacity_after:
+        archive = archive[sorted_sample(rng, archive.shape[0], capacity_after)]
+    return archive, pop, cost, viol
