@@ -15,7 +15,9 @@ from dataclasses import replace
 
 import zenoh
 
+from common import compiled
 from common.planner.agent import AgentCore
+from common.planner.kernels import CompiledUnavailable, warm
 from common.curves.encoding import Curve
 from common.world.scenario import ScenarioError, scenario_from_dict
 from common.wire import protocol as P
@@ -71,6 +73,14 @@ class AgentService(Worker):
         robot = msg["robot"]
         if not 0 <= robot < len(scenario.robots):
             self.to_coordinator("error", reason=f"robot index {robot} out of range")
+            return
+        try:
+            # Loaded here, not at start: `mapp run` starts its agents while it compiles (or
+            # loads) the evaluator itself, so that their imports overlap its compiling, and
+            # assigns them only once numba's cache holds every kernel.
+            warm(route_seeds=False)
+        except CompiledUnavailable as exc:
+            self.to_coordinator("error", reason=f"agent {self.id}: {exc}")
             return
         self.core = AgentCore(scenario, robot)
         self.core.geometry.compiled_field   # the clearance grid, before the first request
@@ -202,11 +212,8 @@ class AgentService(Worker):
 
 def main(argv: list[str] | None = None) -> int:
     args = worker_arguments("mapp-agent", __doc__.splitlines()[0]).parse_args(argv)
-    from common.planner.kernels import CompiledUnavailable, warm
-    try:
-        warm(route_seeds=False)   # fail here, not inside the first request
-    except CompiledUnavailable as exc:
-        print(f"mapp-agent: {exc}", file=sys.stderr)
+    if compiled.import_error() is not None:   # fail here, not inside the first request
+        print(f"mapp-agent: {compiled.unavailable_reason()}", file=sys.stderr)
         return 1
     return run_worker("mapp-agent", args, lambda session, worker_id: AgentService(
         session, args.run_id, worker_id, idle_timeout=args.idle_timeout))

@@ -8,6 +8,7 @@ import socket
 import sys
 import time
 from collections import deque
+from typing import NoReturn
 
 import zenoh
 
@@ -168,7 +169,8 @@ def worker_arguments(prog: str, description: str) -> argparse.ArgumentParser:
 
 
 def run_worker(prog: str, args: argparse.Namespace, make_service) -> int:
-    """Validate the shared arguments, open the session, serve; exit codes as in docs/formats.md."""
+    """Validate the shared arguments, open the session, serve, end the process (`exit_now`);
+    exit codes as in docs/formats.md."""
     if not P.RUN_ID.match(args.run_id):
         log(f"{prog}: --run-id: {args.run_id!r} must match [A-Za-z0-9_-]{{1,64}}")
         return 2
@@ -180,9 +182,24 @@ def run_worker(prog: str, args: argparse.Namespace, make_service) -> int:
         return 2
     try:
         with open_session(config) as session:
-            return make_service(session, args.worker_id or default_worker_id()).serve()
+            code = make_service(session, args.worker_id or default_worker_id()).serve()
     except KeyboardInterrupt:
-        return 0
+        code = 0
     except zenoh.ZError as exc:
         log(f"{prog}: zenoh: {exc}")
-        return 1
+        code = 1
+    exit_now(code)
+
+
+def exit_now(code: int) -> NoReturn:
+    """End the process now that its session is closed: flush the output and skip the
+    interpreter's teardown of numba's compiled functions and the imported modules, which costs
+    a worker about 0.2 s CPU, at the end of a run, when the coordinator writes its outputs
+    (eight agents on two cores: 0.8 s of wall time). Nothing is left to clean up: the worker
+    writes no files, and its session was closed on leaving `open_session`."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):   # a closed or broken pipe: nothing more to say
+            pass
+    os._exit(code)

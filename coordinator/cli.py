@@ -117,7 +117,10 @@ def cmd_run(args) -> int:
     from common.planner.pose_ends import tight_poses
     for line in tight_poses(scenario):
         progress.note(f"mapp run: note: {line}")
-    problem = compile_evaluator(progress)
+    # Over zenoh the agents start first and the evaluator is compiled while they import
+    # (run_embedded); numba must be importable before any of them starts.
+    problem = (compile_evaluator(progress) if args.transport == "inprocess"
+               else evaluator_unavailable())
     if problem:
         print(f"mapp run: {problem}", file=sys.stderr)
         return EXIT_ERROR
@@ -206,6 +209,13 @@ def compile_evaluator(progress) -> str | None:
     return None
 
 
+def evaluator_unavailable() -> str | None:
+    """Why the compiled evaluator cannot run here, as far as numba's import tells (None: it
+    can; compile_evaluator finds out the rest)."""
+    from common import compiled
+    return compiled.unavailable_reason() if compiled.import_error() is not None else None
+
+
 def preload_figures() -> None:
     """Import matplotlib (about 0.5 s) in the background once the agents plan: the coordinator
     mostly waits for them, and under the ring schedule a core is idle. (Not earlier: the agents'
@@ -239,8 +249,14 @@ def run_embedded(scenario, progress, started, out: Path, agent_wait: float, trac
         progress.note(f"ROS 2 topics on the embedded router {endpoint} (--connect joins "
                       "rmw_zenohd's router instead)")
     with open_session(config) as session, planning.coordinator_presence(session, run_id):
-        supervisors = local_workers(endpoint, run_id, n, out / "logs", tracked=track is not None,
-                                    tracker_args=tracker_args, on_event=progress.note)
+        supervisors = local_workers(endpoint, run_id, n, out / "logs", on_event=progress.note)
+        problem = compile_evaluator(progress)   # while the agents import; they load it later
+        if problem:
+            supervisors[0].stop(grace=0.0)
+            raise RuntimeError(problem)
+        if track is not None:   # they load their kernels at start: only now is the cache full
+            supervisors += local_workers(endpoint, run_id, n, out / "logs", trackers=True,
+                                         tracker_args=tracker_args, on_event=progress.note)
 
         def tick():
             for sup in supervisors:
@@ -278,17 +294,15 @@ def run_embedded(scenario, progress, started, out: Path, agent_wait: float, trac
                 sup.stop(grace=5.0 if tracker_pool.told_stop else 0.0)
 
 
-def local_workers(endpoint: str, run_id: str, n: int, logs: Path, *, tracked: bool,
-                  tracker_args: list[str] | None, on_event) -> list:
-    """n agent processes, and n trackers for a tracked run (they start now and wait, so their
-    start-up overlaps planning): their supervisors, the agents' first."""
+def local_workers(endpoint: str, run_id: str, n: int, logs: Path, *, trackers: bool = False,
+                  tracker_args: list[str] | None = None, on_event) -> list:
+    """n agent processes (or trackers: for a tracked run they start before planning and wait,
+    so that their start-up overlaps it), as one supervisor in a list."""
     from .local import AgentSupervisor
-    supervisors = [AgentSupervisor(endpoint, run_id, n, logs, on_event=on_event)]
-    if tracked:
-        supervisors.append(AgentSupervisor(endpoint, run_id, n, logs,
-                                           module="agent_worker.tracker_service",
-                                           extra_args=tracker_args, on_event=on_event))
-    return supervisors
+    if not trackers:
+        return [AgentSupervisor(endpoint, run_id, n, logs, on_event=on_event)]
+    return [AgentSupervisor(endpoint, run_id, n, logs, module="agent_worker.tracker_service",
+                            extra_args=tracker_args, on_event=on_event)]
 
 
 if __name__ == "__main__":
