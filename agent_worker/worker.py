@@ -8,11 +8,10 @@ import socket
 import sys
 import time
 from collections import deque
-from typing import NoReturn
 
 import zenoh
 
-from common.process import peak_rss_mb
+from common.process import exit_now, peak_rss_mb
 from common.wire import protocol as P
 from common.wire.endpoint import Endpoint, Received
 from common.wire.session import config_from_env_and_args, open_session
@@ -190,16 +189,3 @@ def run_worker(prog: str, args: argparse.Namespace, make_service) -> int:
         code = 1
     exit_now(code)
 
-
-def exit_now(code: int) -> NoReturn:
-    """End the process now that its session is closed: flush the output and skip the
-    interpreter's teardown of numba's compiled functions and the imported modules, which costs
-    a worker about 0.2 s CPU, at the end of a run, when the coordinator writes its outputs
-    (eight agents on two cores: 0.8 s of wall time). Nothing is left to clean up: the worker
-    writes no files, and its session was closed on leaving `open_session`."""
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):   # a closed or broken pipe: nothing more to say
-            pass
-    os._exit(code)

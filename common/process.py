@@ -1,7 +1,10 @@
-"""Facts about the running process that every role reports."""
+"""The running process: facts every role reports, and how a command ends."""
 from __future__ import annotations
 
+import os
 import resource
+import sys
+from typing import NoReturn
 
 
 def peak_rss_mb() -> float:
@@ -19,3 +22,17 @@ def peak_rss_mb() -> float:
     except (OSError, ValueError, IndexError):
         pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
+
+
+def exit_now(code: int) -> NoReturn:
+    """End a command's process once its work is done: flush the output, then skip the
+    interpreter's teardown of numba's compiled functions, matplotlib and the other imported
+    modules (about 0.45 s for `mapp run`, 0.2 s CPU for each worker, spent while the others
+    finish). Only for a process whose files are written and closed and whose zenoh sessions
+    are closed: atexit handlers and unjoined threads do not run."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):   # a closed or broken pipe: nothing more to say
+            pass
+    os._exit(code)

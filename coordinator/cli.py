@@ -305,5 +305,12 @@ def local_workers(endpoint: str, run_id: str, n: int, logs: Path, *, trackers: b
                             extra_args=tracker_args, on_event=on_event)]
 
 
+def entry() -> None:
+    """The `mapp` command: main(), then the process ends without the interpreter's teardown
+    (common.process.exit_now); main() returns only once outputs and sessions are closed."""
+    from common.process import exit_now
+    exit_now(main())
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -144,5 +144,12 @@ def resumed(args, scenario: Scenario, checkpoint_path: Path,
     return coevo
 
 
+def entry() -> None:
+    """The `mapp-coordinator` command: main(), then the process ends without the interpreter's teardown
+    (common.process.exit_now); main() returns only once outputs and sessions are closed."""
+    from common.process import exit_now
+    exit_now(main())
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

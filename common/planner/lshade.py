@@ -95,7 +95,7 @@ def update_memory(memory_f: np.ndarray, memory_cr: np.ndarray, pos: int,
     M_CR[pos] becomes (and, once terminal, stays) TERMINAL_CR when max(S_CR) = 0.
     """
     imp = np.asarray(improvement, dtype=float)
-    if not np.all(np.isfinite(imp)):
+    if not np.isfinite(imp).all():
         imp = np.isinf(imp).astype(float)
     w = imp / imp.sum()
     memory_f[pos] = np.dot(w, s_f * s_f) / np.dot(w, s_f)
