@@ -195,3 +195,30 @@ def test_end_of_generation_equals_the_numpy_archive_and_reduction(n, n_arc, n_pa
     for g, w in zip(got, (want_archive, pop[keep], cost[keep], viol[keep])):
         assert np.array_equal(g, w)
     assert a.bit_generator.state == b.bit_generator.state
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(1, 60), st.integers(0, 5), st.integers(0, 2**32 - 1), st.booleans(),
+       st.sampled_from([0.0, 0.3, 2.0]))
+def test_compiled_epsilon_rank_equals_the_numpy_expressions(n, j, seed, pairwise, total):
+    """The epsilon epochs' ranking (common.planner.ranking.epsilon_rank), bit for bit."""
+    from common.planner.ranking import epsilon_rank
+
+    rng = np.random.default_rng(seed)
+    choices = np.array([0.0, 0.0, 0.1, 0.5, 3.0])
+    pairs = rng.choice(choices, (n, j))
+    temporal = pairs.sum(axis=1)
+    ranked = temporal + rng.choice(choices, n)
+    cost = 10 + rng.random(n) * 4
+    cost[rng.random(n) < 0.1] = np.nan
+    own, cap, levels = float(rng.choice(choices)), 12.0, rng.choice(choices, j)
+    penalised = ranked + 100.0 * np.maximum(0.0, cost - cap)
+    want = penalised
+    if total > 0.0:
+        within = penalised <= total
+        if pairwise:
+            within &= ((ranked - temporal <= own + 1e-12)
+                       & np.all(pairs <= levels + 1e-12, axis=1))
+        want = np.where(within, 0.0, penalised)
+    got = epsilon_rank(ranked, cost, temporal, pairs, total, own, levels, cap, pairwise, 100.0)
+    assert np.array_equal(got, want, equal_nan=True)

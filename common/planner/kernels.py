@@ -354,7 +354,10 @@ def warm(route_seeds: bool = True) -> None:
         x = np.tile(geometry.encodings[0].encode_at_reference(ref0), (3, 1))
         x[1, 0:8] = 0.3        # a bend: curvature peaks to refine
         x[2, 8:12] = 5.0
-        problem.evaluate(x)   # (and the clearance grid, kernels.clearance_grid)
+        ev = problem.evaluate(x)   # (and the clearance grid, kernels.clearance_grid)
+        from common.planner.ranking import epsilon_rank
+        epsilon_rank(ev.violation, ev.cost, ev.temporal, ev.pairs, 1.0, 1.0, ev.pairs[0], 1.0,
+                     True, 100.0)   # the epsilon epochs' ranking
         if route_seeds:
             geometry.guide(0)     # route seeds: route_fit.route_objective
         from common.planner.seed_plan import pair_conflicts

@@ -16,6 +16,7 @@ from typing import Protocol
 
 import numpy as np
 
+from common.compiled import njit
 from common.planner.constraints import ranking_weights, weighted
 from common.planner.problem import Evaluation
 from common.world.model import PlannerConfig, Scenario
@@ -112,12 +113,23 @@ class EpsilonLevel:
         (and of its own terms), so that every conflict is shared out; in sum, one conflict
         could be traded for another.
         """
-        penalised = ranked + _CAP_PENALTY * np.maximum(0.0, ev.cost - self.cap)
-        if self.total <= 0.0:
-            return penalised
-        within = penalised <= self.total
-        if self.pairwise:
-            # (a hair of slack: a term's fraction and a candidate's term are rounded apart)
-            within &= ((ranked - ev.temporal <= self.own + 1e-12)
-                       & np.all(ev.pairs <= self.pairs + 1e-12, axis=1))
-        return np.where(within, 0.0, penalised)
+        return epsilon_rank(ranked, ev.cost, ev.temporal, ev.pairs, self.total, self.own,
+                            self.pairs, self.cap, self.pairwise, _CAP_PENALTY)
+
+
+@njit(cache=True, nogil=True)
+def epsilon_rank(ranked, cost, temporal, pairs, total, own, pair_levels, cap, pairwise,
+                 penalty):
+    """EpsilonLevel.rank over a batch, compiled (one pass instead of a dozen small numpy
+    ones per generation; the same operations in the same order, so the same bits)."""
+    out = np.empty(ranked.shape[0])
+    for p in range(ranked.shape[0]):
+        over = cost[p] - cap
+        penalised = ranked[p] + penalty * (over if over > 0.0 or over != over else 0.0)
+        within = total > 0.0 and penalised <= total
+        if within and pairwise:
+            within = ranked[p] - temporal[p] <= own + 1e-12
+            for j in range(pairs.shape[1]):
+                within = within and pairs[p, j] <= pair_levels[j] + 1e-12
+        out[p] = 0.0 if within else penalised
+    return out
