@@ -328,3 +328,28 @@ def test_the_turning_terms_shortcut_skips_only_zero_terms(c, allowed):
     bound = kernels._HALF_PI_SQUARED * (1.0 - c) * (1.0 + 1e-12)
     if bound <= allowed * allowed:
         assert max(0.0, math.acos(c) - allowed) == 0.0
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10**6), boxes=st.integers(1, 8))
+def test_the_grids_bound_leaves_the_exact_clearance_unchanged(seed, boxes):
+    """h0's exact clearance skips the polygons beyond the grid's bound (interpolant + grid
+    error); at points all over the arena and beyond it, it equals the unbounded minimum."""
+    rng = np.random.default_rng(seed)
+    ws = Workspace(0.0, 0.0, float(rng.uniform(1.0, 4.0)), float(rng.uniform(1.0, 4.0)))
+    polygons = []
+    for _ in range(boxes):
+        cx, cy = rng.uniform(0, ws.xmax), rng.uniform(0, ws.ymax)
+        angles = np.sort(rng.uniform(0, 2 * np.pi, int(rng.integers(3, 7))))
+        radius = rng.uniform(0.05, 0.6)
+        polygons.append(tuple((float(cx + radius * np.cos(a)), float(cy + radius * np.sin(a)))
+                              for a in angles))
+    robots = (Robot("a", (0.1, 0.1, 0.0), (0.2, 0.1, 0.0)),)
+    geometry = ScenarioGeometry(Scenario("bound", ws, tuple(polygons), robots, PlannerConfig()))
+    bounds, grid, step, error, *edges = geometry.compiled_field
+    for x, y in rng.uniform(-0.2, 1.05, (400, 2)) * (ws.xmax, ws.ymax):
+        on_grid, approx = kernels._grid_clearance(x, y, bounds, grid, step)
+        bound = approx + error + 1e-9 if on_grid else np.inf
+        exact = kernels._clearance(x, y, bounds, *edges, np.inf)
+        assert exact <= bound
+        assert kernels._clearance(x, y, bounds, *edges, bound) == exact

@@ -94,17 +94,19 @@ def _wall_distance(x, y, ws):
 
 
 @njit(cache=True)
-def _clearance(qx, qy, ws, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes):
+def _clearance(qx, qy, ws, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes, bound):
     """Signed distance to the nearest wall or polygon (negative inside one), as
     ObstacleField.clearance. A polygon whose bounding box (xmin, ymin, xmax, ymax) is farther
-    than the nearest so far cannot be the nearest and is skipped; the minimum is unchanged.
+    than the nearest so far, or strictly farther than `bound` (at least the clearance; inf
+    where nothing is known), cannot be the nearest and is skipped; the minimum is unchanged.
     (Not inlined: it runs only where the grid cannot prove a point clear.)"""
     best = _wall_distance(qx, qy, ws)
     for k in range(offsets.shape[0] - 1):
         bx = max(max(boxes[k, 0] - qx, qx - boxes[k, 2]), 0.0)
         by = max(max(boxes[k, 1] - qy, qy - boxes[k, 3]), 0.0)
         box2 = bx * bx + by * by   # outside the box, the polygon is at least this far
-        if box2 > 0.0 and (best <= 0.0 or box2 >= best * best):
+        if box2 > 0.0 and (best <= 0.0 or box2 >= best * best
+                           or bound <= 0.0 or box2 > bound * bound):
             continue
         d2min = np.inf
         crossings = 0
@@ -137,26 +139,27 @@ def clearance_grid(xs, ys, ws, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes):
     out = np.empty((xs.shape[0], ys.shape[0]))
     for i in range(xs.shape[0]):
         for j in range(ys.shape[0]):
-            out[i, j] = _clearance(xs[i], ys[j], ws, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes)
+            out[i, j] = _clearance(xs[i], ys[j], ws, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes,
+                                   np.inf)
     return out
 
 
 @njit(cache=True, inline="always")
-def _grid_clear(x, y, needed, ws, grid, step, grid_error):
-    """Whether the bilinear clearance grid proves (x, y) at least `needed` clear (clearance is
-    1-Lipschitz, so the interpolant is within grid_error of it), as ObstacleField.shortfall."""
+def _grid_clearance(x, y, ws, grid, step):
+    """(whether (x, y) is on the clearance grid, its bilinear interpolant there). Clearance
+    is 1-Lipschitz, so the interpolant is within grid_error of it, as in
+    ObstacleField.shortfall."""
     nx, ny = grid.shape
     fx = (x - ws[0]) / step
     fy = (y - ws[1]) / step
     if not (fx >= 0 and fy >= 0 and fx <= nx - 1 and fy <= ny - 1):
-        return False
+        return False, np.inf
     ix = min(max(int(math.floor(fx)), 0), nx - 2)
     iy = min(max(int(math.floor(fy)), 0), ny - 2)
     ax = min(max(fx - ix, 0.0), 1.0)
     ay = min(max(fy - iy, 0.0), 1.0)
-    approx = ((1 - ax) * ((1 - ay) * grid[ix, iy] + ay * grid[ix, iy + 1])
-              + ax * ((1 - ay) * grid[ix + 1, iy] + ay * grid[ix + 1, iy + 1]))
-    return not approx - grid_error < needed
+    return True, ((1 - ax) * ((1 - ay) * grid[ix, iy] + ay * grid[ix, iy + 1])
+                  + ax * ((1 - ay) * grid[ix + 1, iy] + ay * grid[ix + 1, iy + 1]))
 
 
 @njit(cache=True)
@@ -231,9 +234,12 @@ def _clearance_term(x, y, arc, base_needed, ws, grid, step, grid_error, a, b, ab
         right = arc[s + 1] - arc[s] if s < n - 1 else 0.0
         needed = base_needed + 0.5 * max(left, right)
         if obstacles:
-            if not _grid_clear(x[s], y[s], needed, ws, grid, step, grid_error):
+            on_grid, approx = _grid_clearance(x[s], y[s], ws, grid, step)
+            if not on_grid or approx - grid_error < needed:   # the grid proves nothing
+                # the interpolant bounds the exact clearance: polygons beyond it are skipped
+                bound = approx + grid_error + 1e-9 if on_grid else np.inf
                 clearance = _clearance(x[s], y[s], ws, a, b, ab, inv_ab2, abx_per_dy, offsets,
-                                       boxes)
+                                       boxes, bound)
                 acc += max(0.0, needed - clearance)
         else:
             acc += max(0.0, needed - _wall_distance(x[s], y[s], ws))
