@@ -17,7 +17,7 @@ import zenoh
 
 from common import compiled
 from common.planner.agent import AgentCore
-from common.planner.kernels import CompiledUnavailable, warm
+from common.planner.warmup import CompiledUnavailable, warm
 from common.curves.encoding import Curve
 from common.world.scenario import ScenarioError, scenario_from_dict
 from common.wire import protocol as P

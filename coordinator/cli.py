@@ -196,7 +196,7 @@ def run_outcome(result, out: Path, progress, started: float, *, figures: bool) -
 def compile_evaluator(progress) -> str | None:
     """Compile the evaluator (or load it from numba's cache) before any agent starts, so that
     the agents load it instead of each compiling it; a reason where it cannot run here."""
-    from common.planner.kernels import CompiledUnavailable, warm
+    from common.planner.warmup import CompiledUnavailable, warm
     began = time.perf_counter()
     try:
         warm()

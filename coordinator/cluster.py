@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     if problem:
         print(f"mapp-coordinator: {problem}", file=sys.stderr)
         return 2
-    from common.planner.kernels import CompiledUnavailable, warm
+    from common.planner.warmup import CompiledUnavailable, warm
     try:
         warm()   # the coordinator evaluates complete solutions with the same kernels
     except CompiledUnavailable as exc:

@@ -6,5 +6,5 @@ import pytest
 def compiled_evaluator():
     """Compile the evaluator into numba's cache once, before any test starts agent processes:
     on a fresh clone, agents started by a test would otherwise each compile it at once."""
-    from common.planner.kernels import warm
+    from common.planner.warmup import warm
     warm()

@@ -138,6 +138,30 @@ def test_warm_module_compiles_into_the_given_cache(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "compiled evaluator ready" in done.stdout
     assert any((tmp_path / "cache").rglob("*.nbi"))   # numba's cache index files
+    # An agent loads what it needs from that cache: its runs (epsilon and Deb epochs, an
+    # obstacle field) compile nothing more.
+    script = """
+import numpy as np
+from common.planner import kernels, lshade_kernels, ranking, temporal_kernels, warmup
+from common.planner.agent import AgentCore
+from common.planner.messages import EvolveRequest, SharedCurve
+from common.world.scenario import load_scenario
+warmup.warm(route_seeds=False)
+sc = load_scenario("scenario3")
+core = AgentCore(sc, 0)
+refs = [e.straight_reference() for e in core.geometry.encodings]
+others = tuple(SharedCurve(j, 1, refs[j]) for j in range(1, len(refs)))
+for epoch in (0, 1, 9):
+    core.run(EvolveRequest(epoch, 0, SharedCurve(0, 1, refs[0]), others))
+compiled = [f"{m.__name__}.{n}" for m in (kernels, lshade_kernels, ranking, temporal_kernels)
+            for n, f in vars(m).items()
+            if hasattr(f, "stats") and sum(f.stats.cache_misses.values())]
+print("compiled:", compiled)
+"""
+    done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                          text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert "compiled: []" in done.stdout, done.stdout
 
 
 def test_default_cache_dir_is_per_user(monkeypatch, tmp_path):
@@ -163,8 +187,9 @@ def test_cache_dir_falls_back_to_the_temporary_folder_without_a_writable_home(mo
 
 def test_warm_without_numba_fails_with_one_line(monkeypatch):
     monkeypatch.setattr(compiled, "_IMPORT_ERROR", ImportError("No module named 'numba'"))
+    from common.planner.warmup import warm
     with pytest.raises(kernels.CompiledUnavailable) as info:
-        kernels.warm()
+        warm()
     assert "numba" in str(info.value) and "\n" not in str(info.value)
 
 

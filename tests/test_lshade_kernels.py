@@ -157,7 +157,8 @@ def test_sorted_sample_draws_what_numpys_choice_draws(n, fraction, seed):
 
     k = int(round(fraction * n))
     a, b = np.random.default_rng(seed), np.random.default_rng(seed)
-    assert np.array_equal(sorted_sample(a, n, k), np.sort(b.choice(n, k, replace=False)))
+    assert np.array_equal(np.flatnonzero(sorted_sample(a, n, k)),
+                          np.sort(b.choice(n, k, replace=False)))
     assert a.bit_generator.state == b.bit_generator.state
 
 

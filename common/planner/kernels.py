@@ -1,5 +1,5 @@
 """Compiled per-candidate evaluation of a robot's own terms (arc length, h0, h1), and the
-clearance grid; h2 is in common.planner.temporal_kernels. `warm()` compiles them all.
+clearance grid; h2 is in common.planner.temporal_kernels. common.planner.warmup compiles them all.
 
 The numpy evaluator (benchmarks/numpy_evaluator.py) is dominated by per-call overhead and
 dozens of small array passes per batch; these loops do the same arithmetic once per sample.
@@ -14,7 +14,7 @@ x86-64 host the machine code of these kernels holds no fused multiply-add: check
 which module loaded first. The arithmetic is +, -, *, /, sqrt and floor, which IEEE 754 rounds
 the same everywhere (hypot, from the C library, only for points outside the workspace).
 Compiled once per machine into numba's cache (`common._numba_cache` picks the folder);
-`warm()` fills it.
+`common.planner.warmup.warm()` fills it.
 """
 from __future__ import annotations
 
@@ -336,74 +336,6 @@ def timing_and_cost(arc, speed, departure, alpha1, alpha2, v_pref):
     return length, travel, arrival, cost
 
 
-def warm(route_seeds: bool = True) -> None:
-    """Compile (or load from the cache) every kernel with the argument types the planner uses;
-    `route_seeds=False` leaves out the route fit (an agent gets its route seeds with its
-    requests: computing one here cost it 0.4 s, scipy.optimize's import included).
-
-    Raises CompiledUnavailable with a one-line reason where numba cannot run."""
-    if compiled.import_error() is not None:
-        raise CompiledUnavailable(compiled.unavailable_reason())
-    from common.world.model import PlannerConfig, Robot, Scenario, Workspace
-    from common.planner.problem import RobotProblem
-    from common.planner.scenario_geometry import ScenarioGeometry
-    cfg = PlannerConfig(samples=20)
-    robots = (Robot("a", (0.3, 0.5, 0.0), (1.7, 0.5, 0.0)),
-              Robot("b", (1.7, 0.6, np.pi), (0.3, 0.6, np.pi)))
-    scenario = Scenario("warm-up", Workspace(0.0, 0.0, 2.0, 1.0),
-                        (((0.9, 0.1), (1.1, 0.1), (1.0, 0.3)),), robots, cfg)
-    try:
-        geometry = ScenarioGeometry(scenario)
-        ref0 = geometry.encodings[0].straight_reference()
-        ref1 = geometry.encodings[1].straight_reference()
-        problem = RobotProblem(geometry, 0, ref0, {1: ref1})
-        x = np.tile(geometry.encodings[0].encode_at_reference(ref0), (3, 1))
-        x[1, 0:8] = 0.3        # a bend: curvature peaks to refine
-        x[2, 8:12] = 5.0
-        ev = problem.evaluate(x)   # (and the clearance grid, kernels.clearance_grid)
-        from common.planner.ranking import epsilon_rank
-        epsilon_rank(ev.violation, ev.cost, ev.temporal, ev.pairs, 1.0, 1.0, ev.pairs[0], 1.0,
-                     True, 100.0)   # the epsilon epochs' ranking
-        if route_seeds:
-            geometry.guide(0)     # route seeds: route_fit.route_objective
-        from common.planner.seed_plan import pair_conflicts
-        a = np.zeros((2, 3))
-        pair_conflicts(a, a, a, a, np.ones((2, 2)))   # the seed plan's conflict table
-        from common.planner.lshade import LshadeCop
-        opt = LshadeCop(np.zeros(2), np.ones(2), max_nfe=16, rng=np.random.default_rng(0),
-                        pop_init=6)
-        while not opt.done:   # LSHADE-COP's generation steps (common.planner.lshade_kernels)
-            trial = opt.ask()
-            opt.tell(trial.sum(axis=1), np.zeros(len(trial)))
-        from common.tracking.nearest_segment import warm as warm_tracker
-        warm_tracker()        # the trackers' nearest-segment descent
-    except CompiledUnavailable:
-        raise
-    except Exception as exc:   # numba's own errors: unsupported platform, LLVM failures
-        raise CompiledUnavailable(
-            f"numba cannot compile the evaluator here: {type(exc).__name__}: "
-            f"{str(exc).splitlines()[0] if str(exc) else ''}") from exc
-
-
-def main(argv: list[str] | None = None) -> int:
-    import argparse
-    import sys
-    import time
-    parser = argparse.ArgumentParser(prog="python -m common.planner.kernels",
-                                     description="compile the evaluator into numba's cache")
-    parser.add_argument("--warm", action="store_true", help="compile now (the default)")
-    parser.parse_args(argv)
-    started = time.perf_counter()
-    try:
-        warm()
-    except CompiledUnavailable as exc:
-        print(f"mapp: {exc}", file=sys.stderr)
-        return 1
-    import os
-    print(f"compiled evaluator ready in {time.perf_counter() - started:.1f} s "
-          f"(cache {os.environ.get('NUMBA_CACHE_DIR')})")
-    return 0
-
-
-if __name__ == "__main__":
+if __name__ == "__main__":   # `python -m common.planner.kernels --warm`, as documented before
+    from common.planner.warmup import main
     raise SystemExit(main())

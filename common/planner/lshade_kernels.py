@@ -140,7 +140,10 @@ def generation_trials(rng, pop, archive, memory_f, memory_cr, cost, viol, m, p_n
     drawn from `rng` here, in the order and shapes LSHADE-COP always drew them (numba's
     Generator shares the numpy Generator's stream and produces the same numbers): memory slots,
     CR ~ N(M_CR, 0.1), F ~ Cauchy(M_F, 0.1) redrawn while <= 0, the p-best, r1, r2, the
-    crossover uniforms and the forced components. Returns (trials, F, CR)."""
+    crossover uniforms and the forced components. Returns (trials, F, CR).
+
+    Written as scalar loops: numba compiles whole-array expressions and fancy indexing into
+    much more code (seconds of compiling on a cold cache)."""
     n, d = pop.shape
     slot = rng.integers(0, memory_f.shape[0], m)
     gauss = rng.standard_normal(m)
@@ -151,18 +154,33 @@ def generation_trials(rng, pop, archive, memory_f, memory_cr, cost, viol, m, p_n
         mu_f[i] = memory_f[slot[i]]
         value = mu_cr + 0.1 * gauss[i]
         cr[i] = 0.0 if mu_cr == terminal_cr else min(max(value, 0.0), 1.0)
-    f = mu_f + 0.1 * rng.standard_cauchy(m)
-    bad = np.flatnonzero(f <= 0.0)
-    while bad.size:
-        again = rng.standard_cauchy(bad.size)
-        for k in range(bad.size):
-            f[bad[k]] = mu_f[bad[k]] + 0.1 * again[k]
-        bad = bad[f[bad] <= 0.0]
+    f = np.empty(m)
+    first = rng.standard_cauchy(m)
+    bad = np.empty(m, np.int64)
+    n_bad = 0
+    for i in range(m):
+        f[i] = mu_f[i] + 0.1 * first[i]
+        if f[i] <= 0.0:
+            bad[n_bad] = i
+            n_bad += 1
+    while n_bad:   # redrawn in order of index, all at once, as numpy did
+        again = rng.standard_cauchy(n_bad)
+        still = 0
+        for k in range(n_bad):
+            i = bad[k]
+            f[i] = mu_f[i] + 0.1 * again[k]
+            if f[i] <= 0.0:
+                bad[still] = i
+                still += 1
+        n_bad = still
     for i in range(m):
         if f[i] > 1.0:
             f[i] = 1.0
     order = deb_order(cost, viol)
-    pbest = order[rng.integers(0, p_num, m)]
+    pick = rng.integers(0, p_num, m)
+    pbest = np.empty(m, np.int64)
+    for i in range(m):
+        pbest[i] = order[pick[i]]
     r1 = rng.integers(0, n - 1, m)
     r2 = rng.integers(0, n + archive.shape[0] - 2, m)
     rand = rng.random((m, d))
@@ -171,19 +189,48 @@ def generation_trials(rng, pop, archive, memory_f, memory_cr, cost, viol, m, p_n
 
 
 @njit(cache=True, nogil=True)
+def _kept_rows(a, keep):
+    """The rows of the 2-D `a` where `keep` is True, in order (loops, as above)."""
+    count = 0
+    for i in range(keep.shape[0]):
+        count += keep[i]
+    out = np.empty((count, a.shape[1]))
+    k = 0
+    for i in range(a.shape[0]):
+        if keep[i]:
+            for j in range(a.shape[1]):
+                out[k, j] = a[i, j]
+            k += 1
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _kept(a, keep):
+    """The entries of the 1-D `a` where `keep` is True, in order."""
+    out = np.empty(a.shape[0])
+    k = 0
+    for i in range(a.shape[0]):
+        if keep[i]:
+            out[k] = a[i]
+            k += 1
+    return out[:k]
+
+
+@njit(cache=True, nogil=True)
 def sorted_sample(rng, n, k):
-    """k of range(n) without replacement, ascending: np.sort(rng.choice(n, k, replace=False))
-    for n <= 10000, drawing what numpy draws (Floyd's algorithm, then the shuffle numpy
-    applies to its result, whose order the sort discards)."""
+    """Which k of range(n) to keep, without replacement, as a mask: the members of
+    rng.choice(n, k, replace=False) for n <= 10000, drawing what numpy draws (Floyd's
+    algorithm, then the shuffle numpy applies to its result, whose order a mask discards).
+    Draws of size 1: one signature of Generator.integers (the scalar form compiles apart)."""
     chosen = np.zeros(n, np.bool_)
     for j in range(n - k, n):
-        value = rng.integers(0, j + 1)
+        value = rng.integers(0, j + 1, 1)[0]
         if chosen[value]:
             value = j
         chosen[value] = True
     for i in range(k - 1, 0, -1):
-        rng.integers(0, i + 1)
-    return np.flatnonzero(chosen)
+        rng.integers(0, i + 1, 1)
+    return chosen
 
 
 @njit(cache=True, nogil=True)
@@ -194,8 +241,7 @@ def survivors(pop, cost, viol, target):
     order = deb_order(cost, viol)
     for k in range(target):
         keep[order[k]] = True
-    rows = np.flatnonzero(keep)
-    return pop[rows], cost[rows], viol[rows]
+    return _kept_rows(pop, keep), _kept(cost, keep), _kept(viol, keep)
 
 
 @njit(cache=True, nogil=True)
@@ -204,20 +250,23 @@ def end_generation(rng, archive, parents, capacity, pop, cost, viol, target, cap
     (appended while it holds fewer than `capacity`, then each overwrites a random slot: the
     last write wins), the population shrinks to its `target` best, and the archive is cut at
     random to `capacity_after`. Returns (archive, population, costs, violations)."""
+    n_arc, d = archive.shape
     if capacity > 0 and parents.shape[0] > 0:
-        room = min(max(0, capacity - archive.shape[0]), parents.shape[0])
+        room = min(max(0, capacity - n_arc), parents.shape[0])
         if room > 0:
-            grown = np.empty((archive.shape[0] + room, archive.shape[1]))
-            grown[:archive.shape[0]] = archive
-            grown[archive.shape[0]:] = parents[:room]
+            grown = np.empty((n_arc + room, d))
+            for i in range(n_arc + room):
+                for j in range(d):
+                    grown[i, j] = archive[i, j] if i < n_arc else parents[i - n_arc, j]
             archive = grown
         rest = parents.shape[0] - room
         if rest > 0:
             slots = rng.integers(0, capacity, rest)
             for k in range(rest):
-                archive[slots[k]] = parents[room + k]
+                for j in range(d):
+                    archive[slots[k], j] = parents[room + k, j]
     if pop.shape[0] > target:
         pop, cost, viol = survivors(pop, cost, viol, target)
     if archive.shape[0] > capacity_after:
-        archive = archive[sorted_sample(rng, archive.shape[0], capacity_after)]
+        archive = _kept_rows(archive, sorted_sample(rng, archive.shape[0], capacity_after))
     return archive, pop, cost, viol
