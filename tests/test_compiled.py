@@ -204,18 +204,22 @@ def test_mapp_run_without_numba_stops_before_any_agent(monkeypatch, tmp_path, ca
     assert not (tmp_path / "out" / "plan.json").exists()
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(seed=st.integers(0, 10**6), oi=st.integers(1, 6), oj=st.integers(1, 6),
-       k=st.integers(1, 50))
-def test_seed_plan_conflict_table_equals_numpy(seed, oi, oj, k):
-    from common.planner.seed_plan import pair_conflicts
+       k=st.integers(1, 50), window=st.sampled_from([1, 3, 16, 64]))
+def test_seed_plan_conflict_table_equals_numpy(seed, oi, oj, k, window):
+    from common.planner.seed_plan import pair_conflicts, window_boxes
     rng = np.random.default_rng(seed)
     xi, yi, xj, yj = (rng.uniform(-1.0, 1.0, (o, k)) for o in (oi, oi, oj, oj))
+    xj += rng.choice([0.0, 1.0, 2.5])   # boxes overlapping, touching or apart
+    xj[:, int(rng.integers(0, k + 1)):] += rng.choice([0.0, 3.0])   # ... or only for a while
     need = rng.uniform(0.0, 1.5, (oi, oj))
     gx = xi[:, None] - xj[None, :]
     gy = yi[:, None] - yj[None, :]
     expected = (np.sqrt(gx * gx + gy * gy) < need[..., None]).any(axis=-1)
-    assert np.array_equal(pair_conflicts(xi, yi, xj, yj, need), expected)
+    got = pair_conflicts(xi, yi, xj, yj, need, window_boxes(xi, yi, window),
+                         window_boxes(xj, yj, window), window)
+    assert np.array_equal(got, expected)
 
 
 def _route_objective_numpy(fit, z):

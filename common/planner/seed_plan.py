@@ -85,20 +85,56 @@ def _waits(geometry: ScenarioGeometry) -> np.ndarray:
     return np.array(_PLAN_WAITS) * typical
 
 
+_WINDOW = 16   # instants per window of the conflict table's boxes
+
+
+def window_boxes(x: np.ndarray, y: np.ndarray, window: int = _WINDOW) -> np.ndarray:
+    """(O, W, 4): each option's box (xmin, ymin, xmax, ymax) over each window of `window`
+    instants (the last window padded with the last instant)."""
+    o, k = x.shape
+    pad = -k % window
+    x = np.concatenate([x, np.repeat(x[:, -1:], pad, axis=1)], axis=1).reshape(o, -1, window)
+    y = np.concatenate([y, np.repeat(y[:, -1:], pad, axis=1)], axis=1).reshape(o, -1, window)
+    return np.ascontiguousarray(
+        np.stack([x.min(axis=2), y.min(axis=2), x.max(axis=2), y.max(axis=2)], axis=2))
+
+
+def box_gap(a: np.ndarray, b: np.ndarray) -> float:
+    """The distance between the boxes (xmin, ymin, xmax, ymax) a and b: no point of one is
+    closer to a point of the other."""
+    gx = max(0.0, a[0] - b[2], b[0] - a[2])
+    gy = max(0.0, a[1] - b[3], b[1] - a[3])
+    return float(np.hypot(gx, gy))
+
+
 @njit(cache=True, nogil=True)
-def pair_conflicts(xi, yi, xj, yj, need):
+def pair_conflicts(xi, yi, xj, yj, need, boxes_i, boxes_j, width):
     """(Oi, Oj) bool: option a of robot i and option b of robot j come closer than need[a, b]
-    at some common instant (positions (O, K) per robot, one row per option)."""
+    at some common instant (positions (O, K) per robot, one row per option; boxes_i, boxes_j
+    their `window_boxes` over windows of `width` instants). In a window where their boxes are farther apart than need[a, b]
+    (with a micrometre to spare for rounding) they cannot, and it is not compared instant by
+    instant."""
     oi, oj, k = xi.shape[0], xj.shape[0], xi.shape[1]
+    windows = boxes_i.shape[1]
     out = np.zeros((oi, oj), dtype=np.bool_)
     for a in range(oi):
         for b in range(oj):
             limit = need[a, b]
-            for t in range(k):
-                gx = xi[a, t] - xj[b, t]
-                gy = yi[a, t] - yj[b, t]
-                if math.sqrt(gx * gx + gy * gy) < limit:
-                    out[a, b] = True
+            room = (limit + 1e-6) * (limit + 1e-6)
+            for w in range(windows):
+                gx = max(0.0, max(boxes_i[a, w, 0] - boxes_j[b, w, 2],
+                                  boxes_j[b, w, 0] - boxes_i[a, w, 2]))
+                gy = max(0.0, max(boxes_i[a, w, 1] - boxes_j[b, w, 3],
+                                  boxes_j[b, w, 1] - boxes_i[a, w, 3]))
+                if gx * gx + gy * gy > room:
+                    continue
+                for t in range(w * width, min(k, (w + 1) * width)):
+                    gx = xi[a, t] - xj[b, t]
+                    gy = yi[a, t] - yj[b, t]
+                    if math.sqrt(gx * gx + gy * gy) < limit:
+                        out[a, b] = True
+                        break
+                if out[a, b]:
                     break
     return out
 
@@ -165,12 +201,19 @@ def _conflicts(geometry: ScenarioGeometry, options) -> dict:
     wx = [np.ascontiguousarray(w[..., 0]) for w in where]                          # (O, K)
     wy = [np.ascontiguousarray(w[..., 1]) for w in where]
     speed = [np.array([c.speed for c in opts]) for opts in options]
+    option_boxes = [window_boxes(x, y) for x, y in zip(wx, wy)]
+    robot_boxes = [np.array([b[..., 0].min(), b[..., 1].min(), b[..., 2].max(), b[..., 3].max()])
+                   for b in option_boxes]
     conflict = {}
     for i in range(len(options)):
         for j in range(i + 1, len(options)):
             need = separation_needed(robots[i].safety_radius, robots[j].safety_radius,
                                      speed[i][:, None], speed[j][None, :], cfg)
-            conflict[i, j] = pair_conflicts(wx[i], wy[i], wx[j], wy[j], need)
+            if box_gap(robot_boxes[i], robot_boxes[j]) > need.max() + 1e-6:
+                conflict[i, j] = np.zeros(need.shape, bool)   # far apart whatever they choose
+                continue
+            conflict[i, j] = pair_conflicts(wx[i], wy[i], wx[j], wy[j], need,
+                                            option_boxes[i], option_boxes[j], _WINDOW)
     return conflict
 
 
@@ -195,11 +238,15 @@ def _choose_greedily(sizes, costs, bad, conflict) -> list[int]:
     """Too many combinations: greedy placement in each rotation of the robot order, then
     coordinate descent; the best (clashes, cost) of the rotations."""
     n = len(sizes)
+    # the robots that can clash with each (a table of no conflicts adds nothing)
+    near = [[j for j in range(n) if j != i
+             and conflict[min(i, j), max(i, j)].any()] for i in range(n)]
 
     def clashes(i: int, choice: list[int | None]) -> np.ndarray:
         count = bad[i].astype(float)
-        for j, k in enumerate(choice):
-            if j != i and k is not None:
+        for j in near[i]:
+            k = choice[j]
+            if k is not None:
                 count = count + (conflict[i, j][:, k] if i < j else conflict[j, i][k, :])
         return count
 

@@ -99,14 +99,14 @@ def _warm_evaluation(route_seeds: bool = True) -> None:
 def _warm_search() -> None:
     """LSHADE-COP's generation steps and the seed plan's conflict table."""
     from common.planner.lshade import LshadeCop
-    from common.planner.seed_plan import pair_conflicts
+    from common.planner.seed_plan import pair_conflicts, window_boxes
     opt = LshadeCop(np.zeros(2), np.ones(2), max_nfe=16, rng=np.random.default_rng(0),
                     pop_init=6)
     while not opt.done:
         trial = opt.ask()
         opt.tell(trial.sum(axis=1), np.zeros(len(trial)))
     a = np.zeros((2, 3))
-    pair_conflicts(a, a, a, a, np.ones((2, 2)))
+    pair_conflicts(a, a, a, a, np.ones((2, 2)), window_boxes(a, a), window_boxes(a, a), 16)
 
 
 def main(argv: list[str] | None = None) -> int:
