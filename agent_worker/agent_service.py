@@ -74,6 +74,9 @@ class AgentService(Worker):
         if not 0 <= robot < len(scenario.robots):
             self.to_coordinator("error", reason=f"robot index {robot} out of range")
             return
+        if self.core is not None and (self.core.robot, self.core.scenario) == (robot, scenario):
+            self._ready(robot)   # the coordinator re-sent it while this agent was loading
+            return
         try:
             # Loaded here, not at start: `mapp run` starts its agents while it compiles (or
             # loads) the evaluator itself, so that their imports overlap its compiling, and
@@ -87,6 +90,9 @@ class AgentService(Worker):
         self.robot_ids = scenario.robot_ids
         self.cache = {}
         self.candidates = {}
+        self._ready(robot)
+
+    def _ready(self, robot: int) -> None:
         self.to_coordinator("ready", agent=self.id, pid=os.getpid(), host=socket.gethostname(),
                             robot=robot)
 

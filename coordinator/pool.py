@@ -59,6 +59,7 @@ class ZenohPool:
         self.session = session
         self.run = run
         self.scenario = scenario
+        self.scenario_dict = scenario.to_dict()   # every assignment carries it (64 robots: 0.2 s each)
         self.n_control = scenario.planner.n_control
         self.request_timeout = request_timeout
         self.agent_wait = agent_wait
@@ -206,7 +207,7 @@ class ZenohPool:
 
     def _send_assign(self, agent: AgentInfo) -> None:
         self._send(P.agent_inbox(self.run, agent.id), "assign", agent=agent.id,
-                   robot=agent.robot, scenario=self.scenario.to_dict())
+                   robot=agent.robot, scenario=self.scenario_dict)
 
     def _handle_stray(self, msg: dict) -> None:
         if msg["type"] == "error":

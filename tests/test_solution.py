@@ -96,3 +96,24 @@ def test_row_updates_equal_full_reevaluation_bit_for_bit():
             accepted = curves
     again = incremental.evaluate(accepted)
     assert again.violations == SolutionEvaluator(geometry).evaluate(accepted).violations
+
+
+def test_far_apart_robots_pairs_are_skipped_exactly():
+    """In a 16-robot arena most pairs never come near each other: their pair terms are left out
+    (the boxes of their positions are farther apart than the separation), and every robot's
+    violation still equals the from-scratch evaluation's."""
+    from benchmarks.scenarios import generated_scenario_dict
+    from common.world.scenario import scenario_from_dict
+    geometry = ScenarioGeometry(scenario_from_dict(generated_scenario_dict(16), file="<gen>"))
+    evaluator = SolutionEvaluator(geometry)
+    rng = np.random.default_rng(3)
+    curves = _random_solution(geometry, rng)
+    for trial in range(6):
+        curves[trial] = _random_solution(geometry, rng)[trial]
+        scratch = evaluate_solution(geometry, curves)
+        terms = evaluator.evaluate(curves)
+        np.testing.assert_allclose(terms.violations,
+                                   [float(e.violation[0]) for e in scratch], rtol=1e-12,
+                                   atol=1e-12)
+    skipped = sum(v == (0.0, 0.0, v[2]) for v in evaluator._pairs.values())
+    assert skipped > len(evaluator._pairs) // 3

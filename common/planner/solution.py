@@ -41,6 +41,7 @@ class _Own:
     arrival: float        # departure + travel time
     length: float
     positions: np.ndarray  # (K_i, 2): at t_k until the first instant at rest, inclusive
+    box: tuple[float, float, float, float]   # the positions' xmin, ymin, xmax, ymax
 
 
 @dataclass(frozen=True)
@@ -116,8 +117,10 @@ class SolutionEvaluator:
             trajectory = self.geometry.trajectory(index, curve)
             k_rest = math.ceil(trajectory.arrival / self.dt) + 1
             positions = trajectory.position_at(self.dt * np.arange(k_rest))
+            low, high = positions.min(axis=0), positions.max(axis=0)
             found = _Own(float(e.cost[0]), float(e.violation[0]), float(e.arrival[0]),
-                         float(e.length[0]), positions)
+                         float(e.length[0]), positions,
+                         (float(low[0]), float(low[1]), float(high[0]), float(high[1])))
             _remember(self._own, (index, key), found)
         return found
 
@@ -131,6 +134,13 @@ class SolutionEvaluator:
             needed = separation_needed(robots[i].safety_radius, robots[j].safety_radius,
                                        speed_i, speed_j, self.geometry.config)
             k_both = max(len(own_i.positions), len(own_j.positions))
+            (ax0, ay0, ax1, ay1), (bx0, by0, bx1, by1) = own_i.box, own_j.box
+            gap_x, gap_y = max(0.0, ax0 - bx1, bx0 - ax1), max(0.0, ay0 - by1, by0 - ay1)
+            if gap_x * gap_x + gap_y * gap_y > (needed + 1e-6) ** 2:
+                # never within `needed` of each other: every excess is exactly 0
+                found = (0.0, 0.0, k_both)
+                _remember(self._pairs, (i, key_i, j, key_j), found)
+                return found
             a, b = _extend(own_i.positions, k_both), _extend(own_j.positions, k_both)
             gap = a - b
             excess = np.maximum(0.0, needed - np.sqrt(gap[:, 0] ** 2 + gap[:, 1] ** 2))
