@@ -104,7 +104,7 @@ def _fake_results() -> dict:
              "agent_cpu_per_epoch_s": st(0.1 * n * n), "messages_per_epoch": st(5.0 * n),
              "bytes_per_epoch": st(3000.0 * n), "coordinator_mb": st(120.0),
              "agent_max_mb": st(110.0), "feasible": [True], "traffic_source": "test"}
-            for n in (2, 4, 8, 16, 32)]
+            for n in (2, 4, 8, 16, 32, 64)]
     return {
         "machine": {"cpu": "test", "cores": 2},
         "throughput": {"method": "m", "scenarios": {"scenario1-8": tp}},
@@ -150,6 +150,7 @@ def test_markdown_generator_makes_the_tables_and_keeps_the_profile_section(tmp_p
     assert "| scenario1-8 | 8 | 0 | 117 | 3,000 (2,700–3,300) |" in text
     assert "33.3 (30.0–36.6)" in text
     assert "| 32 | 6.40 x 4.00 | 20 |" in text
+    assert "N = 64 finishes 20 epochs in < 120 s" in text and "N = 32: 320 s" in text
     assert "parallel schedule >= 1.6x faster than ring" in text and "2.00x" in text
     assert "My findings: _temporal is 54 %." in text
     assert "| `RobotProblem._temporal (common/planner/problem.py:1)` | 16.2 | 54.0 |" in text

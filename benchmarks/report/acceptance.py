@@ -7,7 +7,7 @@ TARGETS = {
     "ratio": 300.0,        # compiled / per-candidate geomdl, evaluations per CPU second
     "e2e_s": 10.0,         # mapp run scenario1-8 --no-track, wall, start-up included
     "speedup": 1.6,        # parallel vs ring on scenario1-8
-    "n32_s": 120.0,        # N = 32, 20 epochs
+    "n64_s": 120.0,        # N = 64, 20 epochs (#15)
     "slope": 2.0,          # total cost per epoch ~ N^slope
 }
 
@@ -76,18 +76,21 @@ def _quality_targets(results: dict) -> list[list[str]]:
 
 
 def _scaling_targets(results: dict) -> list[list[str]]:
-    """N = 32 within its time, and the cost per epoch's growth with N (fit and last doubling)."""
+    """N = 64 within its time (N = 32 shown beside it), and the cost per epoch's growth with N
+    (fit and last doubling)."""
     rows = []
     sc = results.get("scaling")
     if sc:
-        big = [r for r in sc["rows"] if r["n"] == 32]
-        if big:
-            r = big[0]
-            rows.append([f"N = 32 finishes {r['epochs']} epochs in < {TARGETS['n32_s']:.0f} s "
+        by_n = {r["n"]: r for r in sc["rows"]}
+        r = by_n.get(64)
+        if r is not None:
+            n32 = by_n.get(32)
+            beside = (f"; N = 32: {num(n32['wall_s']['median'])} s" if n32 else "")
+            rows.append([f"N = 64 finishes {r['epochs']} epochs in < {TARGETS['n64_s']:.0f} s "
                          "(wall, start-up included)",
                          f"{num(r['wall_s']['median'])} s (planning "
-                         f"{num(r['planning_s']['median'])} s)",
-                         yes(r["wall_s"]["median"] < TARGETS["n32_s"] and r["epochs"] >= 20)])
+                         f"{num(r['planning_s']['median'])} s){beside}",
+                         yes(r["wall_s"]["median"] < TARGETS["n64_s"] and r["epochs"] >= 20)])
         slope = sc["slopes"].get("cpu_per_epoch_s")
         wslope = sc["slopes"].get("wall_per_epoch_s")
         local = (sc.get("local_slopes") or [{}])[-1]

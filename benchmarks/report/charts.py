@@ -84,9 +84,9 @@ def _scaling_figure(results: dict, folder: Path) -> Path | None:
             ref = [v0 * (n / n0) ** power for n in ns]
             ax.plot(ns, ref, "--", color="grey", label=f"N^{power} from N={n0}")
         if key != "evals_per_s":
-            if key == "wall_per_epoch_s" and any(r["n"] == 32 for r in rows):
-                ax.axhline(TARGETS["n32_s"] / 20, color="red", lw=0.8, ls=":",
-                           label="N=32 target (120 s / 20 epochs)")
+            if key == "wall_per_epoch_s" and any(r["n"] == 64 for r in rows):
+                ax.axhline(TARGETS["n64_s"] / 20, color="red", lw=0.8, ls=":",
+                           label="N=64 target (120 s / 20 epochs)")
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")
         ax.set_xticks(ns, [str(n) for n in ns])

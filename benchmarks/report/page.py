@@ -69,7 +69,7 @@ def _head(results: dict) -> list[str]:
         "`--quick`). "
         "It measures on the machine it runs on; the machine is shared, so every figure is the "
         "median (min–max) of several runs where it says so. The full run takes about 15 "
-        "minutes on two cores (N = 32 alone about 1). The profile suite needs pyinstrument, "
+        "minutes on two cores (N = 64 alone about 3). The profile suite needs pyinstrument, "
         "a dev tool that is not a project dependency (`pip install pyinstrument`); without it "
         "that suite is skipped. Raw results: benchmarks/results.json.",
         "",

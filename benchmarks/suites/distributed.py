@@ -10,7 +10,7 @@ from .config import BenchConfig, stats
 from .mapp_runs import aggregate, budget_args, mapp_run
 from .paper_budget import PAPER_SCENARIOS
 
-SCALING_N = (2, 4, 8, 16, 32)
+SCALING_N = (2, 4, 8, 16, 32, 64)
 
 
 def e2e(cfg: BenchConfig) -> dict:
