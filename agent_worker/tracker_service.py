@@ -318,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         log(f"mapp-tracker: {exc}")
         return 2
-    from common.planner.kernels import CompiledUnavailable
+    from common.compiled import CompiledUnavailable
     from common.tracking.nearest_segment import warm
     try:
         warm()   # fail here, not at the first control step

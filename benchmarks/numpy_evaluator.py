@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from common.curves.nurbs import CurveSamples
-from common.planner.constraints import clearance_needed, separation_needed, violation
+from common.planner.constraints import clearance_needed, separation_needed
 from common.planner.kernels import REFINE_SLOW as _REFINE_SLOW
 from common.planner.problem import (_COARSE, _REFINE, _REFINE_FROM, _TOP, Evaluation,
                                     RobotProblem)
@@ -66,9 +66,8 @@ class NumpyEvaluator:
         h1 = self._curvature(cs, points, weights, kappa_max) + _turning(cs, arc, kappa_max)
 
         pairs = self._temporal(cs.points, arc, speed, departure, arrival)
-        h2 = pairs.sum(axis=1)
-        return Evaluation(cost, violation(h0, h1, h2), h0, h1, h2, length, travel_time, pairs,
-                          arrival)
+        terms = {"clearance": h0, "curvature": h1, "temporal": pairs.sum(axis=1)}
+        return Evaluation.of(cost, terms, length, travel_time, pairs, arrival)
 
     def _curvature(self, cs: CurveSamples, points, weights, kappa_max) -> np.ndarray:
         """h1 at the samples, plus the excess of curvature peaks that fall between samples.

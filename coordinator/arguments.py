@@ -33,7 +33,8 @@ def add_tracking_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--disturbance", type=float, default=None, metavar="DU",
                    help="bound of the trackers' velocity disturbance, m/s "
                         "(default: the largest the safety margin allows)")
-    p.add_argument("--disturbance-mode", choices=["random", "worst"], default="random",
+    from common.tracking.disturbances import MODES
+    p.add_argument("--disturbance-mode", choices=sorted(MODES), default="random",
                    help="random bounded disturbance, or worst case pushing away from the path")
     p.add_argument("--schedule-keeping", action="store_true",
                    help="trackers adjust speed within [v_min, v_max] to stay on schedule")

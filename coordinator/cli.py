@@ -249,14 +249,8 @@ def run_embedded(scenario, progress, started, out: Path, agent_wait: float, trac
         progress.note(f"ROS 2 topics on the embedded router {endpoint} (--connect joins "
                       "rmw_zenohd's router instead)")
     with open_session(config) as session, planning.coordinator_presence(session, run_id):
-        supervisors = local_workers(endpoint, run_id, n, out / "logs", on_event=progress.note)
-        problem = compile_evaluator(progress)   # while the agents import; they load it later
-        if problem:
-            supervisors[0].stop(grace=0.0)
-            raise RuntimeError(problem)
-        if track is not None:   # they load their kernels at start: only now is the cache full
-            supervisors += local_workers(endpoint, run_id, n, out / "logs", trackers=True,
-                                         tracker_args=tracker_args, on_event=progress.note)
+        supervisors = start_workers(endpoint, run_id, n, out / "logs", progress,
+                                    tracked=track is not None, tracker_args=tracker_args)
 
         def tick():
             for sup in supervisors:
@@ -292,6 +286,22 @@ def run_embedded(scenario, progress, started, out: Path, agent_wait: float, trac
             # disturbance, an error) they would wait out the grace period: end them now.
             for sup in supervisors[1:]:
                 sup.stop(grace=5.0 if tracker_pool.told_stop else 0.0)
+
+
+def start_workers(endpoint: str, run_id: str, n: int, logs: Path, progress, *, tracked: bool,
+                  tracker_args: list[str] | None) -> list:
+    """The agents, the compiled evaluator (compiled or loaded while they import; they load it
+    once assigned), then for a tracked run the trackers (they load their kernels at start:
+    only now is the cache full). Their supervisors, the agents' first."""
+    supervisors = local_workers(endpoint, run_id, n, logs, on_event=progress.note)
+    problem = compile_evaluator(progress)
+    if problem:
+        supervisors[0].stop(grace=0.0)
+        raise RuntimeError(problem)
+    if tracked:
+        supervisors += local_workers(endpoint, run_id, n, logs, trackers=True,
+                                     tracker_args=tracker_args, on_event=progress.note)
+    return supervisors
 
 
 def local_workers(endpoint: str, run_id: str, n: int, logs: Path, *, trackers: bool = False,

@@ -269,9 +269,9 @@ def test_an_epsilon_level_ranks_by_each_conflict_and_caps_the_cost():
     pairs = np.array([[2.0, 2.0], [1.0, 0.9], [0.2, 1.5], [0.0, 0.0], [0.9, 0.9], [0.5, 0.5]])
     curvature = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.9])
     h2 = pairs.sum(axis=1)
-    ev = Evaluation(cost=np.array([10.0, 10.5, 10.5, 13.0, 12.5, 10.2]), violation=h2 + curvature,
-                    clearance=np.zeros(6), curvature=curvature, temporal=h2,
-                    length=np.zeros(6), travel_time=np.zeros(6), pairs=pairs)
+    ev = Evaluation.of(np.array([10.0, 10.5, 10.5, 13.0, 12.5, 10.2]),
+                       {"clearance": np.zeros(6), "curvature": curvature, "temporal": h2},
+                       length=np.zeros(6), travel_time=np.zeros(6), pairs=pairs)
     cfg = PlannerConfig(epsilon_cost_cap=2.0)
     for pairwise, expected in ((True, [4.0, 0.0, 1.7, 100.0, 51.8, 1.9]),
                                (False, [4.0, 0.0, 0.0, 100.0, 51.8, 0.0])):

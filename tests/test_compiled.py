@@ -188,7 +188,7 @@ def test_cache_dir_falls_back_to_the_temporary_folder_without_a_writable_home(mo
 def test_warm_without_numba_fails_with_one_line(monkeypatch):
     monkeypatch.setattr(compiled, "_IMPORT_ERROR", ImportError("No module named 'numba'"))
     from common.planner.warmup import warm
-    with pytest.raises(kernels.CompiledUnavailable) as info:
+    with pytest.raises(compiled.CompiledUnavailable) as info:
         warm()
     assert "numba" in str(info.value) and "\n" not in str(info.value)
 

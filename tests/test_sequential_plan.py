@@ -18,8 +18,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks.generality import draw, instances  # noqa: E402
 from common.curves.nurbs import NurbsBasis  # noqa: E402
 from common.planner.certificate import certify  # noqa: E402
-from common.planner.sequential_plan import (  # noqa: E402
-    _nurbs, _on_circle, _robot_pieces, _tangent, plan_cost, plan_sequentially)
+from common.planner.arc_path import nurbs, on_circle, robot_pieces, tangent  # noqa: E402
+from common.planner.sequential_plan import plan_cost, plan_sequentially  # noqa: E402
 from common.plans.plan import PLAN_FORMAT  # noqa: E402
 from common.plans.validate import validate_plan  # noqa: E402
 from common.world.scenario import load_scenario, scenario_from_dict  # noqa: E402
@@ -87,19 +87,19 @@ def test_common_tangents_touch_both_circles_and_the_arcs_are_exact(x, y, ra, rb,
     curvature exactly 1/R where the path turns."""
     ca, cb = np.zeros(2), np.array([x, y])
     dist = math.hypot(x, y)
-    tangent = _tangent(ca, ra, cb, rb, radius)
+    joint = tangent(ca, ra, cb, rb, radius)
     if dist < 1e-6 or (ra != rb and dist < 2 * radius + 1e-9):
         if ra != rb:
-            assert tangent is None
+            assert joint is None
         return
-    heading, length = tangent
-    (_, arc_a, line), (_, arc_b, _) = _robot_pieces([ca, cb], [ra, rb], radius, h_in, 0.3)
+    heading, length = joint
+    (_, arc_a, line), (_, arc_b, _) = robot_pieces([ca, cb], [ra, rb], radius, h_in, 0.3)
     direction = np.array([math.cos(heading), math.sin(heading)])
     for centre, end in ((ca, line.a), (cb, line.b)):
         assert abs(np.hypot(*(end - centre)) - radius) < 1e-9
         assert abs(np.dot(end - centre, direction)) < 1e-9
     assert abs(np.hypot(*(line.b - line.a)) - length) < 1e-9
-    ctrl, weights, knots, total = _nurbs([(0, arc_a, line), (1, arc_b, None)], radius, {})
+    ctrl, weights, knots, total = nurbs([(0, arc_a, line), (1, arc_b, None)], radius, {})
     u = np.linspace(0.0, 1.0, 2001)
     cs = NurbsBasis(len(ctrl), 2, u, knots=np.asarray(knots)).evaluate(
         np.asarray(ctrl)[None], np.asarray(weights)[None])
@@ -108,7 +108,7 @@ def test_common_tangents_touch_both_circles_and_the_arcs_are_exact(x, y, ra, rb,
     on_b = np.abs(np.hypot(*(pts - cb).T) - radius) < 1e-9
     kappa = cs.curvature()[0]
     assert np.all(kappa <= 1.0 / radius * (1 + 1e-6))
-    assert np.allclose(pts[0], _on_circle(ca, ra, radius, h_in))
+    assert np.allclose(pts[0], on_circle(ca, ra, radius, h_in))
     assert on_a[0] and on_b[-1]
     chord = np.hypot(*np.diff(pts, axis=0).T).sum()
     assert abs(chord - total) < 1e-4 * total + 1e-6

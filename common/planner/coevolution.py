@@ -140,9 +140,8 @@ class Coevolution:
         They were evolved side by side against the same snapshot, so one can undo another (two
         robots dodging the same way). Each is judged alone in the complete solution and the best
         by Deb's order (violation, then cost) goes first, so that of two conflicting candidates
-        the weaker is the one turned down; ties keep the epoch's random order. Measured on
-        scenario1-8, seeds 1-10: mean cost 212.4 against 223.9 in the random order (better on
-        10 of 10 seeds) and 215.8 for the ring.
+        the weaker is the one turned down; ties keep the epoch's random order (docs/quality.md:
+        the acceptance order of the parallel schedule).
         """
         def alone(result: EvolveResult) -> tuple[float, float]:
             trial = list(self.shared)

@@ -12,48 +12,61 @@ holds at every one of them:
 
 `RobotProblem` (its compiled and numpy paths), the coordinator's `SolutionEvaluator` and the
 report read these; `mapp validate` (common.plans.validate) checks plans on its own on purpose.
-Adding a constraint: a `Constraint` here, its term in `RobotProblem.evaluate` (the kernel or
-numpy code that measures it) and in `violation`.
+Adding a constraint: a `Constraint` here (with its weight), and the code that measures it
+(its term in the `terms` of `RobotProblem.evaluate`); the sum, the weighting and the ranking
+take it from CONSTRAINTS.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable, Mapping
 
 import numpy as np
 
 from common.world.model import PlannerConfig, Scenario
 
 
+def _unit_weight(scenario: Scenario) -> float:
+    return 1.0
+
+
+def _clearance_weight(scenario: Scenario) -> float:
+    """With obstacles the clearance weighs `clearance_weight` (W): a robot must not buy
+    separation from another by cutting into an obstacle. Without obstacles (walls only) it
+    weighs 1 (W = 10 measured worse there: docs/quality.md)."""
+    return scenario.planner.clearance_weight if scenario.obstacles else 1.0
+
+
 @dataclass(frozen=True)
 class Constraint:
-    field: str       # its term's name on `Evaluation`
+    field: str       # its term's name in `Evaluation.terms`
     symbol: str      # the paper's name
     pairwise: bool   # a term per pair of robots (both robots of the pair see it)
     what: str
+    weight: Callable[[Scenario], float] = _unit_weight   # in an agent's ranking
 
 
 CONSTRAINTS = (
-    Constraint("clearance", "h0", False, "distance to walls and obstacles at least rho"),
+    Constraint("clearance", "h0", False, "distance to walls and obstacles at least rho",
+               _clearance_weight),
     Constraint("curvature", "h1", False, "curvature at most omega_max / v"),
+    # h2 is seen by both robots of a pair, so both keep working on it
     Constraint("temporal", "h2", True, "distance to every other robot at least rho_i + rho_j"),
 )
 
 
-def violation(h0, h1, h2):
-    """The violation of eq. 7: the plain sum of the terms (the acceptance rule, the plan's
-    `feasible` before the dense check, the report)."""
-    return h0 + h1 + h2
+def violation(terms: Mapping[str, np.ndarray]) -> np.ndarray:
+    """The violation of eq. 7: the plain sum of the terms, in the order of CONSTRAINTS (the
+    acceptance rule, the plan's `feasible` before the dense check, the report)."""
+    out = None
+    for c in CONSTRAINTS:
+        out = terms[c.field] if out is None else out + terms[c.field]
+    return out
 
 
 def ranking_weights(scenario: Scenario) -> dict[str, float]:
-    """Each term's weight in the violation an agent ranks its candidates by.
-
-    With obstacles the clearance weighs `clearance_weight` (W): a robot must not buy separation
-    from another by cutting into an obstacle. h2 is seen by both robots of a pair, so both keep
-    working on it; h0 only by the robot that took it. Without obstacles (walls only) every
-    weight is 1 (W = 10 measured worse there: docs/quality.md)."""
-    w = scenario.planner.clearance_weight if scenario.obstacles else 1.0
-    return {"clearance": w, "curvature": 1.0, "temporal": 1.0}
+    """Each term's weight in the violation an agent ranks its candidates by."""
+    return {c.field: c.weight(scenario) for c in CONSTRAINTS}
 
 
 def weighted(ev, weights: dict[str, float]) -> np.ndarray:
@@ -64,7 +77,7 @@ def weighted(ev, weights: dict[str, float]) -> np.ndarray:
     for c in CONSTRAINTS:
         w = weights[c.field]
         if w != 1.0:
-            out = out + (w - 1.0) * getattr(ev, c.field)
+            out = out + (w - 1.0) * ev.terms[c.field]
     return out
 
 

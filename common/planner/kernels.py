@@ -22,8 +22,7 @@ import math
 
 import numpy as np
 
-from common import compiled
-from common.compiled import CompiledUnavailable, njit
+from common.compiled import njit
 
 # h1 is also refined around local minima of the parametric speed below this fraction of its
 # mean: a near-cusp whose curvature spike is narrower than a sample gap (problem._REFINE_SLOW)

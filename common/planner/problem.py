@@ -31,14 +31,29 @@ _REFINE_FROM = 0.8   # refine around local curvature maxima above this fraction 
 @dataclass(frozen=True)
 class Evaluation:
     cost: np.ndarray       # (P,)
-    violation: np.ndarray  # (P,)
-    clearance: np.ndarray  # (P,) h0
-    curvature: np.ndarray  # (P,) h1
-    temporal: np.ndarray   # (P,) h2
+    violation: np.ndarray  # (P,) constraints.violation of the terms
+    terms: dict[str, np.ndarray]   # (P,) per constraint, by Constraint.field
     length: np.ndarray     # (P,)
     travel_time: np.ndarray  # (P,) length / speed
     pairs: np.ndarray        # (P, J) h2 against each other robot (J in robot order)
     arrival: np.ndarray | None = None  # (P,) departure + travel time
+
+    @classmethod
+    def of(cls, cost, terms: dict[str, np.ndarray], length, travel_time, pairs,
+           arrival=None) -> "Evaluation":
+        return cls(cost, violation(terms), terms, length, travel_time, pairs, arrival)
+
+    @property
+    def clearance(self) -> np.ndarray:   # h0
+        return self.terms["clearance"]
+
+    @property
+    def curvature(self) -> np.ndarray:   # h1
+        return self.terms["curvature"]
+
+    @property
+    def temporal(self) -> np.ndarray:    # h2
+        return self.terms["temporal"]
 
 
 class RobotProblem:
@@ -90,9 +105,8 @@ class RobotProblem:
                 self.others_reach, dt, self.others_horizon, _COARSE, _COARSE * _TOP)
         else:
             pairs = np.zeros((pop, 0))
-        h2 = pairs.sum(axis=1)
-        return Evaluation(cost, violation(h0, h1, h2), h0, h1, h2, length, travel_time, pairs,
-                          arrival)
+        terms = {"clearance": h0, "curvature": h1, "temporal": pairs.sum(axis=1)}
+        return Evaluation.of(cost, terms, length, travel_time, pairs, arrival)
 
     def extend_others(self, steps: int) -> None:
         """self.others_x / others_y (J, >= steps): the other robots' positions at

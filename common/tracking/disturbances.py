@@ -1,11 +1,12 @@
 """Bounded velocity disturbances ``|du| <= Du`` a tracker applies (the low-level controller's
 velocity-tracking error). A new one is a callable with a bound ``du`` that maps a
-`DisturbanceContext` to a world-frame velocity (x, y)."""
+`DisturbanceContext` to a world-frame velocity (x, y), and an entry in MODES, which names it
+for `--disturbance-mode` and builds it for each robot."""
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Callable, Protocol
 
 import numpy as np
 
@@ -101,3 +102,25 @@ class WorstCaseDisturbance:
             return (-self.du * nx, -self.du * ny)
         return (-ty * self.du * self._side, tx * self.du * self._side)
 
+
+_DISTURBANCE_STREAM = 0x7AC  # keeps the trackers' random streams apart from the planner's
+
+
+def _random_mode(du: float, seed: int, index: int) -> Disturbance:
+    return RandomDisturbance(du, np.random.default_rng([seed, _DISTURBANCE_STREAM, index]))
+
+
+def _worst_mode(du: float, seed: int, index: int) -> Disturbance:
+    return WorstCaseDisturbance(du)
+
+
+# --disturbance-mode NAME -> (Du, the run's seed, the robot's index) -> its disturbance
+MODES: dict[str, Callable[[float, int, int], Disturbance]] = {
+    "random": _random_mode,
+    "worst": _worst_mode,
+}
+
+
+def make_disturbance(mode: str, du: float, seed: int, index: int) -> Disturbance | None:
+    """Robot `index`'s disturbance of bound `du` (None for 0: undisturbed)."""
+    return MODES[mode](du, seed, index) if du > 0 else None

@@ -12,19 +12,16 @@ from common.world.model import Robot
 from common.plans.validate import dense_curve
 from common.tracking.clock import clock_lag_m
 from common.tracking.defaults import DEFAULT_DT, DEFAULT_KF, DEFAULT_LOOKAHEAD
-from common.tracking.disturbances import RandomDisturbance, WorstCaseDisturbance
+from common.tracking.disturbances import MODES, make_disturbance
 from common.tracking.margins import check_margin, max_safe_disturbance
 from common.tracking.path import SampledPath
 from common.tracking.robot import RobotModel
 from common.tracking.tracker import PathTracker
 
-_DISTURBANCE_STREAM = 0x7AC  # keeps the trackers' random streams apart from the planner's
-
-
 @dataclass(frozen=True)
 class TrackOptions:
     disturbance: float = 0.0          # Du, m/s
-    mode: str = "random"              # random | worst
+    mode: str = "random"              # a name in disturbances.MODES
     k_f: float = DEFAULT_KF
     dt: float = DEFAULT_DT
     t_max: float = 60.0               # simulated seconds (all trackers share the grid)
@@ -46,7 +43,7 @@ class TrackOptions:
     def from_wire(cls, data: dict) -> "TrackOptions":
         known = {k: data[k] for k in cls.__dataclass_fields__ if k in data}
         opts = cls(**known)
-        if opts.mode not in ("random", "worst") or not (opts.dt > 0 and opts.t_max > 0
+        if opts.mode not in MODES or not (opts.dt > 0 and opts.t_max > 0
                                                          and opts.disturbance >= 0):
             raise ValueError(f"bad track options {data!r}")
         return opts
@@ -85,13 +82,7 @@ def make_tracker(robot: Robot, index: int, entry: dict, options: TrackOptions,
     that applies (v, w) commands and reports its pose); the controller is the same."""
     dc = dense_curve(robot, entry, n=4000)
     path = SampledPath(dc.points, dc.arc)
-    if options.disturbance <= 0:
-        disturbance = None
-    elif options.mode == "worst":
-        disturbance = WorstCaseDisturbance(options.disturbance)
-    else:
-        rng = np.random.default_rng([options.seed, _DISTURBANCE_STREAM, index])
-        disturbance = RandomDisturbance(options.disturbance, rng)
+    disturbance = make_disturbance(options.mode, options.disturbance, options.seed, index)
     return PathTracker(path, float(entry["speed"]), k_f=options.k_f, omega_max=robot.omega_max,
                        disturbance=disturbance, radius=robot.radius,
                        safety_radius=robot.safety_radius, name=robot.id,
