@@ -314,8 +314,16 @@ def test_compiled_route_objective_equals_numpy_and_its_gradient_is_exact(name):
 @given(seed=st.integers(0, 10**6), boxes=st.integers(1, 6))
 def test_compiled_clearance_grid_equals_the_obstacle_fields_bit_for_bit(seed, boxes):
     from common.world.obstacle_field import ObstacleField
-    rng = np.random.default_rng(seed)
-    ws = Workspace(0.0, 0.0, float(rng.uniform(1.0, 6.0)), float(rng.uniform(1.0, 6.0)))
+    geometry = _random_field(np.random.default_rng(seed), boxes, 6.0)
+    geometry.compiled_field                      # computes the grid compiled
+    scenario = geometry.scenario
+    assert np.array_equal(geometry.field._grid(),
+                          ObstacleField(scenario.workspace, scenario.obstacles)._grid())
+
+
+def _random_field(rng, boxes: int, size: float) -> ScenarioGeometry:
+    """The geometry of an arena up to size x size m with `boxes` random convex polygons."""
+    ws = Workspace(0.0, 0.0, float(rng.uniform(1.0, size)), float(rng.uniform(1.0, size)))
     polygons = []
     for _ in range(boxes):
         cx, cy = rng.uniform(0, ws.xmax), rng.uniform(0, ws.ymax)
@@ -324,9 +332,7 @@ def test_compiled_clearance_grid_equals_the_obstacle_fields_bit_for_bit(seed, bo
         polygons.append(tuple((float(cx + radius * np.cos(a)), float(cy + radius * np.sin(a)))
                               for a in angles))
     robots = (Robot("a", (0.1, 0.1, 0.0), (0.2, 0.1, 0.0)),)
-    geometry = ScenarioGeometry(Scenario("grid", ws, tuple(polygons), robots, PlannerConfig()))
-    geometry.compiled_field                      # computes the grid compiled
-    assert np.array_equal(geometry.field._grid(), ObstacleField(ws, tuple(polygons))._grid())
+    return ScenarioGeometry(Scenario("field", ws, tuple(polygons), robots, PlannerConfig()))
 
 
 def test_the_compiled_decode_equals_the_encodings_exactly():
@@ -365,16 +371,8 @@ def test_the_grids_bound_leaves_the_exact_clearance_unchanged(seed, boxes):
     """h0's exact clearance skips the polygons beyond the grid's bound (interpolant + grid
     error); at points all over the arena and beyond it, it equals the unbounded minimum."""
     rng = np.random.default_rng(seed)
-    ws = Workspace(0.0, 0.0, float(rng.uniform(1.0, 4.0)), float(rng.uniform(1.0, 4.0)))
-    polygons = []
-    for _ in range(boxes):
-        cx, cy = rng.uniform(0, ws.xmax), rng.uniform(0, ws.ymax)
-        angles = np.sort(rng.uniform(0, 2 * np.pi, int(rng.integers(3, 7))))
-        radius = rng.uniform(0.05, 0.6)
-        polygons.append(tuple((float(cx + radius * np.cos(a)), float(cy + radius * np.sin(a)))
-                              for a in angles))
-    robots = (Robot("a", (0.1, 0.1, 0.0), (0.2, 0.1, 0.0)),)
-    geometry = ScenarioGeometry(Scenario("bound", ws, tuple(polygons), robots, PlannerConfig()))
+    geometry = _random_field(rng, boxes, 4.0)
+    ws = geometry.scenario.workspace
     bounds, grid, step, error, *edges = geometry.compiled_field
     for x, y in rng.uniform(-0.2, 1.05, (400, 2)) * (ws.xmax, ws.ymax):
         on_grid, approx = kernels._grid_clearance(x, y, bounds, grid, step)
