@@ -28,7 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="plan (and track) a scenario on this machine")
     add_planner_arguments(run)
     add_tracking_arguments(run)
-    run.add_argument("--transport", choices=["zenoh", "inprocess"], default="zenoh",
+    run.add_argument("--transport", choices=list(TRANSPORTS), default="zenoh",
                      help="zenoh: agent processes (default); inprocess: the reference driver")
     run.add_argument("--agent-wait", type=float, default=60.0)
     from .ros2 import add_run_arguments
@@ -93,7 +93,7 @@ def cmd_validate(args) -> int:
 
 def cmd_run(args) -> int:
     from .arguments import load_planned_scenario
-    from .pipeline import run_pipeline, track_settings
+    from .pipeline import track_settings
     started = time.perf_counter()
     try:
         scenario = load_planned_scenario(args)
@@ -117,25 +117,13 @@ def cmd_run(args) -> int:
     from common.planner.pose_ends import tight_poses
     for line in tight_poses(scenario):
         progress.note(f"mapp run: note: {line}")
-    # Over zenoh the agents start first and the evaluator is compiled while they import
-    # (run_embedded); numba must be importable before any of them starts.
-    problem = (compile_evaluator(progress) if args.transport == "inprocess"
-               else evaluator_unavailable())
+    problem = evaluator_unavailable()   # before any process starts
     if problem:
         print(f"mapp run: {problem}", file=sys.stderr)
         return EXIT_ERROR
-
     try:
-        if args.transport == "inprocess":
-            from .planning import plan_inprocess
-            result = run_pipeline(lambda: plan_inprocess(scenario, progress), scenario, out,
-                                  settings=track, started=started, progress=progress,
-                                  figures=not args.no_figures)
-        else:
-            result = run_embedded(scenario, progress, started, out, args.agent_wait, track,
-                                  on_ready=None if args.no_figures else preload_figures,
-                                  figures=not args.no_figures, connect=args.connect,
-                                  tracker_args=ros2.worker_args() if ros2 else None)
+        result = TRANSPORTS[args.transport](scenario, args, progress, started, out, track,
+                                            ros2)
     except RuntimeError as exc:
         progress.note(f"mapp run: {exc}")
         return EXIT_ERROR
@@ -143,6 +131,31 @@ def cmd_run(args) -> int:
         progress.note(f"mapp run: cannot write the outputs in {out}: {exc}")
         return EXIT_ERROR
     return run_outcome(result, out, progress, started, figures=not args.no_figures)
+
+
+def run_inprocess(scenario, args, progress, started: float, out: Path, track, ros2):
+    """The reference driver: every agent an object in this process, tracking in process."""
+    from .pipeline import run_pipeline
+    from .planning import plan_inprocess
+    problem = compile_evaluator(progress)
+    if problem:
+        raise RuntimeError(problem)
+    return run_pipeline(lambda: plan_inprocess(scenario, progress), scenario, out,
+                        settings=track, started=started, progress=progress,
+                        figures=not args.no_figures)
+
+
+def run_over_zenoh(scenario, args, progress, started: float, out: Path, track, ros2):
+    """Agent (and tracker) processes on a local zenoh router, or the one at --connect."""
+    return run_embedded(scenario, progress, started, out, args.agent_wait, track,
+                        on_ready=None if args.no_figures else preload_figures,
+                        figures=not args.no_figures, connect=args.connect,
+                        tracker_args=ros2.worker_args() if ros2 else None)
+
+
+# `mapp run --transport NAME`: how a run plans and tracks, (scenario, args, progress, started,
+# out, track settings, ROS 2 settings) -> RunResult. A new transport is its function here.
+TRANSPORTS = {"zenoh": run_over_zenoh, "inprocess": run_inprocess}
 
 
 def run_outcome(result, out: Path, progress, started: float, *, figures: bool) -> int:
@@ -199,13 +212,12 @@ def compile_evaluator(progress) -> str | None:
     from common.planner.warmup import CompiledUnavailable, warm
     began = time.perf_counter()
     try:
-        warm()
+        cold = warm()
     except CompiledUnavailable as exc:
         return str(exc)
-    took = time.perf_counter() - began
-    if took > 2.0:
-        progress.note(f"compiled the evaluator in {took:.1f} s (once: cached in "
-                      f"{os.environ.get('NUMBA_CACHE_DIR')})")
+    if cold:
+        progress.note(f"compiled the evaluator in {time.perf_counter() - began:.1f} s (once: "
+                      f"cached in {os.environ.get('NUMBA_CACHE_DIR')})")
     return None
 
 

@@ -22,16 +22,17 @@ from common.compiled import CompiledUnavailable
 PARTS = ("evaluation", "search")
 
 
-def warm(route_seeds: bool = True) -> None:
+def warm(route_seeds: bool = True) -> bool:
     """Compile (or load from the cache) every kernel; `route_seeds=False` leaves out the route
     fit (an agent gets its route seeds with its requests: computing one here cost it 0.4 s,
-    scipy.optimize's import included).
+    scipy.optimize's import included). Whether the cache was cold (so it compiled).
 
     Raises CompiledUnavailable with a one-line reason where numba cannot run."""
     if compiled.import_error() is not None:
         raise CompiledUnavailable(compiled.unavailable_reason())
     try:
-        helper = _start_search_helper() if _cache_is_cold() else None
+        cold = _cache_is_cold()
+        helper = _start_search_helper() if cold else None
         _warm_evaluation(route_seeds)
         if helper is not None:
             try:
@@ -40,6 +41,7 @@ def warm(route_seeds: bool = True) -> None:
                 helper.kill()
                 helper.wait(timeout=10)
         _warm_search()   # loaded from the helper's work, or compiled here after all
+        return cold
     except CompiledUnavailable:
         raise
     except Exception as exc:   # numba's own errors: unsupported platform, LLVM failures
