@@ -218,8 +218,9 @@ class AgentService(Worker):
 
 def main(argv: list[str] | None = None) -> int:
     args = worker_arguments("mapp-agent", __doc__.splitlines()[0]).parse_args(argv)
-    if compiled.import_error() is not None:   # fail here, not inside the first request
-        print(f"mapp-agent: {compiled.unavailable_reason()}", file=sys.stderr)
+    problem = compiled.unavailable()   # fail here, not inside the first request
+    if problem:
+        print(f"mapp-agent: {problem}", file=sys.stderr)
         return 1
     return run_worker("mapp-agent", args, lambda session, worker_id: AgentService(
         session, args.run_id, worker_id, idle_timeout=args.idle_timeout))

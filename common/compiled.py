@@ -44,6 +44,11 @@ def unavailable_reason() -> str:
             f"{type(_IMPORT_ERROR).__name__}: {first}")
 
 
+def unavailable() -> str | None:
+    """Why numba cannot run here, as far as its import tells (None: it can)."""
+    return unavailable_reason() if _IMPORT_ERROR is not None else None
+
+
 def import_error() -> Exception | None:
     """Why numba cannot run here (None: it can, as far as is known yet)."""
     return _IMPORT_ERROR

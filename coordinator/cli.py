@@ -117,7 +117,8 @@ def cmd_run(args) -> int:
     from common.planner.pose_ends import tight_poses
     for line in tight_poses(scenario):
         progress.note(f"mapp run: note: {line}")
-    problem = evaluator_unavailable()   # before any process starts
+    from common import compiled
+    problem = compiled.unavailable()   # before any process starts
     if problem:
         print(f"mapp run: {problem}", file=sys.stderr)
         return EXIT_ERROR
@@ -207,7 +208,7 @@ def run_outcome(result, out: Path, progress, started: float, *, figures: bool) -
 
 
 def compile_evaluator(progress) -> str | None:
-    """Compile the evaluator (or load it from numba's cache) before any agent starts, so that
+    """Compile the evaluator (or load it from numba's cache) before any agent loads it, so that
     the agents load it instead of each compiling it; a reason where it cannot run here."""
     from common.planner.warmup import CompiledUnavailable, warm
     began = time.perf_counter()
@@ -219,13 +220,6 @@ def compile_evaluator(progress) -> str | None:
         progress.note(f"compiled the evaluator in {time.perf_counter() - began:.1f} s (once: "
                       f"cached in {os.environ.get('NUMBA_CACHE_DIR')})")
     return None
-
-
-def evaluator_unavailable() -> str | None:
-    """Why the compiled evaluator cannot run here, as far as numba's import tells (None: it
-    can; compile_evaluator finds out the rest)."""
-    from common import compiled
-    return compiled.unavailable_reason() if compiled.import_error() is not None else None
 
 
 def preload_figures() -> None:
@@ -321,10 +315,9 @@ def local_workers(endpoint: str, run_id: str, n: int, logs: Path, *, trackers: b
     """n agent processes (or trackers: for a tracked run they start before planning and wait,
     so that their start-up overlaps it), as one supervisor in a list."""
     from .local import AgentSupervisor
-    if not trackers:
-        return [AgentSupervisor(endpoint, run_id, n, logs, on_event=on_event)]
-    return [AgentSupervisor(endpoint, run_id, n, logs, module="agent_worker.tracker_service",
-                            extra_args=tracker_args, on_event=on_event)]
+    kind = ({"module": "agent_worker.tracker_service", "extra_args": tracker_args} if trackers
+            else {})
+    return [AgentSupervisor(endpoint, run_id, n, logs, on_event=on_event, **kind)]
 
 
 def entry() -> None:

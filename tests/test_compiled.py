@@ -380,3 +380,12 @@ def test_the_grids_bound_leaves_the_exact_clearance_unchanged(seed, boxes):
         exact = kernels._clearance(x, y, bounds, *edges, np.inf)
         assert exact <= bound
         assert kernels._clearance(x, y, bounds, *edges, bound) == exact
+
+
+def test_a_second_warm_up_in_a_process_compiles_nothing_and_starts_no_helper(monkeypatch):
+    """The session's warm-up (tests/conftest.py) may have found a cold cache; a later warm-up
+    in the same process (an agent assigned another robot) only finds the kernels loaded."""
+    from common.planner import warmup
+    monkeypatch.setattr(warmup, "_start_search_helper",
+                        lambda: pytest.fail("a helper for kernels already loaded"))
+    assert warmup.warm(route_seeds=False) is False

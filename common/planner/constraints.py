@@ -86,6 +86,16 @@ def clearance_needed(safety_radius: float, config: PlannerConfig) -> float:
     return safety_radius + config.separation_margin
 
 
+def boxes_apart(box_a, box_b, needed: float) -> bool:
+    """Whether everything in the box (xmin, ymin, xmax, ymax) box_a stays farther than
+    `needed` (with a micrometre to spare for rounding) from everything in box_b: two robots
+    whose positions stay in them never come within `needed`, and every excess of `needed` over
+    their distance is exactly 0."""
+    gx = max(0.0, box_a[0] - box_b[2], box_b[0] - box_a[2])
+    gy = max(0.0, box_a[1] - box_b[3], box_b[1] - box_a[3])
+    return gx * gx + gy * gy > (needed + 1e-6) ** 2
+
+
 def separation_needed(rho_a, rho_b, speed_a, speed_b, config: PlannerConfig):
     """The distance two robots must keep at an instant of the temporal grid: rho_a + rho_b +
     separation margin + half of what both can cover in a time step (their relative position

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.curves.encoding import Curve
-from common.planner.constraints import separation_needed
+from common.planner.constraints import boxes_apart, separation_needed
 from common.compiled import njit
 from common.planner.problem import RobotProblem
 from common.planner.messages import InitialSeed
@@ -97,14 +97,6 @@ def window_boxes(x: np.ndarray, y: np.ndarray, window: int = _WINDOW) -> np.ndar
     y = np.concatenate([y, np.repeat(y[:, -1:], pad, axis=1)], axis=1).reshape(o, -1, window)
     return np.ascontiguousarray(
         np.stack([x.min(axis=2), y.min(axis=2), x.max(axis=2), y.max(axis=2)], axis=2))
-
-
-def box_gap(a: np.ndarray, b: np.ndarray) -> float:
-    """The distance between the boxes (xmin, ymin, xmax, ymax) a and b: no point of one is
-    closer to a point of the other."""
-    gx = max(0.0, a[0] - b[2], b[0] - a[2])
-    gy = max(0.0, a[1] - b[3], b[1] - a[3])
-    return float(np.hypot(gx, gy))
 
 
 @njit(cache=True, nogil=True)
@@ -209,7 +201,7 @@ def _conflicts(geometry: ScenarioGeometry, options) -> dict:
         for j in range(i + 1, len(options)):
             need = separation_needed(robots[i].safety_radius, robots[j].safety_radius,
                                      speed[i][:, None], speed[j][None, :], cfg)
-            if box_gap(robot_boxes[i], robot_boxes[j]) > need.max() + 1e-6:
+            if boxes_apart(robot_boxes[i], robot_boxes[j], need.max()):
                 conflict[i, j] = np.zeros(need.shape, bool)   # far apart whatever they choose
                 continue
             conflict[i, j] = pair_conflicts(wx[i], wy[i], wx[j], wy[j], need,

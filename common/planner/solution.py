@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.curves.encoding import Curve
-from common.planner.constraints import separation_needed
+from common.planner.constraints import boxes_apart, separation_needed
 from common.planner.problem import RobotProblem
 from common.planner.scenario_geometry import ScenarioGeometry
 
@@ -134,10 +134,7 @@ class SolutionEvaluator:
             needed = separation_needed(robots[i].safety_radius, robots[j].safety_radius,
                                        speed_i, speed_j, self.geometry.config)
             k_both = max(len(own_i.positions), len(own_j.positions))
-            (ax0, ay0, ax1, ay1), (bx0, by0, bx1, by1) = own_i.box, own_j.box
-            gap_x, gap_y = max(0.0, ax0 - bx1, bx0 - ax1), max(0.0, ay0 - by1, by0 - ay1)
-            if gap_x * gap_x + gap_y * gap_y > (needed + 1e-6) ** 2:
-                # never within `needed` of each other: every excess is exactly 0
+            if boxes_apart(own_i.box, own_j.box, needed):   # every excess exactly 0
                 found = (0.0, 0.0, k_both)
                 _remember(self._pairs, (i, key_i, j, key_j), found)
                 return found

@@ -28,8 +28,9 @@ def warm(route_seeds: bool = True) -> bool:
     scipy.optimize's import included). Whether the cache was cold (so it compiled).
 
     Raises CompiledUnavailable with a one-line reason where numba cannot run."""
-    if compiled.import_error() is not None:
-        raise CompiledUnavailable(compiled.unavailable_reason())
+    problem = compiled.unavailable()
+    if problem:
+        raise CompiledUnavailable(problem)
     try:
         cold = _cache_is_cold()
         helper = _start_search_helper() if cold else None
@@ -54,6 +55,8 @@ def _cache_is_cold() -> bool:
     """Whether numba had to compile a small kernel rather than load it: then the others are
     very likely not in the cache either (a fresh cache folder, another numba, edited code)."""
     from common.planner.lshade_kernels import best_index
+    if best_index.signatures:   # this process has warmed up before
+        return False
     best_index(np.zeros(2), np.zeros(2))
     return sum(best_index.stats.cache_misses.values()) > 0
 
