@@ -1,6 +1,6 @@
 """`python -m benchmarks.zrun ARGS...`: exactly `mapp ARGS...`, plus a zenoh traffic counter.
 
-`coordinator.cli.run_embedded` opens the embedded router's session and plans through
+`coordinator.transports.zenoh.run_embedded` opens the embedded router's session and plans through
 `coordinator.planning.plan_over_zenoh` with the run's agent pool; this wrapper replaces that
 function by one that first declares a subscriber on `mapp/<run>/**` in the pool's session, then
 calls the original. Every put of the run (coordinator to agents, agents to coordinator, shared curves,

@@ -2,8 +2,6 @@
 from __future__ import annotations
 
 import argparse
-import os
-import re
 import sys
 import time
 from pathlib import Path
@@ -28,8 +26,10 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="plan (and track) a scenario on this machine")
     add_planner_arguments(run)
     add_tracking_arguments(run)
-    run.add_argument("--transport", choices=list(TRANSPORTS), default="zenoh",
-                     help="zenoh: agent processes (default); inprocess: the reference driver")
+    from . import transports
+    run.add_argument("--transport", choices=transports.names(), default="zenoh",
+                     help="; ".join(f"{name}: {transports.transport(name).HELP}"
+                                    for name in transports.names()))
     run.add_argument("--agent-wait", type=float, default=60.0)
     from .ros2 import add_run_arguments
     add_run_arguments(run)
@@ -123,8 +123,9 @@ def cmd_run(args) -> int:
         print(f"mapp run: {problem}", file=sys.stderr)
         return EXIT_ERROR
     try:
-        result = TRANSPORTS[args.transport](scenario, args, progress, started, out, track,
-                                            ros2)
+        from .transports import transport
+        result = transport(args.transport).run(scenario, args, progress, started, out, track,
+                                               ros2)
     except RuntimeError as exc:
         progress.note(f"mapp run: {exc}")
         return EXIT_ERROR
@@ -132,31 +133,6 @@ def cmd_run(args) -> int:
         progress.note(f"mapp run: cannot write the outputs in {out}: {exc}")
         return EXIT_ERROR
     return run_outcome(result, out, progress, started, figures=not args.no_figures)
-
-
-def run_inprocess(scenario, args, progress, started: float, out: Path, track, ros2):
-    """The reference driver: every agent an object in this process, tracking in process."""
-    from .pipeline import run_pipeline
-    from .planning import plan_inprocess
-    problem = compile_evaluator(progress)
-    if problem:
-        raise RuntimeError(problem)
-    return run_pipeline(lambda: plan_inprocess(scenario, progress), scenario, out,
-                        settings=track, started=started, progress=progress,
-                        figures=not args.no_figures)
-
-
-def run_over_zenoh(scenario, args, progress, started: float, out: Path, track, ros2):
-    """Agent (and tracker) processes on a local zenoh router, or the one at --connect."""
-    return run_embedded(scenario, progress, started, out, args.agent_wait, track,
-                        on_ready=None if args.no_figures else preload_figures,
-                        figures=not args.no_figures, connect=args.connect,
-                        tracker_args=ros2.worker_args() if ros2 else None)
-
-
-# `mapp run --transport NAME`: how a run plans and tracks, (scenario, args, progress, started,
-# out, track settings, ROS 2 settings) -> RunResult. A new transport is its function here.
-TRANSPORTS = {"zenoh": run_over_zenoh, "inprocess": run_inprocess}
 
 
 def run_outcome(result, out: Path, progress, started: float, *, figures: bool) -> int:
@@ -205,119 +181,6 @@ def run_outcome(result, out: Path, progress, started: float, *, figures: bool) -
     if code is not None:
         return code
     return EXIT_OK if feasible else EXIT_INFEASIBLE
-
-
-def compile_evaluator(progress) -> str | None:
-    """Compile the evaluator (or load it from numba's cache) before any agent loads it, so that
-    the agents load it instead of each compiling it; a reason where it cannot run here."""
-    from common.planner.warmup import CompiledUnavailable, warm
-    began = time.perf_counter()
-    try:
-        cold = warm()
-    except CompiledUnavailable as exc:
-        return str(exc)
-    if cold:
-        progress.note(f"compiled the evaluator in {time.perf_counter() - began:.1f} s (once: "
-                      f"cached in {os.environ.get('NUMBA_CACHE_DIR')})")
-    return None
-
-
-def preload_figures() -> None:
-    """Import matplotlib (about 0.5 s) in the background once the agents plan: the coordinator
-    mostly waits for them, and under the ring schedule a core is idle. (Not earlier: the agents'
-    start-up needs both cores.) The figures' own import then waits for this one to finish. Not a
-    daemon: a run that fails right after this exits once the import is done, not in the middle."""
-    import importlib
-    import threading
-    threading.Thread(target=importlib.import_module, args=("coordinator.figures",),
-                     name="preload-figures").start()
-
-
-def run_embedded(scenario, progress, started, out: Path, agent_wait: float, track,
-                 on_ready=None, figures: bool = True, connect: str | None = None,
-                 tracker_args: list[str] | None = None):
-    """The pipeline over an embedded zenoh router on a free loopback port (or the router at
-    `connect`), one agent (and tracker, started with `tracker_args`) per robot. The agents are
-    told to stop once the plan is made; the outputs are written while they exit."""
-    from common.wire.session import free_port, make_config, open_session
-    from . import planning   # looked up at call time: benchmarks/zrun.py wraps plan_over_zenoh
-    from .pipeline import run_pipeline
-    from .pool import PoolError
-    from .tracker_pool import TrackingError, ZenohTrackerPool
-    endpoint = connect or f"tcp/127.0.0.1:{free_port()}"
-    # Run ids are [A-Za-z0-9_-]{1,64} (they are key segments); scenario names may be anything.
-    name = re.sub(r"[^A-Za-z0-9_-]", "_", scenario.name)[:48]
-    run_id = f"{name}-{os.getpid()}-{os.urandom(3).hex()}"
-    config = (make_config("client", connect=[endpoint]) if connect else
-              make_config("router", listen=[endpoint]))
-    n = len(scenario.robots)
-    if tracker_args and "--ros2" in tracker_args and not connect:
-        progress.note(f"ROS 2 topics on the embedded router {endpoint} (--connect joins "
-                      "rmw_zenohd's router instead)")
-    with open_session(config) as session, planning.coordinator_presence(session, run_id):
-        supervisors = start_workers(endpoint, run_id, n, out / "logs", progress,
-                                    tracked=track is not None, tracker_args=tracker_args)
-
-        def tick():
-            for sup in supervisors:
-                sup.check()
-
-        events: list[str] = []
-
-        def event(text: str) -> None:
-            events.append(text)
-            progress.note(text)
-
-        tracker_pool = ZenohTrackerPool(session, run_id, wait=agent_wait, on_tick=tick)
-        try:
-            with planning.agent_pool(session, run_id, scenario, agent_wait=agent_wait,
-                                     on_tick=tick, on_event=event,
-                                     on_lost=lambda agent: supervisors[0].kill(agent.pid)) as pool:
-
-                def agents_done() -> None:   # agents told to stop: no restarts from here
-                    pool.close()
-                    supervisors[0].stopping = True
-
-                return run_pipeline(
-                    lambda: planning.plan_over_zenoh(pool, scenario, progress=progress,
-                                                     events=events, on_ready=on_ready,
-                                                     checkpoint_path=out / "checkpoint.json"),
-                    scenario, out, settings=track, started=started, progress=progress,
-                    trackers=tracker_pool, planned_hook=agents_done, figures=figures)
-        except (PoolError, TrackingError) as exc:
-            raise RuntimeError(str(exc)) from exc
-        finally:
-            supervisors[0].stop()
-            # Trackers are told to stop by an execution; without one (no feasible plan, a refused
-            # disturbance, an error) they would wait out the grace period: end them now.
-            for sup in supervisors[1:]:
-                sup.stop(grace=5.0 if tracker_pool.told_stop else 0.0)
-
-
-def start_workers(endpoint: str, run_id: str, n: int, logs: Path, progress, *, tracked: bool,
-                  tracker_args: list[str] | None) -> list:
-    """The agents, the compiled evaluator (compiled or loaded while they import; they load it
-    once assigned), then for a tracked run the trackers (they load their kernels at start:
-    only now is the cache full). Their supervisors, the agents' first."""
-    supervisors = local_workers(endpoint, run_id, n, logs, on_event=progress.note)
-    problem = compile_evaluator(progress)
-    if problem:
-        supervisors[0].stop(grace=0.0)
-        raise RuntimeError(problem)
-    if tracked:
-        supervisors += local_workers(endpoint, run_id, n, logs, trackers=True,
-                                     tracker_args=tracker_args, on_event=progress.note)
-    return supervisors
-
-
-def local_workers(endpoint: str, run_id: str, n: int, logs: Path, *, trackers: bool = False,
-                  tracker_args: list[str] | None = None, on_event) -> list:
-    """n agent processes (or trackers: for a tracked run they start before planning and wait,
-    so that their start-up overlaps it), as one supervisor in a list."""
-    from .local import AgentSupervisor
-    kind = ({"module": "agent_worker.tracker_service", "extra_args": tracker_args} if trackers
-            else {})
-    return [AgentSupervisor(endpoint, run_id, n, logs, on_event=on_event, **kind)]
 
 
 def entry() -> None:

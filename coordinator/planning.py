@@ -19,6 +19,21 @@ from .pool import ZenohPool
 from .progress import Progress
 
 
+def compile_evaluator(progress) -> str | None:
+    """Compile the evaluator (or load it from numba's cache) before any agent loads it, so that
+    the agents load it instead of each compiling it; a reason where it cannot run here."""
+    from common.planner.warmup import CompiledUnavailable, warm
+    began = time.perf_counter()
+    try:
+        cold = warm()
+    except CompiledUnavailable as exc:
+        return str(exc)
+    if cold:
+        progress.note(f"compiled the evaluator in {time.perf_counter() - began:.1f} s (once: "
+                      f"cached in {os.environ.get('NUMBA_CACHE_DIR')})")
+    return None
+
+
 def plan_inprocess(scenario: Scenario, progress: Progress) -> RunResult:
     """The reference driver: every agent an object in this process."""
     cpu0 = time.process_time()

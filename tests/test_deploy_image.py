@@ -12,6 +12,14 @@ import pytest
 from helpers import DEPLOY, ROOT, console_scripts, pyproject, zenoh_version
 
 
+def test_pyproject_lists_every_package():
+    """An installed (not editable) copy, as in the image, has only the packages listed."""
+    found = {str(init.parent.relative_to(ROOT)).replace("/", ".")
+             for top in ("common", "coordinator", "agent_worker")
+             for init in (ROOT / top).rglob("__init__.py")}
+    assert set(pyproject()["tool"]["setuptools"]["packages"]) == found
+
+
 # --- (c) Dockerfile -------------------------------------------------------------------------------
 def dockerfile() -> list[tuple[str, str]]:
     text = (DEPLOY / "Dockerfile").read_text().replace("\\\n", " ")

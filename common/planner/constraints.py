@@ -12,9 +12,9 @@ holds at every one of them:
 
 `RobotProblem` (its compiled and numpy paths), the coordinator's `SolutionEvaluator` and the
 report read these; `mapp validate` (common.plans.validate) checks plans on its own on purpose.
-Adding a constraint: a `Constraint` here (with its weight), and the code that measures it
-(its term in the `terms` of `RobotProblem.evaluate`); the sum, the weighting and the ranking
-take it from CONSTRAINTS.
+Adding a constraint is adding its `Constraint` to CONSTRAINTS: its name, weight and `measure`
+(a function of a population's sample). The problem, the sum, the weighting, the ranking and
+the coordinator's complete solutions take it from there.
 """
 from __future__ import annotations
 
@@ -37,21 +37,37 @@ def _clearance_weight(scenario: Scenario) -> float:
     return scenario.planner.clearance_weight if scenario.obstacles else 1.0
 
 
+def _clearance(sample) -> np.ndarray:
+    return sample.fused["clearance"]   # measured with the samples, in kernels.own_terms
+
+
+def _curvature(sample) -> np.ndarray:
+    return sample.fused["curvature"]   # measured with the samples, in kernels.own_terms
+
+
+def _temporal(sample) -> np.ndarray:
+    return sample.problem.temporal_pairs(sample)   # (P, J), temporal_kernels
+
+
 @dataclass(frozen=True)
 class Constraint:
     field: str       # its term's name in `Evaluation.terms`
     symbol: str      # the paper's name
     pairwise: bool   # a term per pair of robots (both robots of the pair see it)
     what: str
+    # its term for a population (problem.PopulationSample -> (P,), pairwise (P, J): against
+    # each other robot of the problem, in robot order); zero exactly where it holds
+    measure: Callable[..., np.ndarray]
     weight: Callable[[Scenario], float] = _unit_weight   # in an agent's ranking
 
 
 CONSTRAINTS = (
     Constraint("clearance", "h0", False, "distance to walls and obstacles at least rho",
-               _clearance_weight),
-    Constraint("curvature", "h1", False, "curvature at most omega_max / v"),
+               _clearance, _clearance_weight),
+    Constraint("curvature", "h1", False, "curvature at most omega_max / v", _curvature),
     # h2 is seen by both robots of a pair, so both keep working on it
-    Constraint("temporal", "h2", True, "distance to every other robot at least rho_i + rho_j"),
+    Constraint("temporal", "h2", True, "distance to every other robot at least rho_i + rho_j",
+               _temporal),
 )
 
 

@@ -1,7 +1,8 @@
 """One robot's constrained subproblem (paper eq. 7), evaluated for a whole population at once.
 
 cost      = alpha1 * T + alpha2 * (v - v_pref)^2
-violation = h0 (clearance) + h1 (curvature) + h2 (temporal separation)
+violation = h0 (clearance) + h1 (curvature) + h2 (temporal separation): the terms of
+            constraints.CONSTRAINTS, each measured on the population's `PopulationSample`
 
 Sampling is made safe for the continuous curve: every distance check carries a margin of half
 the gap between neighbouring samples (distances are 1-Lipschitz in position), so a plan that
@@ -15,7 +16,7 @@ import numpy as np
 
 from common.curves.encoding import Curve
 from common.curves.nurbs import _STATIONARY_FRACTION
-from common.planner import kernels, temporal_kernels
+from common.planner import constraints, kernels, temporal_kernels
 from common.planner.constraints import clearance_needed, separation_needed, violation
 from common.planner.scenario_geometry import REFINE as _REFINE
 from common.planner.scenario_geometry import ScenarioGeometry
@@ -35,7 +36,7 @@ class Evaluation:
     terms: dict[str, np.ndarray]   # (P,) per constraint, by Constraint.field
     length: np.ndarray     # (P,)
     travel_time: np.ndarray  # (P,) length / speed
-    pairs: np.ndarray        # (P, J) h2 against each other robot (J in robot order)
+    pairs: np.ndarray        # (P, J) the pairwise terms against each other robot (robot order)
     arrival: np.ndarray | None = None  # (P,) departure + travel time
 
     @classmethod
@@ -54,6 +55,43 @@ class Evaluation:
     @property
     def temporal(self) -> np.ndarray:    # h2
         return self.terms["temporal"]
+
+    @property
+    def own(self) -> np.ndarray:
+        """The sum of the robot's own terms (every constraint that is not pairwise)."""
+        return _sum(self.terms, False)
+
+    @property
+    def pairwise(self) -> np.ndarray:
+        """The sum of the pairwise terms (each row of `pairs`, summed)."""
+        return _sum(self.terms, True)
+
+
+def _sum(terms: dict[str, np.ndarray], pairwise: bool) -> np.ndarray:
+    out = None
+    for c in constraints.CONSTRAINTS:
+        if c.pairwise == pairwise:
+            out = terms[c.field] if out is None else out + terms[c.field]
+    return np.zeros_like(next(iter(terms.values()))) if out is None else out
+
+
+@dataclass(frozen=True)
+class PopulationSample:
+    """A population as its constraints see it (`Constraint.measure`'s argument)."""
+
+    problem: "RobotProblem"   # the robot, the scenario's geometry, the other robots
+    points: np.ndarray        # (P, n, 2) control points
+    weights: np.ndarray       # (P, n)
+    speed: np.ndarray         # (P,)
+    departure: np.ndarray     # (P,)
+    xs: np.ndarray            # (P, S) sample positions along the path
+    ys: np.ndarray
+    arc: np.ndarray           # (P, S) arc length at the samples
+    length: np.ndarray        # (P,)
+    travel_time: np.ndarray   # (P,) length / speed
+    arrival: np.ndarray       # (P,) departure + travel time
+    cost: np.ndarray          # (P,)
+    fused: dict[str, np.ndarray]   # terms measured with the samples in kernels.own_terms
 
 
 class RobotProblem:
@@ -76,9 +114,26 @@ class RobotProblem:
         self.others_x = self.others_y = np.zeros((len(self.others), 0))
 
     def evaluate(self, x: np.ndarray) -> Evaluation:
-        """Cost and constraints of the decision vectors x (P, D), by the compiled kernels
-        (common.planner.kernels); equal to the numpy evaluator it replaced
+        """Cost and constraints of the decision vectors x (P, D): the population sampled by
+        the compiled kernels (common.planner.kernels), then each constraint of
+        `constraints.CONSTRAINTS` measured on it. Equal to the numpy evaluator it replaced
         (benchmarks/numpy_evaluator.py, the oracle of tests/test_compiled.py) to rounding."""
+        sample = self.sample(x)
+        terms, pairs = {}, None
+        for c in constraints.CONSTRAINTS:
+            value = c.measure(sample)
+            if c.pairwise:   # (P, J): against each other robot
+                pairs = value if pairs is None else pairs + value
+                value = value.sum(axis=1)
+            terms[c.field] = value
+        if pairs is None:
+            pairs = np.zeros((len(sample.speed), len(self.others)))
+        return Evaluation.of(sample.cost, terms, sample.length, sample.travel_time, pairs,
+                             sample.arrival)
+
+    def sample(self, x: np.ndarray) -> "PopulationSample":
+        """The decision vectors x (P, D) decoded, sampled, timed and costed; the terms the
+        fused kernel measures in the same pass (h0, h1) come with it."""
         cfg = self.geometry.config
         robot = self.robot
         geo = self.geometry
@@ -93,20 +148,23 @@ class RobotProblem:
             clearance_needed(robot.safety_radius, cfg), *geo.compiled_field)
         length, travel_time, arrival, cost = kernels.timing_and_cost(
             arc, speed, departure, cfg.alpha1, cfg.alpha2, robot.v_pref)
-        pop = len(speed)
-        if self.others:
-            dt = cfg.time_step
-            steps = int(np.ceil(max(arrival.max(), self.others_horizon) / dt)) + 1
-            self.extend_others(steps)
-            needed = separation_needed(self.others_radius, robot.safety_radius,
-                                       speed[:, None], self.others_speed, cfg)       # (P, J)
-            pairs = temporal_kernels.temporal_pairs(
-                xs, ys, arc, speed, departure, arrival, self.others_x, self.others_y, needed,
-                self.others_reach, dt, self.others_horizon, _COARSE, _COARSE * _TOP)
-        else:
-            pairs = np.zeros((pop, 0))
-        terms = {"clearance": h0, "curvature": h1, "temporal": pairs.sum(axis=1)}
-        return Evaluation.of(cost, terms, length, travel_time, pairs, arrival)
+        return PopulationSample(self, points, weights, speed, departure, xs, ys, arc, length,
+                                travel_time, arrival, cost, {"clearance": h0, "curvature": h1})
+
+    def temporal_pairs(self, s: "PopulationSample") -> np.ndarray:
+        """h2 of the population `s` against each other robot (P, J), by the compiled
+        coarse-to-fine kernel (common.planner.temporal_kernels)."""
+        cfg = self.geometry.config
+        if not self.others:
+            return np.zeros((len(s.speed), 0))
+        dt = cfg.time_step
+        steps = int(np.ceil(max(s.arrival.max(), self.others_horizon) / dt)) + 1
+        self.extend_others(steps)
+        needed = separation_needed(self.others_radius, self.robot.safety_radius,
+                                   s.speed[:, None], self.others_speed, cfg)       # (P, J)
+        return temporal_kernels.temporal_pairs(
+            s.xs, s.ys, s.arc, s.speed, s.departure, s.arrival, self.others_x, self.others_y,
+            needed, self.others_reach, dt, self.others_horizon, _COARSE, _COARSE * _TOP)
 
     def extend_others(self, steps: int) -> None:
         """self.others_x / others_y (J, >= steps): the other robots' positions at

@@ -99,7 +99,7 @@ class EpsilonLevel:
     def of_accepted(cls, fraction: float, ev: Evaluation, ranked: np.ndarray,
                     cfg: PlannerConfig) -> "EpsilonLevel":
         """From the first batch, whose row 0 is the accepted curve."""
-        return cls(fraction * float(ranked[0]), fraction * float(ranked[0] - ev.temporal[0]),
+        return cls(fraction * float(ranked[0]), fraction * float(ranked[0] - ev.pairwise[0]),
                    fraction * ev.pairs[0], float(ev.cost[0]) + cfg.epsilon_cost_cap,
                    cfg.epsilon_pairwise)
 
@@ -113,22 +113,23 @@ class EpsilonLevel:
         (and of its own terms), so that every conflict is shared out; in sum, one conflict
         could be traded for another.
         """
-        return epsilon_rank(ranked, ev.cost, ev.temporal, ev.pairs, self.total, self.own,
+        return epsilon_rank(ranked, ev.cost, ev.pairwise, ev.pairs, self.total, self.own,
                             self.pairs, self.cap, self.pairwise, _CAP_PENALTY)
 
 
 @njit(cache=True, nogil=True)
-def epsilon_rank(ranked, cost, temporal, pairs, total, own, pair_levels, cap, pairwise,
+def epsilon_rank(ranked, cost, paired, pairs, total, own, pair_levels, cap, pairwise,
                  penalty):
     """EpsilonLevel.rank over a batch, compiled (one pass instead of a dozen small numpy
-    ones per generation; the same operations in the same order, so the same bits)."""
+    ones per generation; the same operations in the same order, so the same bits). `paired`
+    (P,) is each candidate's pairwise terms summed, `pairs` (P, J) them per other robot."""
     out = np.empty(ranked.shape[0])
     for p in range(ranked.shape[0]):
         over = cost[p] - cap
         penalised = ranked[p] + penalty * (over if over > 0.0 or over != over else 0.0)
         within = total > 0.0 and penalised <= total
         if within and pairwise:
-            within = ranked[p] - temporal[p] <= own + 1e-12
+            within = ranked[p] - paired[p] <= own + 1e-12
             for j in range(pairs.shape[1]):
                 within = within and pairs[p, j] <= pair_levels[j] + 1e-12
         out[p] = 0.0 if within else penalised

@@ -177,7 +177,7 @@ def _options(geometry: ScenarioGeometry, routes):
         ev = RobotProblem(geometry, i, ref, {}).evaluate(x)
         options.append([enc.curve(row, ref) for row in x])
         costs.append(ev.cost)
-        bad.append(ev.clearance + ev.curvature > 0.0)
+        bad.append(ev.own > 0.0)
     return options, costs, bad
 
 

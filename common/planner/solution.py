@@ -14,6 +14,10 @@ over t_k = k dt for k < K, where K = ceil(T_max / dt) + 1 and T_max is the lates
 the whole solution (departure + travel time: a robot stands at its start until it departs).
 Once both robots of a pair rest, its excess is a constant, so the sum splits into a cached part
 up to their own later arrival and that constant times the rest.
+
+Any other pairwise constraint of `constraints.CONSTRAINTS` is measured as the problem measures
+it, the lower-numbered robot of the pair against the other (its measure is symmetric), and
+adds to the pair's cached part.
 """
 from __future__ import annotations
 
@@ -23,11 +27,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.curves.encoding import Curve
+from common.planner import constraints
 from common.planner.constraints import boxes_apart, separation_needed
 from common.planner.problem import RobotProblem
 from common.planner.scenario_geometry import ScenarioGeometry
 
 _CACHE = 4096  # entries per table; a run touches a few per robot and epoch
+_SEPARATION = "temporal"   # the pairwise constraint `_pair` sums incrementally itself
 
 
 def _key(curve: Curve) -> tuple:
@@ -97,7 +103,7 @@ class SolutionEvaluator:
                 if j != i:
                     a, b = min(i, j), max(i, j)
                     head[a, b], rest[a, b], k_both[a, b] = head[b, a], rest[b, a], k_both[b, a] = \
-                        self._pair(a, keys[a], own[a], b, keys[b], own[b])
+                        self._pair(a, keys[a], own[a], b, keys[b], own[b], curves)
         steps = math.ceil(max(o.arrival for o in own) / self.dt) + 1
         # each robot's pair terms summed in robot order (a cumulative sum runs in order; the
         # zero diagonal adds nothing), as the same sum over the pairs one at a time would
@@ -124,26 +130,41 @@ class SolutionEvaluator:
             _remember(self._own, (index, key), found)
         return found
 
-    def _pair(self, i: int, key_i: tuple, own_i: _Own, j: int, key_j: tuple, own_j: _Own
-              ) -> tuple[float, float, int]:
-        """(sum of the excess for k < K_ij, excess once both rest, K_ij)."""
+    def _pair(self, i: int, key_i: tuple, own_i: _Own, j: int, key_j: tuple, own_j: _Own,
+              curves: list[Curve]) -> tuple[float, float, int]:
+        """(sum of the excess for k < K_ij, excess once both rest, K_ij), the pair's other
+        pairwise terms added to the sum."""
         found = self._pairs.get((i, key_i, j, key_j))
         if found is None:
-            robots = self.geometry.scenario.robots
-            speed_i, speed_j = key_i[0], key_j[0]   # (a waiting robot moves slower: still safe)
-            needed = separation_needed(robots[i].safety_radius, robots[j].safety_radius,
-                                       speed_i, speed_j, self.geometry.config)
-            k_both = max(len(own_i.positions), len(own_j.positions))
-            if boxes_apart(own_i.box, own_j.box, needed):   # every excess exactly 0
-                found = (0.0, 0.0, k_both)
-                _remember(self._pairs, (i, key_i, j, key_j), found)
-                return found
-            a, b = _extend(own_i.positions, k_both), _extend(own_j.positions, k_both)
-            gap = a - b
-            excess = np.maximum(0.0, needed - np.sqrt(gap[:, 0] ** 2 + gap[:, 1] ** 2))
-            found = (float(excess.sum()), float(excess[-1]), k_both)
+            pairwise = [c for c in constraints.CONSTRAINTS if c.pairwise]
+            others = [c for c in pairwise if c.field != _SEPARATION]
+            if len(others) < len(pairwise):
+                head, rest, k_both = self._separation(i, key_i, own_i, j, key_j, own_j)
+            else:
+                head, rest, k_both = 0.0, 0.0, max(len(own_i.positions), len(own_j.positions))
+            if others:
+                problem = RobotProblem(self.geometry, i, curves[i], {j: curves[j]})
+                sample = problem.sample(problem.encoding.encode_at_reference(curves[i]))
+                for c in others:
+                    head += float(c.measure(sample)[0, 0])
+            found = (head, rest, k_both)
             _remember(self._pairs, (i, key_i, j, key_j), found)
         return found
+
+    def _separation(self, i: int, key_i: tuple, own_i: _Own, j: int, key_j: tuple, own_j: _Own
+                    ) -> tuple[float, float, int]:
+        """h2 of the pair: (sum of the excess for k < K_ij, excess once both rest, K_ij)."""
+        robots = self.geometry.scenario.robots
+        speed_i, speed_j = key_i[0], key_j[0]   # (a waiting robot moves slower: still safe)
+        needed = separation_needed(robots[i].safety_radius, robots[j].safety_radius,
+                                   speed_i, speed_j, self.geometry.config)
+        k_both = max(len(own_i.positions), len(own_j.positions))
+        if boxes_apart(own_i.box, own_j.box, needed):   # every excess exactly 0
+            return 0.0, 0.0, k_both
+        a, b = _extend(own_i.positions, k_both), _extend(own_j.positions, k_both)
+        gap = a - b
+        excess = np.maximum(0.0, needed - np.sqrt(gap[:, 0] ** 2 + gap[:, 1] ** 2))
+        return float(excess.sum()), float(excess[-1]), k_both
 
 
 def _extend(positions: np.ndarray, steps: int) -> np.ndarray:

@@ -94,7 +94,7 @@ def _warm_evaluation(route_seeds: bool = True) -> None:
     x[1, 0:8] = 0.3        # a bend: curvature peaks to refine
     x[2, 8:12] = 5.0
     ev = problem.evaluate(x)
-    epsilon_rank(ev.violation, ev.cost, ev.temporal, ev.pairs, 1.0, 1.0, ev.pairs[0], 1.0,
+    epsilon_rank(ev.violation, ev.cost, ev.pairwise, ev.pairs, 1.0, 1.0, ev.pairs[0], 1.0,
                  True, 100.0)
     warm_tracker()
     if route_seeds:

@@ -1,0 +1,1 @@
+"""The built-in scenarios, one TOML file each (`mapp scenarios` lists them)."""
