@@ -21,7 +21,7 @@ same recipes, so its instances are new ones of the same families; `--run` plans 
 Robot models run from the paper's (rho 0.1075 m, omega_max 0.8 rad/s, v 0.05-0.1 m/s) to large,
 slow-turning ones (rho 0.4 m, omega_max 0.5 rad/s, v 0.1-0.5 m/s); some teams mix models.
 
-Every instance passes `common.world.scenario.scenario_from_dict` and `common.planner.certificate.certify`
+Every instance passes `common.world.scenario.scenario_from_dict` and `common.planner.fallback.certificate.certify`
 (a constructive proof that it is solvable under the planner's model); a draw that fails either
 is thrown away and drawn again from the next attempt number, so the files are a fixed function
 of the seeds.
@@ -39,7 +39,7 @@ import numpy as np
 
 from common.world.scenario import ScenarioError, scenario_from_dict
 
-from common.planner.certificate import certify, turning_radius
+from common.planner.fallback.certificate import certify, turning_radius
 from .generality_families import DRAW, MODELS
 
 __all__ = ["MODELS", "FAMILIES", "Instance", "instances", "draw", "NoCertifiedDraw", "to_toml",

@@ -8,7 +8,7 @@ from typing import Callable
 import numpy as np
 from shapely.geometry import MultiPoint, Polygon, box
 
-from common.planner.certificate import CLEARANCE_MARGIN, TURN_FACTOR, circle_centres
+from common.planner.fallback.certificate import CLEARANCE_MARGIN, TURN_FACTOR, circle_centres
 
 MODELS = {
     "paper": {"radius": 0.055, "safety_radius": 0.1075, "omega_max": 0.8,

@@ -114,7 +114,7 @@ def cmd_run(args) -> int:
     progress.note(f"mapp run {scenario.name}: {len(scenario.robots)} robots, seed "
                   f"{scenario.planner.seed}, schedule {scenario.planner.schedule}, "
                   f"{budget(scenario.planner)}, transport {args.transport}")
-    from common.planner.pose_ends import tight_poses
+    from common.planner.seeding.pose_ends import tight_poses
     for line in tight_poses(scenario):
         progress.note(f"mapp run: note: {line}")
     from common import compiled

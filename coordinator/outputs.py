@@ -33,11 +33,11 @@ def build_plan(coevo: Coevolution) -> dict:
 
 def sequential_fallback(coevo: Coevolution, plan: dict) -> dict:
     """When the co-evolution's `plan` fails the dense check: the certificate's witness as a
-    plan (common.planner.sequential_plan) for the robots that fail, the others keeping their
+    plan (common.planner.fallback.sequential_plan) for the robots that fail, the others keeping their
     co-evolved paths, more robots replanned while the dense check still finds one failing (all
     of them at last); `plan` itself, with `fallback` saying why, if no such plan passes. The
     co-evolution's result stays in the new plan's `coevolution`."""
-    from common.planner.certificate import certify
+    from common.planner.fallback.certificate import certify
 
     scenario = coevo.scenario
     ids = scenario.robot_ids
@@ -89,7 +89,7 @@ def _sequential_plan(scenario, plan: dict, keep: dict[int, dict], keep_first: bo
     passes the dense check, with earlier departures where they stay clear or else as it is;
     else (None, the robots the dense check names, why). The plan's `violation` is 0: it is
     judged by the dense check alone (the planner's own check is the co-evolution's)."""
-    from common.planner.sequential_plan import plan_cost, plan_sequentially
+    from common.planner.fallback.sequential_plan import plan_cost, plan_sequentially
 
     sequential = plan_sequentially(scenario, cert, keep, keep_first)
     if sequential is None:

@@ -262,7 +262,7 @@ def test_epoch_0_seed_plan_comes_from_the_coordinator_over_the_wire(monkeypatch)
     """The coordinator computes the seed plan (and with it every robot's route seeds) once; an
     agent given its part over the wire plans exactly as one that computes both itself, without
     computing either."""
-    from common.planner import route_seed, seed_plan
+    from common.planner.seeding import route_seed, seed_plan
     from common.wire import protocol as P
     sc = load_scenario("scenario3").with_planner(seed=2)
     coevo = Coevolution(sc)

@@ -142,7 +142,8 @@ def test_warm_module_compiles_into_the_given_cache(tmp_path):
     # obstacle field) compile nothing more.
     script = """
 import numpy as np
-from common.planner import kernels, lshade_kernels, ranking, temporal_kernels, warmup
+from common.planner import kernels, temporal_kernels, warmup
+from common.planner.search import lshade_kernels, ranking
 from common.planner.agent import AgentCore
 from common.planner.messages import EvolveRequest, SharedCurve
 from common.world.scenario import load_scenario
@@ -208,7 +209,7 @@ def test_mapp_run_without_numba_stops_before_any_agent(monkeypatch, tmp_path, ca
 @given(seed=st.integers(0, 10**6), oi=st.integers(1, 6), oj=st.integers(1, 6),
        k=st.integers(1, 50), window=st.sampled_from([1, 3, 16, 64]))
 def test_seed_plan_conflict_table_equals_numpy(seed, oi, oj, k, window):
-    from common.planner.seed_plan import pair_conflicts, window_boxes
+    from common.planner.seeding.seed_plan import pair_conflicts, window_boxes
     rng = np.random.default_rng(seed)
     xi, yi, xj, yj = (rng.uniform(-1.0, 1.0, (o, k)) for o in (oi, oi, oj, oj))
     xj += rng.choice([0.0, 1.0, 2.5])   # boxes overlapping, touching or apart
@@ -267,7 +268,7 @@ def _route_objective_numpy(fit, z):
 def _route_fits(name):
     """The objectives fit_route builds for every robot of a built-in scenario, each with the
     starts it was given."""
-    from common.planner import route_fit, route_seed
+    from common.planner.seeding import route_fit, route_seed
     fits = []
     real = route_seed.fit_route
 

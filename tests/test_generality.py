@@ -1,5 +1,5 @@
 """The generality families: reproducible, valid for mapp, and certified solvable; the
-certificate refuses what it cannot prove (benchmarks.generality, common.planner.certificate)."""
+certificate refuses what it cannot prove (benchmarks.generality, common.planner.fallback.certificate)."""
 from __future__ import annotations
 
 import math
@@ -11,7 +11,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks import report, suites  # noqa: E402
-from common.planner.certificate import certify  # noqa: E402
+from common.planner.fallback.certificate import certify  # noqa: E402
 from benchmarks.generality import FAMILIES, MODELS, Instance, draw, instances, to_toml  # noqa: E402
 from common.world.feasibility import check_plannable  # noqa: E402
 from common.world.scenario import builtin_names, load_scenario, scenario_from_dict  # noqa: E402

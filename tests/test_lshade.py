@@ -1,4 +1,4 @@
-"""Tests of common.planner.lshade (LSHADE-COP, ask/tell)."""
+"""Tests of common.planner.search.lshade (LSHADE-COP, ask/tell)."""
 from __future__ import annotations
 
 import math
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.planner.lshade import (
+from common.planner.search.lshade import (
     TERMINAL_CR,
     LshadeCop,
     deb_better,

@@ -1,4 +1,4 @@
-"""LSHADE-COP's compiled generation steps (common.planner.lshade_kernels) against the numpy
+"""LSHADE-COP's compiled generation steps (common.planner.search.lshade_kernels) against the numpy
 expressions they replaced: bit for bit, since a run's plans must not change with them."""
 from __future__ import annotations
 
@@ -6,11 +6,11 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.planner.lshade import deb_better, deb_order
+from common.planner.search.lshade import deb_better, deb_order
 
 
 def _numpy_trials(pop, archive, f, cr, pbest, r1, r2, rand, forced, lower, upper):
-    """The numpy expressions common.planner.lshade_kernels.trial_vectors replaced."""
+    """The numpy expressions common.planner.search.lshade_kernels.trial_vectors replaced."""
     m = len(f)
     n = len(pop)
     idx = np.arange(m)
@@ -34,7 +34,7 @@ def _numpy_trials(pop, archive, f, cr, pbest, r1, r2, rand, forced, lower, upper
        st.floats(0.0, 1.0))
 def test_compiled_trials_and_selection_equal_the_numpy_steps_exactly(n, n_arc, d, seed, cut):
     """Bit for bit: a run's plans must not change with the compiled steps."""
-    from common.planner.lshade_kernels import select, trial_vectors
+    from common.planner.search.lshade_kernels import select, trial_vectors
 
     rng = np.random.default_rng(seed)
     lower, upper = -rng.random(d) * 3, rng.random(d) * 3
@@ -73,7 +73,7 @@ def test_compiled_trials_and_selection_equal_the_numpy_steps_exactly(n, n_arc, d
 @given(st.integers(1, 60), st.integers(0, 2**32 - 1))
 def test_compiled_deb_order_pick_equals_numpys_lexsort(n, seed):
     """The best by Deb's order, ties to the lower index, as lexsort's first."""
-    from common.planner.lshade_kernels import best_index
+    from common.planner.search.lshade_kernels import best_index
 
     rng = np.random.default_rng(seed)
     choices = np.array([0.0, 0.0, 0.25, 1.0, np.inf])
@@ -84,9 +84,9 @@ def test_compiled_deb_order_pick_equals_numpys_lexsort(n, seed):
 
 def _numpy_generation_trials(rng, pop, archive, memory_f, memory_cr, cost, viol, m, p_num,
                              lower, upper):
-    """The numpy draws and expressions common.planner.lshade_kernels.generation_trials
+    """The numpy draws and expressions common.planner.search.lshade_kernels.generation_trials
     replaced (LshadeCop._trials before it was compiled)."""
-    from common.planner.lshade import TERMINAL_CR
+    from common.planner.search.lshade import TERMINAL_CR
     n = len(pop)
     r = rng.integers(0, len(memory_f), m)
     mu_f, mu_cr = memory_f[r], memory_cr[r]
@@ -113,8 +113,8 @@ def _numpy_generation_trials(rng, pop, archive, memory_f, memory_cr, cost, viol,
 def test_compiled_generation_draws_what_numpy_drew(n, n_arc, d, memory, seed, cut):
     """The trial vectors, F and CR of a generation, and the generator's state after it, are
     those of the numpy draws: numba's Generator shares the stream and its algorithms."""
-    from common.planner.lshade import TERMINAL_CR
-    from common.planner.lshade_kernels import generation_trials
+    from common.planner.search.lshade import TERMINAL_CR
+    from common.planner.search.lshade_kernels import generation_trials
 
     setup = np.random.default_rng(seed)
     lower, upper = -setup.random(d) * 3, setup.random(d) * 3
@@ -140,7 +140,7 @@ def test_compiled_generation_draws_what_numpy_drew(n, n_arc, d, memory, seed, cu
 @given(st.integers(1, 400), st.integers(0, 2**32 - 1))
 def test_compiled_deb_order_equals_numpys_lexsort(n, seed):
     """Stable, ties in order of index: the whole order, not only its first."""
-    from common.planner.lshade_kernels import deb_order as compiled_order
+    from common.planner.search.lshade_kernels import deb_order as compiled_order
 
     rng = np.random.default_rng(seed)
     choices = np.array([0.0, -0.0, 0.25, 1.0, np.inf])
@@ -153,7 +153,7 @@ def test_compiled_deb_order_equals_numpys_lexsort(n, seed):
 @given(st.integers(1, 10_000), st.floats(0.0, 1.0), st.integers(0, 2**32 - 1))
 def test_sorted_sample_draws_what_numpys_choice_draws(n, fraction, seed):
     """np.sort(rng.choice(n, k, replace=False)), and the same generator state after."""
-    from common.planner.lshade_kernels import sorted_sample
+    from common.planner.search.lshade_kernels import sorted_sample
 
     k = int(round(fraction * n))
     a, b = np.random.default_rng(seed), np.random.default_rng(seed)
@@ -169,7 +169,7 @@ def test_end_of_generation_equals_the_numpy_archive_and_reduction(n, n_arc, n_pa
                                                                  seed):
     """Archive insertion (append, then random slots), population reduction and the archive's
     random cut, as the numpy code before end_generation did them."""
-    from common.planner.lshade_kernels import end_generation
+    from common.planner.search.lshade_kernels import end_generation
 
     setup = np.random.default_rng(seed)
     d = 3
@@ -202,8 +202,8 @@ def test_end_of_generation_equals_the_numpy_archive_and_reduction(n, n_arc, n_pa
 @given(st.integers(1, 60), st.integers(0, 5), st.integers(0, 2**32 - 1), st.booleans(),
        st.sampled_from([0.0, 0.3, 2.0]))
 def test_compiled_epsilon_rank_equals_the_numpy_expressions(n, j, seed, pairwise, total):
-    """The epsilon epochs' ranking (common.planner.ranking.epsilon_rank), bit for bit."""
-    from common.planner.ranking import epsilon_rank
+    """The epsilon epochs' ranking (common.planner.search.ranking.epsilon_rank), bit for bit."""
+    from common.planner.search.ranking import epsilon_rank
 
     rng = np.random.default_rng(seed)
     choices = np.array([0.0, 0.0, 0.1, 0.5, 3.0])

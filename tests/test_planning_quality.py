@@ -133,7 +133,7 @@ def test_scenario3_seed_plan_orders_the_single_file_corridor():
     """r2 and r4 both need the corridor below polygon 8, single file, head-on (r4 starts
     where r2 ends). Planned on their own they both take it at full speed; the seed plan gives
     them routes and speeds that the exact evaluator finds conflict-free and obstacle-free."""
-    from common.planner.seed_plan import seed_plan
+    from common.planner.seeding.seed_plan import seed_plan
     sc = load_scenario("scenario3")
     geo = geometry_of(sc)
     fast = [_seed_curve(geo, i) for i in range(4)]
@@ -150,7 +150,7 @@ def test_obstacle_free_seed_plan_passes_on_the_right():
     """scenario1-2: two robots swap places head-on along one line. The seed plan gives them
     bends to their own right (one convention, so they bend apart, not into each other), speeds
     and departures that the exact evaluator finds conflict-free."""
-    from common.planner.seed_plan import seed_plan
+    from common.planner.seeding.seed_plan import seed_plan
     geo = ScenarioGeometry(load_scenario("scenario1-2"))
     plan = seed_plan(geo)
     assert plan.resolved[0, 1]
@@ -291,7 +291,7 @@ def test_mapp_run_notes_a_pose_with_no_room_for_a_turning_end(tmp_path):
     `mapp run` says so before planning. The paper's scenarios have no such pose."""
     import json
 
-    from common.planner.pose_ends import tight_poses
+    from common.planner.seeding.pose_ends import tight_poses
     from helpers import mapp
     doc = {"workspace": {"xmin": -1.6, "ymin": -1.0, "xmax": 1.6, "ymax": 1.0},
            "robots": [{"id": "a", "start": [0.0, 0.83, np.pi / 2], "goal": [1.0, 0.0, 0.0]}]}
@@ -315,7 +315,7 @@ def test_a_pose_with_room_for_no_usual_turn_gets_a_tighter_one_and_plans():
     wall or bends too much); the last resorts (tighter radii, then a grid of turns judged on
     the spline) find one that keeps clear at v_min, and the planner then finds a plan the
     dense check accepts. Before them the pose was tight and every such run failed."""
-    from common.planner.pose_ends import _TURNS, _judge
+    from common.planner.seeding.pose_ends import _TURNS, _judge
     from common.plans.validate import validate_plan
     sc = _one_robot((0.0, 0.81, np.pi / 2), (1.0, 0.0, 0.0))
     geo = ScenarioGeometry(sc)

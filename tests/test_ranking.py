@@ -1,4 +1,4 @@
-"""How an agent ranks its candidates (common.planner.ranking): the epsilon levels of the first
+"""How an agent ranks its candidates (common.planner.search.ranking): the epsilon levels of the first
 epochs, pairwise or in sum, and their cost cap, on real agents of a head-on pair and on a
 scripted batch."""
 from __future__ import annotations
@@ -12,7 +12,7 @@ from common.planner.agent import AgentCore
 from common.planner.coevolution import Coevolution, InProcessPool, run_coevolution
 from common.planner.messages import EvolveRequest
 from common.planner.problem import Evaluation, evaluate_solution
-from common.planner.ranking import EpsilonLevel
+from common.planner.search.ranking import EpsilonLevel
 from common.world.model import PlannerConfig
 from common.world.scenario import load_scenario
 
@@ -29,7 +29,7 @@ def head_on(**planner):
 
 
 def test_epsilon_level_falls_linearly_to_deb_rules():
-    from common.planner.ranking import epsilon_fraction
+    from common.planner.search.ranking import epsilon_fraction
     cfg = scenario(epsilon_level=0.6, epsilon_epochs=3).planner
     assert [epsilon_fraction(cfg, e) for e in range(6)] == pytest.approx([0, 0.6, 0.4, 0.2, 0, 0])
     assert epsilon_fraction(scenario(epsilon_epochs=0).planner, 1) == 0.0

@@ -4,7 +4,7 @@ from hypothesis import given, settings, strategies as st
 
 from common.planner.problem import RobotProblem
 from common.planner.scenario_geometry import ScenarioGeometry
-from common.planner.route_seed import least_squares_free_points
+from common.planner.seeding.route_seed import least_squares_free_points
 from common.world.scenario import load_scenario, scenario_from_dict
 
 ROOM = {"xmin": -1.6, "ymin": -1.0, "xmax": 1.6, "ymax": 1.0}

@@ -1,4 +1,4 @@
-"""The fallback plan (common.planner.sequential_plan): the certificate's witness as a plan that
+"""The fallback plan (common.planner.fallback.sequential_plan): the certificate's witness as a plan that
 `mapp validate` accepts, used by a run only when the co-evolution ends without one."""
 from __future__ import annotations
 
@@ -17,9 +17,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.generality import draw, instances  # noqa: E402
 from common.curves.nurbs import NurbsBasis  # noqa: E402
-from common.planner.certificate import certify  # noqa: E402
-from common.planner.arc_path import nurbs, on_circle, robot_pieces, tangent  # noqa: E402
-from common.planner.sequential_plan import plan_cost, plan_sequentially  # noqa: E402
+from common.planner.fallback.certificate import certify  # noqa: E402
+from common.planner.fallback.arc_path import nurbs, on_circle, robot_pieces, tangent  # noqa: E402
+from common.planner.fallback.sequential_plan import plan_cost, plan_sequentially  # noqa: E402
 from common.plans.plan import PLAN_FORMAT  # noqa: E402
 from common.plans.validate import validate_plan  # noqa: E402
 from common.world.scenario import load_scenario, scenario_from_dict  # noqa: E402
@@ -204,7 +204,7 @@ def test_a_rotation_the_chain_cannot_reverse_detours_where_there_is_room():
     """Start and goal circles of opposite rotation, a chain too short to reverse on (centres
     closer than 2R): the slide detours through the corridor's wide end, where two circles fit
     side by side (the certificate allowed it for that room)."""
-    from common.planner.certificate import TURN_FACTOR
+    from common.planner.fallback.certificate import TURN_FACTOR
     R = TURN_FACTOR * 0.05 / 0.8
     D = R + 0.1075 + 0.01
     low, high = R - D - 0.04, R + D + 0.04

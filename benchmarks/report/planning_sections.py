@@ -96,7 +96,7 @@ def generality_section(results: dict) -> str:
             f"machine: wall times are loaded, CPU times less so). `python -m benchmarks --only "
             "generality` (add `--quick` for the first two instances of each family; the files "
             "alone: `python -m benchmarks.generality --out DIR`). Every instance is drawn from "
-            "fixed seeds and certified solvable before it is used (common/planner/certificate.py: "
+            "fixed seeds and certified solvable before it is used (common/planner/fallback/certificate.py: "
             "turning circles free at every start and goal, starts and goals rho_i + rho_j + "
             "5 cm apart, and a one-robot-at-a-time witness whose turning disks slide through "
             "the free space; draws that fail are drawn again). The certificate is conservative (the "

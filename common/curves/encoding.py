@@ -58,7 +58,7 @@ class PathEncoding:
         """`lam`: the distances lambda of the start's and the goal's orientation points
         (eq. 4); 2 x the robot's radius (the paper's) unless given. `orientation`, if given,
         are the points themselves ((2, 2) for the start, inner one last; (2, 2) for the goal,
-        inner one last) and the outward headings at the inner points (`common.planner.pose_ends`).
+        inner one last) and the outward headings at the inner points (`common.planner.seeding.pose_ends`).
         `departure_max` > 0 adds a departure time in [0, departure_max] after the speed."""
         k, n_free = config.degree, config.free_points
         self.robot = robot

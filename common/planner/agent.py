@@ -10,13 +10,13 @@ import numpy as np
 
 from common.blas import one_blas_thread
 from common.curves.encoding import Curve
-from common.planner import explicit_memory
-from common.planner.lshade import LshadeCop
+from common.planner.seeding import explicit_memory
+from common.planner.search.lshade import LshadeCop
 from common.planner.messages import EvolveRequest, EvolveResult, SharedCurve
 from common.planner.problem import RobotProblem
-from common.planner.ranking import ranking_for
+from common.planner.search.ranking import ranking_for
 from common.planner.scenario_geometry import ScenarioGeometry, geometry_of
-from common.planner.seed_plan import initial_seed
+from common.planner.seeding.seed_plan import initial_seed
 from common.world.model import PlannerConfig, Scenario
 
 
@@ -46,7 +46,7 @@ class AgentCore:
 
     def explicit_memory(self, reference: Curve, rng: np.random.Generator, size: int,
                         epoch: int = 1, planned: Curve | None = None) -> np.ndarray:
-        """A population around and including the accepted best (common.planner.explicit_memory)."""
+        """A population around and including the accepted best (common.planner.seeding.explicit_memory)."""
         return explicit_memory.population(self.geometry, self.robot, reference, rng, size, epoch,
                                           planned, self._bounds(epoch))
 
@@ -73,7 +73,7 @@ class AgentCore:
         if request.epoch == 0:
             # Nothing is shared before the first epoch: initialisation (lines 3-5) evaluates
             # each robot on its own, except against the others' curves in the seed plan that
-            # it resolved (common.planner.seed_plan), sent by the coordinator.
+            # it resolved (common.planner.seeding.seed_plan), sent by the coordinator.
             seed = request.seed or initial_seed(self.geometry, self.robot)
             others, planned = dict(seed.others), seed.planned
         else:

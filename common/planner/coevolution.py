@@ -16,7 +16,7 @@ from common.blas import one_blas_thread
 from common.planner.agent import AgentCore
 from common.planner.messages import EvolveRequest, EvolveResult, SharedCurve
 from common.planner.scenario_geometry import ScenarioGeometry, geometry_of
-from common.planner.seed_plan import initial_seed
+from common.planner.seeding.seed_plan import initial_seed
 from common.planner.solution import SolutionEvaluator, SolutionTerms
 from common.plans.plan import make_plan
 from common.plans.validate import validate_plan

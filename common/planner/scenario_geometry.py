@@ -10,8 +10,9 @@ import numpy as np
 from common.blas import one_blas_thread
 from common.curves.encoding import Curve, PathEncoding
 from common.curves.nurbs import CurveSamples, NurbsBasis
-from common.planner import kernels, route_seed
-from common.planner.pose_ends import Ends, orientation_points
+from common.planner import kernels
+from common.planner.seeding import route_seed
+from common.planner.seeding.pose_ends import Ends, orientation_points
 from common.planner.trajectory import Trajectory
 from common.world.model import Robot, Scenario
 from common.world.obstacle_field import ObstacleField
@@ -89,7 +90,7 @@ class ScenarioGeometry:
                    for j, r in enumerate(scenario.robots) if j != index) + cfg.time_step
 
     def _orientation_points(self, robot: Robot) -> Ends:
-        """The orientation points of both ends (eq. 4 where there is room; common.planner.pose_ends)."""
+        """The orientation points of both ends (eq. 4 where there is room; common.planner.seeding.pose_ends)."""
         return orientation_points(robot, self.config, self.field.clearance)
 
     @cached_property

@@ -54,7 +54,7 @@ def warm(route_seeds: bool = True) -> bool:
 def _cache_is_cold() -> bool:
     """Whether numba had to compile a small kernel rather than load it: then the others are
     very likely not in the cache either (a fresh cache folder, another numba, edited code)."""
-    from common.planner.lshade_kernels import best_index
+    from common.planner.search.lshade_kernels import best_index
     if best_index.signatures:   # this process has warmed up before
         return False
     best_index(np.zeros(2), np.zeros(2))
@@ -83,7 +83,7 @@ def _warm_evaluation(route_seeds: bool = True) -> None:
     epsilon ranking of its results, the trackers' nearest-segment descent and (with
     `route_seeds`) the route fit."""
     from common.planner.problem import RobotProblem
-    from common.planner.ranking import epsilon_rank
+    from common.planner.search.ranking import epsilon_rank
     from common.planner.scenario_geometry import ScenarioGeometry
     from common.tracking.nearest_segment import warm as warm_tracker
     geometry = ScenarioGeometry(_warm_up_scenario())
@@ -103,8 +103,8 @@ def _warm_evaluation(route_seeds: bool = True) -> None:
 
 def _warm_search() -> None:
     """LSHADE-COP's generation steps and the seed plan's conflict table."""
-    from common.planner.lshade import LshadeCop
-    from common.planner.seed_plan import pair_conflicts, window_boxes
+    from common.planner.search.lshade import LshadeCop
+    from common.planner.seeding.seed_plan import pair_conflicts, window_boxes
     opt = LshadeCop(np.zeros(2), np.ones(2), max_nfe=16, rng=np.random.default_rng(0),
                     pop_init=6)
     while not opt.done:

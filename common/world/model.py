@@ -85,12 +85,12 @@ class PlannerConfig:
     departures: bool = True          # a departure time per robot (waiting at its start) as a
     #                                  decision variable (ScenarioGeometry.departure_max)
     seed_plan: bool = True           # epoch 0 against a joint route/speed/departure plan
-    #                                  (common.planner.seed_plan); false: each robot alone (the paper's)
+    #                                  (common.planner.seeding.seed_plan); false: each robot alone (the paper's)
     turning_ends: bool = True        # a pose without straight room ahead (behind a goal) gets
-    #                                  orientation points on a quarter turn (common.planner.pose_ends)
+    #                                  orientation points on a quarter turn (common.planner.seeding.pose_ends)
     fallback: bool = True            # a run whose plan fails the dense check ends with the
     #                                  certificate's one-robot-at-a-time plan, if it passes
-    #                                  (common.planner.sequential_plan)
+    #                                  (common.planner.fallback.sequential_plan)
     clamped_knots: bool = True       # one copy of each pose and a clamped knot vector, so that a
     #                                  path can turn from its first point; false: the paper's
     #                                  k + 1 copies on fully uniform knots (common.curves.nurbs)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from common.planner.constraints import clearance_needed
-from common.planner.route_fit import GridField, fit_route
+from common.planner.seeding.route_fit import GridField, fit_route
 
 
 def arc_points(route: np.ndarray, fractions: np.ndarray) -> np.ndarray:

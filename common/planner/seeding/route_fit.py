@@ -1,5 +1,5 @@
 """Fitting a robot's free points to a route (`fit_route`), and the bilinear grid fields it
-follows (`GridField`): the last step of a route seed (common.planner.route_seed).
+follows (`GridField`): the last step of a route seed (common.planner.seeding.route_seed).
 
 Putting the free points evenly along a route gives a curve that cuts the route's corners
 (clearance and curvature violated where the route turns). `fit_route` fits the curve instead, as a smooth penalty problem solved by BFGS:

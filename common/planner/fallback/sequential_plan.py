@@ -1,7 +1,7 @@
 """A plan that follows the solvability certificate's witness: the planner's last resort when
 the co-evolution ends without a feasible plan (planner setting `fallback`).
 
-The witness (common.planner.certificate) moves one robot at a time: each robot's turning disk
+The witness (common.planner.fallback.certificate) moves one robot at a time: each robot's turning disk
 (radius D = R + rho + margin about the centre of a circle of radius R it can drive at v_min)
 slides through free space to a circle through its goal pose, or to a parking circle where it
 circles until its way is clear. This module turns that proof into a plan of the mapp-plan/1
@@ -54,7 +54,7 @@ class SequentialPlan:
 
     def compacted(self) -> list[dict]:
         """The same paths with earlier departures where they stay clear
-        (common.planner.departure_compaction); robots that park keep their times."""
+        (common.planner.fallback.departure_compaction); robots that park keep their times."""
         from .departure_compaction import compact_departures
         return compact_departures(self.scenario, self.robots, self.fixed)
 

@@ -1,4 +1,4 @@
-"""The arithmetic of one LSHADE-COP generation, compiled (common.planner.lshade draws the random
+"""The arithmetic of one LSHADE-COP generation, compiled (common.planner.search.lshade draws the random
 numbers in numpy, in the same order and shapes as before, and hands them here).
 
 Each kernel computes exactly what the numpy expressions it replaced computed, operation by

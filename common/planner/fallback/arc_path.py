@@ -1,7 +1,7 @@
 """Paths of a robot that drives circles of one radius R about a chain of centres, joined by
 their common tangents (the outer one keeps the rotation, the inner one reverses it), and their
 exact form as a rational quadratic NURBS (arcs and segments): the geometry of the fallback plan
-(common.planner.sequential_plan)."""
+(common.planner.fallback.sequential_plan)."""
 from __future__ import annotations
 
 import math

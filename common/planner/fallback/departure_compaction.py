@@ -1,4 +1,4 @@
-"""Earlier departures for a one-robot-at-a-time plan (common.planner.sequential_plan).
+"""Earlier departures for a one-robot-at-a-time plan (common.planner.fallback.sequential_plan).
 
 Its robots wait for each other although most of their moves are far apart. Robot by robot, in
 the order they leave, each is given the earliest departure (on a grid of COMPACT_STEP seconds,

@@ -52,7 +52,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from common.planner.lshade_kernels import (best_index, clean_fitness, end_generation,
+from common.planner.search.lshade_kernels import (best_index, clean_fitness, end_generation,
                                            generation_trials, select, survivors)
 
 TERMINAL_CR = -1.0  # the terminal value of M_CR (the paper's "bottom"): individuals then use CR = 0
