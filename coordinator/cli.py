@@ -28,8 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_tracking_arguments(run)
     from . import transports
     run.add_argument("--transport", choices=transports.names(), default="zenoh",
-                     help="; ".join(f"{name}: {transports.transport(name).HELP}"
-                                    for name in transports.names()))
+                     help="; ".join(transports.help_lines()))
     run.add_argument("--agent-wait", type=float, default=60.0)
     from .ros2 import add_run_arguments
     add_run_arguments(run)

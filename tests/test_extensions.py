@@ -47,13 +47,14 @@ def test_a_new_disturbance_is_one_entry_in_modes(tmp_path, monkeypatch):
     """A disturbance registered in disturbances.MODES is offered by --disturbance-mode, built
     for every robot and named in the report."""
     from common.tracking import disturbances
-    built = []
+    built, pushes = [], []
 
     class Gust:   # a steady push along +x
         def __init__(self, du):
             self.du = du
 
         def __call__(self, ctx):
+            pushes.append(ctx.t)
             return (self.du, 0.0)
 
     def gust(du, seed, index):
@@ -66,6 +67,6 @@ def test_a_new_disturbance_is_one_entry_in_modes(tmp_path, monkeypatch):
                      "--evaluations", "200", "--disturbance", "0.005", "--disturbance-mode",
                      "gust", "--no-figures", "--out", str(out)])
     assert code == cli.EXIT_OK
-    assert sorted(built) == [0, 1]
+    assert sorted(built) == [0, 1] and len(pushes) > 100   # built, then applied every step
     execution = json.loads((out / "report.json").read_text())["execution"]
     assert execution["disturbance_mode"] == "gust" and execution["collisions"] == 0

@@ -64,7 +64,7 @@ def _pairs_one_at_a_time(evaluator: SolutionEvaluator, curves: list[Curve]) -> l
     total = np.zeros(len(curves))
     for i in range(len(curves)):
         for j in range(i + 1, len(curves)):
-            head, rest, k_both = evaluator._pair(i, keys[i], own[i], j, keys[j], own[j], curves)
+            head, rest, k_both = evaluator._pair(i, keys[i], own[i], j, keys[j], own[j])
             total[i] += head + (steps - k_both) * rest
             total[j] += head + (steps - k_both) * rest
     return [o.violation + float(p) for o, p in zip(own, total)]

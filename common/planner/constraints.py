@@ -56,17 +56,21 @@ class Constraint:
     pairwise: bool   # a term per pair of robots (both robots of the pair see it)
     what: str
     # its term for a population (problem.PopulationSample -> (P,), pairwise (P, J): against
-    # each other robot of the problem, in robot order); zero exactly where it holds
+    # each other robot of the problem, in robot order; a pairwise term depends on the two
+    # robots' curves alone, so that the coordinator can measure it pair by pair); zero
+    # exactly where it holds
     measure: Callable[..., np.ndarray]
     weight: Callable[[Scenario], float] = _unit_weight   # in an agent's ranking
 
+
+SEPARATION = "temporal"   # h2, which the coordinator sums incrementally (solution.py)
 
 CONSTRAINTS = (
     Constraint("clearance", "h0", False, "distance to walls and obstacles at least rho",
                _clearance, _clearance_weight),
     Constraint("curvature", "h1", False, "curvature at most omega_max / v", _curvature),
     # h2 is seen by both robots of a pair, so both keep working on it
-    Constraint("temporal", "h2", True, "distance to every other robot at least rho_i + rho_j",
+    Constraint(SEPARATION, "h2", True, "distance to every other robot at least rho_i + rho_j",
                _temporal),
 )
 
@@ -95,6 +99,18 @@ def weighted(ev, weights: dict[str, float]) -> np.ndarray:
         if w != 1.0:
             out = out + (w - 1.0) * ev.terms[c.field]
     return out
+
+
+def weighted_pairwise(ev, weights: dict[str, float]) -> np.ndarray:
+    """The pairwise terms' part of `weighted`: each pairwise term times its weight (the term
+    itself at weight 1)."""
+    out = None
+    for c in CONSTRAINTS:
+        if c.pairwise:
+            w = weights[c.field]
+            term = ev.terms[c.field] if w == 1.0 else w * ev.terms[c.field]
+            out = term if out is None else out + term
+    return np.zeros_like(ev.cost) if out is None else out
 
 
 def clearance_needed(safety_radius: float, config: PlannerConfig) -> float:

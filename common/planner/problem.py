@@ -104,7 +104,8 @@ class RobotProblem:
         self.robot: Robot = geometry.scenario.robots[index]
         self.encoding = geometry.encodings[index]
         self.reference = reference
-        self.others = [geometry.trajectory(j, c) for j, c in sorted(others.items()) if j != index]
+        self.others_index = [j for j in sorted(others) if j != index]   # a pairwise term's columns
+        self.others = [geometry.trajectory(j, others[j]) for j in self.others_index]
         self.lower, self.upper = self.encoding.lower, self.encoding.upper
         self.others_horizon = max((o.arrival for o in self.others), default=0.0)
         self.others_radius = np.array([o.safety_radius for o in self.others])

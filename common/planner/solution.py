@@ -16,8 +16,9 @@ Once both robots of a pair rest, its excess is a constant, so the sum splits int
 up to their own later arrival and that constant times the rest.
 
 Any other pairwise constraint of `constraints.CONSTRAINTS` is measured as the problem measures
-it, the lower-numbered robot of the pair against the other (its measure is symmetric), and
-adds to the pair's cached part.
+it, each robot of the pair against the other in a problem of the two, and added to each
+robot's violation; its value must depend on the two curves alone (not on the other robots'
+horizon).
 """
 from __future__ import annotations
 
@@ -28,12 +29,11 @@ import numpy as np
 
 from common.curves.encoding import Curve
 from common.planner import constraints
-from common.planner.constraints import boxes_apart, separation_needed
+from common.planner.constraints import SEPARATION, boxes_apart, separation_needed
 from common.planner.problem import RobotProblem
 from common.planner.scenario_geometry import ScenarioGeometry
 
 _CACHE = 4096  # entries per table; a run touches a few per robot and epoch
-_SEPARATION = "temporal"   # the pairwise constraint `_pair` sums incrementally itself
 
 
 def _key(curve: Curve) -> tuple:
@@ -80,10 +80,12 @@ class SolutionEvaluator:
         self.dt = geometry.config.time_step
         self._own: dict[tuple, _Own] = {}
         self._pairs: dict[tuple, tuple[float, float, int]] = {}
+        self._others: dict[tuple, tuple[float, float]] = {}   # other pairwise terms: a's, b's
         self._last_keys: list[tuple] = []
         self._last_own: list[_Own] = []
         self._head = self._rest = np.zeros((0, 0))   # (N, N) symmetric, zero diagonal
         self._k_both = np.zeros((0, 0), dtype=np.int64)
+        self._extra = np.zeros((0, 0))   # (N, N): row i's other pairwise terms against j
 
     def evaluate(self, curves: list[Curve]) -> SolutionTerms:
         n = len(curves)
@@ -92,6 +94,10 @@ class SolutionEvaluator:
             self._last_keys, self._last_own = [None] * n, [None] * n
             self._head, self._rest = np.zeros((n, n)), np.zeros((n, n))
             self._k_both = np.zeros((n, n), dtype=np.int64)
+            self._extra = np.zeros((n, n))
+        pairwise = [c for c in constraints.CONSTRAINTS if c.pairwise]
+        others = [c for c in pairwise if c.field != SEPARATION]
+        separation = len(others) < len(pairwise)
         changed = [i for i in range(n) if keys[i] != self._last_keys[i]]
         own = self._last_own
         for i in changed:
@@ -100,14 +106,21 @@ class SolutionEvaluator:
         head, rest, k_both = self._head, self._rest, self._k_both
         for i in changed:
             for j in range(n):
-                if j != i:
-                    a, b = min(i, j), max(i, j)
+                if j == i:
+                    continue
+                a, b = min(i, j), max(i, j)
+                if separation:
                     head[a, b], rest[a, b], k_both[a, b] = head[b, a], rest[b, a], k_both[b, a] = \
-                        self._pair(a, keys[a], own[a], b, keys[b], own[b], curves)
+                        self._pair(a, keys[a], own[a], b, keys[b], own[b])
+                if others:
+                    self._extra[a, b], self._extra[b, a] = self._other_pairs(
+                        a, keys[a], b, keys[b], curves, others)
         steps = math.ceil(max(o.arrival for o in own) / self.dt) + 1
         # each robot's pair terms summed in robot order (a cumulative sum runs in order; the
         # zero diagonal adds nothing), as the same sum over the pairs one at a time would
         pair_total = np.cumsum(head + (steps - k_both) * rest, axis=1)[:, -1] if n else []
+        if others and n:
+            pair_total = pair_total + self._extra.sum(axis=1)
         return SolutionTerms([o.cost for o in own],
                              [o.violation + float(p) for o, p in zip(own, pair_total)])
 
@@ -130,30 +143,31 @@ class SolutionEvaluator:
             _remember(self._own, (index, key), found)
         return found
 
-    def _pair(self, i: int, key_i: tuple, own_i: _Own, j: int, key_j: tuple, own_j: _Own,
-              curves: list[Curve]) -> tuple[float, float, int]:
-        """(sum of the excess for k < K_ij, excess once both rest, K_ij), the pair's other
-        pairwise terms added to the sum."""
+    def _pair(self, i: int, key_i: tuple, own_i: _Own, j: int, key_j: tuple, own_j: _Own
+              ) -> tuple[float, float, int]:
+        """h2 of the pair: (sum of the excess for k < K_ij, excess once both rest, K_ij)."""
         found = self._pairs.get((i, key_i, j, key_j))
         if found is None:
-            pairwise = [c for c in constraints.CONSTRAINTS if c.pairwise]
-            others = [c for c in pairwise if c.field != _SEPARATION]
-            if len(others) < len(pairwise):
-                head, rest, k_both = self._separation(i, key_i, own_i, j, key_j, own_j)
-            else:
-                head, rest, k_both = 0.0, 0.0, max(len(own_i.positions), len(own_j.positions))
-            if others:
-                problem = RobotProblem(self.geometry, i, curves[i], {j: curves[j]})
-                sample = problem.sample(problem.encoding.encode_at_reference(curves[i]))
-                for c in others:
-                    head += float(c.measure(sample)[0, 0])
-            found = (head, rest, k_both)
+            found = self._separation(i, key_i, own_i, j, key_j, own_j)
             _remember(self._pairs, (i, key_i, j, key_j), found)
         return found
 
+    def _other_pairs(self, a: int, key_a: tuple, b: int, key_b: tuple, curves: list[Curve],
+                     others: list) -> tuple[float, float]:
+        """The pairwise constraints `others` of the pair: a's terms against b, b's against a."""
+        found = self._others.get((a, key_a, b, key_b))
+        if found is None:
+            found = tuple(self._measured(i, j, curves, others) for i, j in ((a, b), (b, a)))
+            _remember(self._others, (a, key_a, b, key_b), found)
+        return found
+
+    def _measured(self, i: int, j: int, curves: list[Curve], others: list) -> float:
+        problem = RobotProblem(self.geometry, i, curves[i], {j: curves[j]})
+        sample = problem.sample(problem.encoding.encode_at_reference(curves[i]))
+        return float(sum(c.measure(sample)[0, 0] for c in others))
+
     def _separation(self, i: int, key_i: tuple, own_i: _Own, j: int, key_j: tuple, own_j: _Own
                     ) -> tuple[float, float, int]:
-        """h2 of the pair: (sum of the excess for k < K_ij, excess once both rest, K_ij)."""
         robots = self.geometry.scenario.robots
         speed_i, speed_j = key_i[0], key_j[0]   # (a waiting robot moves slower: still safe)
         needed = separation_needed(robots[i].safety_radius, robots[j].safety_radius,

@@ -3,7 +3,9 @@
 A transport module has `HELP` (a line for --help) and `run(scenario, args, progress, started,
 out, track, ros2) -> RunResult`: it plans and tracks one run through
 `coordinator.pipeline.run_pipeline` with pools of its own (an `AgentPool` and a `TrackerPool`).
-A new transport is a new module here; nothing else names it.
+A new transport is a new module here; nothing else names it. Every `mapp` command lists the
+transports, so a module imports only the standard library at its top (the rest inside `run`);
+a module whose name starts with `_` is not a transport.
 """
 from __future__ import annotations
 
@@ -20,3 +22,15 @@ def names() -> list[str]:
 
 def transport(name: str) -> ModuleType:
     return importlib.import_module(f"{__name__}.{name}")
+
+
+def help_lines() -> list[str]:
+    """`NAME: HELP` for each transport (one that cannot be imported says why, so that the other
+    commands still work)."""
+    out = []
+    for name in names():
+        try:
+            out.append(f"{name}: {transport(name).HELP}")
+        except Exception as exc:   # a broken transport must not break mapp validate
+            out.append(f"{name}: cannot be loaded ({type(exc).__name__}: {exc})")
+    return out

@@ -17,7 +17,7 @@ from typing import Protocol
 import numpy as np
 
 from common.compiled import njit
-from common.planner.constraints import ranking_weights, weighted
+from common.planner.constraints import ranking_weights, weighted, weighted_pairwise
 from common.planner.problem import Evaluation
 from common.world.model import PlannerConfig, Scenario
 
@@ -72,9 +72,10 @@ class EpsilonLevels:
 
     def __call__(self, ev: Evaluation) -> np.ndarray:
         ranked = self.inner(ev)
+        paired = weighted_pairwise(ev, self.inner.weights)
         if self.level is None:   # row 0 of the first batch is the accepted curve itself
-            self.level = EpsilonLevel.of_accepted(self.fraction, ev, ranked, self.config)
-        return self.level.rank(ev, ranked)
+            self.level = EpsilonLevel.of_accepted(self.fraction, ev, ranked, self.config, paired)
+        return self.level.rank(ev, ranked, paired)
 
 
 def ranking_for(scenario: Scenario, epoch: int) -> Ranking:
@@ -90,20 +91,23 @@ class EpsilonLevel:
     """An epoch's epsilon level: fractions of the accepted curve's terms, and a cost cap."""
 
     total: float         # fraction x the accepted curve's ranked violation
-    own: float           # fraction x its own terms (W h0 + h1)
-    pairs: np.ndarray    # fraction x its h2 against each other robot
+    own: float           # fraction x its own terms, weighted (W h0 + h1)
+    pairs: np.ndarray    # fraction x its pairwise terms (h2) against each other robot
     cap: float           # the accepted curve's cost + epsilon_cost_cap
     pairwise: bool
 
     @classmethod
     def of_accepted(cls, fraction: float, ev: Evaluation, ranked: np.ndarray,
-                    cfg: PlannerConfig) -> "EpsilonLevel":
-        """From the first batch, whose row 0 is the accepted curve."""
-        return cls(fraction * float(ranked[0]), fraction * float(ranked[0] - ev.pairwise[0]),
+                    cfg: PlannerConfig, paired: np.ndarray | None = None) -> "EpsilonLevel":
+        """From the first batch, whose row 0 is the accepted curve (`paired`: the weighted
+        pairwise part of `ranked`, `constraints.weighted_pairwise`; unweighted if None)."""
+        paired = ev.pairwise if paired is None else paired
+        return cls(fraction * float(ranked[0]), fraction * float(ranked[0] - paired[0]),
                    fraction * ev.pairs[0], float(ev.cost[0]) + cfg.epsilon_cost_cap,
                    cfg.epsilon_pairwise)
 
-    def rank(self, ev: Evaluation, ranked: np.ndarray) -> np.ndarray:
+    def rank(self, ev: Evaluation, ranked: np.ndarray, paired: np.ndarray | None = None
+             ) -> np.ndarray:
         """The violations to rank by: a candidate over the cap gets _CAP_PENALTY per second
         over added to its violation, and one within epsilon ranks as feasible.
 
@@ -113,7 +117,8 @@ class EpsilonLevel:
         (and of its own terms), so that every conflict is shared out; in sum, one conflict
         could be traded for another.
         """
-        return epsilon_rank(ranked, ev.cost, ev.pairwise, ev.pairs, self.total, self.own,
+        paired = ev.pairwise if paired is None else paired
+        return epsilon_rank(ranked, ev.cost, paired, ev.pairs, self.total, self.own,
                             self.pairs, self.cap, self.pairwise, _CAP_PENALTY)
 
 
