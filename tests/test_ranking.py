@@ -91,8 +91,8 @@ def test_an_epsilon_level_ranks_by_each_conflict_and_caps_the_cost():
     for pairwise, expected in ((True, [4.0, 0.0, 1.7, 100.0, 51.8, 1.9]),
                                (False, [4.0, 0.0, 0.0, 100.0, 51.8, 0.0])):
         cfg_pairwise = dataclasses.replace(cfg, epsilon_pairwise=pairwise)
-        level = EpsilonLevel.of_accepted(0.5, ev, ev.violation, cfg_pairwise)
-        assert level.rank(ev, ev.violation) == pytest.approx(expected)
+        level = EpsilonLevel.of_accepted(0.5, ev, ev.violation, cfg_pairwise, ev.pairwise)
+        assert level.rank(ev, ev.violation, ev.pairwise) == pytest.approx(expected)
 
 
 def test_in_an_epsilon_epoch_a_step_adds_at_most_the_cost_cap():

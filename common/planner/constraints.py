@@ -75,13 +75,15 @@ CONSTRAINTS = (
 )
 
 
-def violation(terms: Mapping[str, np.ndarray]) -> np.ndarray:
+def violation(terms: Mapping[str, np.ndarray], pairwise: bool | None = None) -> np.ndarray:
     """The violation of eq. 7: the plain sum of the terms, in the order of CONSTRAINTS (the
-    acceptance rule, the plan's `feasible` before the dense check, the report)."""
+    acceptance rule, the plan's `feasible` before the dense check, the report). With
+    `pairwise` True (False) only the pairwise (own) terms, zeros where there are none."""
     out = None
     for c in CONSTRAINTS:
-        out = terms[c.field] if out is None else out + terms[c.field]
-    return out
+        if pairwise is None or c.pairwise == pairwise:
+            out = terms[c.field] if out is None else out + terms[c.field]
+    return np.zeros_like(next(iter(terms.values()))) if out is None else out
 
 
 def ranking_weights(scenario: Scenario) -> dict[str, float]:
@@ -104,13 +106,9 @@ def weighted(ev, weights: dict[str, float]) -> np.ndarray:
 def weighted_pairwise(ev, weights: dict[str, float]) -> np.ndarray:
     """The pairwise terms' part of `weighted`: each pairwise term times its weight (the term
     itself at weight 1)."""
-    out = None
-    for c in CONSTRAINTS:
-        if c.pairwise:
-            w = weights[c.field]
-            term = ev.terms[c.field] if w == 1.0 else w * ev.terms[c.field]
-            out = term if out is None else out + term
-    return np.zeros_like(ev.cost) if out is None else out
+    scaled = {c.field: ev.terms[c.field] if weights[c.field] == 1.0
+              else weights[c.field] * ev.terms[c.field] for c in CONSTRAINTS if c.pairwise}
+    return violation(scaled, pairwise=True) if scaled else np.zeros_like(ev.cost)
 
 
 def clearance_needed(safety_radius: float, config: PlannerConfig) -> float:

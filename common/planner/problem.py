@@ -59,20 +59,12 @@ class Evaluation:
     @property
     def own(self) -> np.ndarray:
         """The sum of the robot's own terms (every constraint that is not pairwise)."""
-        return _sum(self.terms, False)
+        return violation(self.terms, pairwise=False)
 
     @property
     def pairwise(self) -> np.ndarray:
         """The sum of the pairwise terms (each row of `pairs`, summed)."""
-        return _sum(self.terms, True)
-
-
-def _sum(terms: dict[str, np.ndarray], pairwise: bool) -> np.ndarray:
-    out = None
-    for c in constraints.CONSTRAINTS:
-        if c.pairwise == pairwise:
-            out = terms[c.field] if out is None else out + terms[c.field]
-    return np.zeros_like(next(iter(terms.values()))) if out is None else out
+        return violation(self.terms, pairwise=True)
 
 
 @dataclass(frozen=True)

@@ -86,6 +86,9 @@ class SolutionEvaluator:
         self._head = self._rest = np.zeros((0, 0))   # (N, N) symmetric, zero diagonal
         self._k_both = np.zeros((0, 0), dtype=np.int64)
         self._extra = np.zeros((0, 0))   # (N, N): row i's other pairwise terms against j
+        pairwise = [c for c in constraints.CONSTRAINTS if c.pairwise]
+        self._other_pairwise = [c for c in pairwise if c.field != SEPARATION]
+        self._separation_on = len(self._other_pairwise) < len(pairwise)
 
     def evaluate(self, curves: list[Curve]) -> SolutionTerms:
         n = len(curves)
@@ -95,9 +98,7 @@ class SolutionEvaluator:
             self._head, self._rest = np.zeros((n, n)), np.zeros((n, n))
             self._k_both = np.zeros((n, n), dtype=np.int64)
             self._extra = np.zeros((n, n))
-        pairwise = [c for c in constraints.CONSTRAINTS if c.pairwise]
-        others = [c for c in pairwise if c.field != SEPARATION]
-        separation = len(others) < len(pairwise)
+        others, separation = self._other_pairwise, self._separation_on
         changed = [i for i in range(n) if keys[i] != self._last_keys[i]]
         own = self._last_own
         for i in changed:

@@ -16,8 +16,8 @@ from types import ModuleType
 
 def names() -> list[str]:
     """The transports, `zenoh` (the default) first."""
-    found = sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_"))
-    return sorted(found, key=lambda name: name != "zenoh")
+    found = [m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_")]
+    return sorted(found, key=lambda name: (name != "zenoh", name))
 
 
 def transport(name: str) -> ModuleType:

@@ -98,16 +98,14 @@ class EpsilonLevel:
 
     @classmethod
     def of_accepted(cls, fraction: float, ev: Evaluation, ranked: np.ndarray,
-                    cfg: PlannerConfig, paired: np.ndarray | None = None) -> "EpsilonLevel":
-        """From the first batch, whose row 0 is the accepted curve (`paired`: the weighted
-        pairwise part of `ranked`, `constraints.weighted_pairwise`; unweighted if None)."""
-        paired = ev.pairwise if paired is None else paired
+                    cfg: PlannerConfig, paired: np.ndarray) -> "EpsilonLevel":
+        """From the first batch, whose row 0 is the accepted curve (`paired`: the pairwise
+        part of `ranked`, `constraints.weighted_pairwise`)."""
         return cls(fraction * float(ranked[0]), fraction * float(ranked[0] - paired[0]),
                    fraction * ev.pairs[0], float(ev.cost[0]) + cfg.epsilon_cost_cap,
                    cfg.epsilon_pairwise)
 
-    def rank(self, ev: Evaluation, ranked: np.ndarray, paired: np.ndarray | None = None
-             ) -> np.ndarray:
+    def rank(self, ev: Evaluation, ranked: np.ndarray, paired: np.ndarray) -> np.ndarray:
         """The violations to rank by: a candidate over the cap gets _CAP_PENALTY per second
         over added to its violation, and one within epsilon ranks as feasible.
 
@@ -117,7 +115,6 @@ class EpsilonLevel:
         (and of its own terms), so that every conflict is shared out; in sum, one conflict
         could be traded for another.
         """
-        paired = ev.pairwise if paired is None else paired
         return epsilon_rank(ranked, ev.cost, paired, ev.pairs, self.total, self.own,
                             self.pairs, self.cap, self.pairwise, _CAP_PENALTY)
 
