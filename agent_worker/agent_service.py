@@ -88,6 +88,7 @@ class AgentService(Worker):
         self.core = AgentCore(scenario, robot)
         self.core.geometry.compiled_field   # the clearance grid, before the first request
         self.robot_ids = scenario.robot_ids
+        self.n_control_of = P.n_control_of(scenario)
         self.cache = {}
         self.candidates = {}
         self._ready(robot)
@@ -100,7 +101,7 @@ class AgentService(Worker):
         if self.core is None or not 0 <= msg["robot"] < len(self.robot_ids):
             return
         try:
-            curve = P.curve_from_wire(msg["curve"], self.core.encoding.n_control)
+            curve = P.curve_from_wire(msg["curve"], self.n_control_of(msg["robot"]))
         except P.BadMessage:
             self.drop("bad curve")
             return
@@ -135,7 +136,7 @@ class AgentService(Worker):
         if "seed" in msg:
             try:
                 request = replace(request, seed=P.seed_from_wire(
-                    msg["seed"], len(self.robot_ids), self.core.encoding.n_control))
+                    msg["seed"], self.core.robot, self.n_control_of))
             except P.BadMessage as exc:
                 self.drop(str(exc))
         if "routes" in msg:
@@ -152,7 +153,7 @@ class AgentService(Worker):
     def _store_inline(self, inline) -> None:
         try:
             robot, version, curve = P.inline_from_wire(inline, len(self.robot_ids),
-                                                       self.core.encoding.n_control)
+                                                       self.n_control_of)
         except P.BadMessage as exc:
             self.drop(str(exc))        # the owner's publication or a fetch still provide it
             return

@@ -204,7 +204,20 @@ def _turning(cs: CurveSamples, arc: np.ndarray, kappa_max: np.ndarray) -> np.nda
     speed = cs.speed
     moving = speed > cs.stationary_speed
     unit = d1 / np.where(moving, speed, 1.0)[..., None]
-    cos = np.clip(np.sum(unit[:, 1:] * unit[:, :-1], axis=-1), -1.0, 1.0)
-    turn = np.where(moving[:, 1:] & moving[:, :-1], np.arccos(cos), 0.0)
-    allowed = 1.05 * kappa_max[:, None] * np.diff(arc, axis=1) + 1e-9
-    return np.maximum(0.0, turn - allowed).sum(axis=1)
+    prev, pairs = _previous_moving(moving)
+    before = np.take_along_axis(unit, np.maximum(prev, 0)[..., None], axis=1)
+    cos = np.clip(np.sum(unit * before, axis=-1), -1.0, 1.0)
+    turn = np.where(pairs, np.arccos(cos), 0.0)
+    gap = arc - np.take_along_axis(arc, np.maximum(prev, 0), axis=1)
+    allowed = 1.05 * kappa_max[:, None] * gap + 1e-9
+    return np.where(pairs, np.maximum(0.0, turn - allowed), 0.0).sum(axis=1)
+
+
+def _previous_moving(moving: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For every sample (P, S), the last moving sample before it (-1: none), and whether the
+    pair counts (both moving): a stationary sample (a cusp right on it) is stepped over, as
+    in kernels._turning_term."""
+    idx = np.arange(moving.shape[-1])
+    last = np.maximum.accumulate(np.where(moving, idx, -1), axis=-1)
+    prev = np.concatenate([np.full(moving.shape[:-1] + (1,), -1), last[..., :-1]], axis=-1)
+    return prev, moving & (prev >= 0)

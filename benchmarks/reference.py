@@ -200,12 +200,13 @@ class ReferenceProblem:
             fine = _curvature(f1, f2, stationary).reshape(idx.shape)
             h1 += float(np.maximum(0.0, fine - kappa_max).max(axis=1).sum())
         # and the tangent's turning between neighbouring samples beyond 1.05 kappa_max x arc
+        # (a stationary sample, a cusp right on it, is stepped over)
         speed_s = np.hypot(d1[:, 0], d1[:, 1])
-        moving = speed_s > stationary
-        unit = d1 / np.where(moving, speed_s, 1.0)[:, None]
+        moving = np.flatnonzero(speed_s > stationary)
+        unit = d1[moving] / speed_s[moving][:, None]
         cos = np.clip(np.sum(unit[1:] * unit[:-1], axis=1), -1.0, 1.0)
-        turn = np.where(moving[1:] & moving[:-1], np.arccos(cos), 0.0)
-        h1 += float(np.maximum(0.0, turn - (1.05 * kappa_max * np.diff(arc) + 1e-9)).sum())
+        allowed = 1.05 * kappa_max * np.diff(arc[moving]) + 1e-9
+        h1 += float(np.maximum(0.0, np.arccos(cos) - allowed).sum())
 
         # h2: the instants as a grid, every other robot at once
         h2 = 0.0

@@ -36,6 +36,8 @@ def draw_workspace(ax, scenario: Scenario, rho: float) -> None:
     ax.add_patch(plt.Rectangle((ws.xmin + rho, ws.ymin + rho), ws.width - 2 * rho,
                                ws.height - 2 * rho, fill=False, lw=0.8, ls=":", color="grey"))
     from shapely.geometry import Polygon
+    if scenario.grid is not None:
+        draw_occupancy(ax, scenario, rho)
     for poly in scenario.obstacles:
         grown = Polygon(poly).buffer(rho)
         ax.add_patch(PolygonPatch(np.asarray(grown.exterior.coords), closed=True, fill=False,
@@ -48,10 +50,44 @@ def draw_workspace(ax, scenario: Scenario, rho: float) -> None:
     ax.set_ylabel("y (m)")
 
 
+_CORNERS: dict = {}   # a map's corner distances, once per figure run (several panels)
+
+
+def draw_occupancy(ax, scenario: Scenario, rho: float) -> None:
+    """The map's cells as map_saver writes them and RViz shows them (free light, occupied
+    black, unknown grey), and where the robots' centres may not go (dotted: rho from a
+    blocked cell)."""
+    from common.world.occupancy import FREE, OCCUPIED, corner_distances
+
+    grid = scenario.grid
+    shade = np.full(grid.shape, 205, dtype=np.uint8)
+    shade[grid.cells == FREE] = 254
+    shade[grid.cells == OCCUPIED] = 0
+    x0, y0, x1, y1 = grid.extent
+    ax.imshow(shade, cmap="gray", vmin=0, vmax=255, extent=(x0, x1, y0, y1),
+              interpolation="nearest", zorder=0)
+    corners = _CORNERS.get(grid)
+    if corners is None:
+        corners = _CORNERS[grid] = corner_distances(grid.blocked, grid.resolution)
+    if np.isfinite(corners).any():
+        xs = x0 + grid.resolution * np.arange(corners.shape[1])
+        ys = y0 + grid.resolution * np.arange(corners.shape[0])
+        ax.contour(xs, ys, corners, levels=[rho], colors="grey", linewidths=0.6,
+                   linestyles=":", zorder=1)
+
+
+def _pose_arrow(ax) -> float:
+    """The length of a pose's heading arrow: 9 cm, longer in a large workspace."""
+    x0, x1 = ax.get_xlim()
+    y0, y1 = ax.get_ylim()
+    return max(0.09, 0.02 * max(x1 - x0, y1 - y0))
+
+
 def draw_pose(ax, pose, colour, marker) -> None:
     x, y, h = pose
+    length = _pose_arrow(ax)
     ax.plot(x, y, marker, color=colour, ms=7, mec="black", mew=0.6, zorder=5)
-    ax.arrow(x, y, 0.09 * np.cos(h), 0.09 * np.sin(h), width=0.008, color=colour,
+    ax.arrow(x, y, length * np.cos(h), length * np.sin(h), width=length * 0.09, color=colour,
              length_includes_head=True, zorder=6)
 
 
@@ -80,7 +116,8 @@ def draw_failures(ax, failures: list[dict], scenario: Scenario) -> None:
 
 def plot_paths(plan: dict, scenario: Scenario, path: Path, title: str | None = None,
                failures: list[dict] | None = None) -> None:
-    fig, ax = plt.subplots(figsize=(9, 6))
+    ws = scenario.workspace
+    fig, ax = plt.subplots(figsize=(9, float(np.clip(7.5 * ws.height / ws.width, 4.0, 14.0))))
     rho = max(r.safety_radius for r in scenario.robots)
     draw_workspace(ax, scenario, rho)
     entries = {r["id"]: r for r in plan["robots"]}

@@ -29,6 +29,9 @@ def add_import_parser(sub) -> None:
     ros.add_argument("--exact-thresholds", action="store_true",
                      help="classify shade 205 by the thresholds like map_server (which reads "
                           "map_saver's unknown cells as free at free_thresh 0.25)")
+    ros.add_argument("--cells", choices=["reference", "inline", "polygons"], default="reference",
+                     help="how the scenario holds the map: a reference to its YAML (default), "
+                          "its cells copied in, or the blocked cells traced as polygons")
     for p in (db, ros):
         p.add_argument("-o", "--out", metavar="OUT.toml",
                        help="output scenario (default: the input's name with .toml, in the "
@@ -52,11 +55,12 @@ def cmd_import(args) -> int:
             blame = str(source)
         else:
             doc, header = import_rosmap(source, Path(args.robots), unknown=args.unknown,
-                                        exact_thresholds=args.exact_thresholds)
+                                        exact_thresholds=args.exact_thresholds,
+                                        cells=args.cells, out_dir=out.parent)
             blame = f"{source} with {args.robots}"
         text = toml_text(doc, header)
         try:   # what the planner will read: the written text, loaded as a scenario
-            scenario = scenario_from_dict(tomllib.loads(text), file=blame)
+            scenario = scenario_from_dict(tomllib.loads(text), file=blame, base=out.parent)
         except ScenarioError as exc:
             print(f"mapp import: the imported scenario is not plannable: {exc}", file=sys.stderr)
             for line in header[1:]:   # the assumptions that led there
@@ -70,6 +74,8 @@ def cmd_import(args) -> int:
     except OSError as exc:
         print(f"mapp import: cannot write {out}: {exc.strerror or exc}", file=sys.stderr)
         return 1
-    print(f"wrote {out}: {len(scenario.robots)} robots, {len(scenario.obstacles)} obstacles, "
-          f"workspace {scenario.workspace.width:g} x {scenario.workspace.height:g} m")
+    grid = (f", a map of {scenario.grid.shape[1]} x {scenario.grid.shape[0]} cells"
+            if scenario.grid is not None else "")
+    print(f"wrote {out}: {len(scenario.robots)} robots, {len(scenario.obstacles)} obstacles"
+          f"{grid}, workspace {scenario.workspace.width:g} x {scenario.workspace.height:g} m")
     return EXIT_OK

@@ -184,7 +184,10 @@ def plan_failures(plan: dict, scenario, violations: list | None = None) -> list[
     result, if the run has it already), one entry per robot (or pair) and constraint, at its
     worst: the robot, the constraint, what it is against (a wall, obstacles[k], another robot),
     by how much the bound is missed, where and when."""
+    import numpy as np
     from shapely.geometry import Point, Polygon
+
+    from common.world.occupancy import BlockedCells
 
     failures = []
     if violations is None:
@@ -201,6 +204,9 @@ def plan_failures(plan: dict, scenario, violations: list | None = None) -> list[
                      "wall ymin": y - ws.ymin, "wall ymax": ws.ymax - y}
             near = dict(walls, **{f"obstacles[{k}]": Polygon(p).distance(Point(x, y))
                                   for k, p in enumerate(scenario.obstacles)})
+            if scenario.grid is not None:
+                near["the map's blocked cells"] = max(0.0, float(
+                    BlockedCells(scenario.grid).distance(np.array([[x, y]]))[0]))
             entry["against"] = min(near, key=near.get)
         failures.append(entry)
     return failures

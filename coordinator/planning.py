@@ -38,10 +38,20 @@ def plan_inprocess(scenario: Scenario, progress: Progress) -> RunResult:
     """The reference driver: every agent an object in this process."""
     cpu0 = time.process_time()
     coevo = Coevolution(scenario)
-    coevo = run_coevolution(coevo, InProcessPool(scenario, coevo.geometry), progress.epoch)
+    note_free_points(coevo, progress)
+    coevo = run_coevolution(coevo, InProcessPool(coevo.scenario, coevo.geometry), progress.epoch)
     agents = [{"id": "inprocess", "pid": os.getpid(), "host": os.uname().nodename,
                "evaluations": coevo.evaluations, "cpu_s": time.process_time() - cpu0}]
     return planned(coevo, transport="inprocess", agents=agents)
+
+
+def note_free_points(coevo: Coevolution, progress: Progress) -> None:
+    """Say so where the paths got more free points than the scenario's setting."""
+    if coevo.grew_free_points:
+        cfg = coevo.scenario.planner
+        who = ", ".join(f"{rid} {cfg.free_points_for(rid)}" for rid in coevo.grew_free_points)
+        progress.note(f"more free points where no route seed cleared the obstacles with "
+                      f"{cfg.free_points}: {who}")
 
 
 @contextmanager
@@ -80,6 +90,8 @@ def plan_over_zenoh(pool: ZenohPool, scenario: Scenario, *, progress: Progress,
     agent, as planning starts. `events`: the pool's events so far (it appends to it).
     """
     coevo = coevo or Coevolution(scenario)
+    note_free_points(coevo, progress)
+    pool.use_scenario(coevo.scenario)   # as planned: with the free points chosen for it
     writer = CheckpointWriter(checkpoint_path) if checkpoint_path is not None else None
 
     def on_epoch(record) -> None:

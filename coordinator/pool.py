@@ -60,7 +60,7 @@ class ZenohPool:
         self.run = run
         self.scenario = scenario
         self.scenario_dict = scenario.to_dict()   # every assignment carries it (64 robots: 0.2 s each)
-        self.n_control = scenario.planner.n_control
+        self.n_control_of = P.n_control_of(scenario)
         self.request_timeout = request_timeout
         self.agent_wait = agent_wait
         self.on_event = on_event or (lambda text: None)
@@ -83,6 +83,14 @@ class ZenohPool:
         self.dropped = self.endpoint.drops   # reason -> count, for the report
         self.lost_agents: list[str] = []
         self.queryable = None   # declared by open()
+
+    def use_scenario(self, scenario: Scenario) -> None:
+        """Plan `scenario` (the same one, with the planner settings the coordinator chose for
+        it) from the next assignment on."""
+        if scenario is not self.scenario:
+            self.scenario = scenario
+            self.scenario_dict = scenario.to_dict()
+            self.n_control_of = P.n_control_of(scenario)
 
     # --- lifecycle ----------------------------------------------------------------------------
     def open(self) -> "ZenohPool":
@@ -273,7 +281,7 @@ class ZenohPool:
             self._drop("result does not match its request")
             return None
         try:
-            result = P.result_from_wire(msg, self.n_control)
+            result = P.result_from_wire(msg, self.n_control_of)
         except P.BadMessage:
             self._drop("bad curve")
             return None

@@ -374,9 +374,10 @@ def test_the_grids_bound_leaves_the_exact_clearance_unchanged(seed, boxes):
     rng = np.random.default_rng(seed)
     geometry = _random_field(rng, boxes, 4.0)
     ws = geometry.scenario.workspace
-    bounds, grid, step, error, *edges = geometry.compiled_field
+    bounds, grid, origin, step, error, *rest = geometry.compiled_field
+    edges = rest[:7]   # the polygons' (then an occupancy grid's cells, none here)
     for x, y in rng.uniform(-0.2, 1.05, (400, 2)) * (ws.xmax, ws.ymax):
-        on_grid, approx = kernels._grid_clearance(x, y, bounds, grid, step)
+        on_grid, approx = kernels._grid_clearance(x, y, origin, grid, step)
         bound = approx + error + 1e-9 if on_grid else np.inf
         exact = kernels._clearance(x, y, bounds, *edges, np.inf)
         assert exact <= bound

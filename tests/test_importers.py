@@ -157,7 +157,7 @@ def test_map_saver_map_round_trips_to_obstacles_within_one_cell(tmp_path, plain)
     (tmp_path / "team.toml").write_text(TEAM)
     out = tmp_path / "map.toml"
     assert main(["import", "rosmap", str(yaml_path), "--robots", str(tmp_path / "team.toml"),
-                 "-o", str(out)]) == 0
+                 "--cells", "polygons", "-o", str(out)]) == 0
     s = load_scenario(out)
     ws = s.workspace
     assert (ws.xmin, ws.ymin, ws.xmax, ws.ymax) == pytest.approx((-1.0, -0.5, 2.0, 1.5))
@@ -172,6 +172,28 @@ def test_map_saver_map_round_trips_to_obstacles_within_one_cell(tmp_path, plain)
     assert plan_is_feasible(s)
 
 
+@pytest.mark.parametrize("cells", ["reference", "inline"])
+def test_a_map_imports_as_its_own_cells(tmp_path, cells):
+    """By default the scenario names the map (relative to where it is written), or with
+    --cells inline holds a copy: either way the planner's blocked cells are exactly the
+    image's occupied and unknown pixels, and a plan on them passes the dense check."""
+    img, origin, res = room(), (-1.0, -0.5, 0), 0.05
+    yaml_path = saver_map(tmp_path, img, origin=origin, res=res)
+    (tmp_path / "team.toml").write_text(TEAM)
+    out = tmp_path / "scenarios" / "map.toml"
+    out.parent.mkdir()
+    assert main(["import", "rosmap", str(yaml_path), "--robots", str(tmp_path / "team.toml"),
+                 "--cells", cells, "-o", str(out)]) == 0
+    text = out.read_text()
+    assert ('map = "../map.yaml"' in text) == (cells == "reference")
+    s = load_scenario(out)
+    assert not s.obstacles and s.grid is not None
+    assert s.grid.origin == pytest.approx(origin[:2]) and s.grid.resolution == res
+    blocked_px = np.isin(img, [OCC_PX, UNKNOWN_PX])
+    assert np.array_equal(s.grid.blocked, blocked_px[::-1])    # row 0 at the bottom
+    assert plan_is_feasible(s)
+
+
 def test_unknown_cells_free_and_exact_thresholds(tmp_path):
     img = room()
     yaml_path = saver_map(tmp_path, img)
@@ -183,7 +205,7 @@ def test_unknown_cells_free_and_exact_thresholds(tmp_path):
     (tmp_path / "team.toml").write_text(TEAM)
     out = tmp_path / "free.toml"
     assert main(["import", "rosmap", str(yaml_path), "--robots", str(tmp_path / "team.toml"),
-                 "--unknown", "free", "-o", str(out)]) == 0
+                 "--unknown", "free", "--cells", "polygons", "-o", str(out)]) == 0
     got = shapely.union_all([Polygon(p) for p in load_scenario(out).obstacles])
     assert within_one_cell(got, cells_of(img, (-1.0, -0.5), 0.05, [OCC_PX]), 0.05)
     assert not within_one_cell(got, cells_of(img, (-1.0, -0.5), 0.05, [OCC_PX, UNKNOWN_PX]), 0.05)

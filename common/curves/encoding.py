@@ -60,14 +60,14 @@ class PathEncoding:
         are the points themselves ((2, 2) for the start, inner one last; (2, 2) for the goal,
         inner one last) and the outward headings at the inner points (`common.planner.seeding.pose_ends`).
         `departure_max` > 0 adds a departure time in [0, departure_max] after the speed."""
-        k, n_free = config.degree, config.free_points
+        k, n_free = config.degree, config.free_points_for(robot.id)
         self.robot = robot
         self.config = config
         self.degree = k
         self.n_free = n_free
         c = config.pose_copies
         self.pose_copies = c
-        self.n_control = config.n_control
+        self.n_control = config.n_control_for(robot.id)
         self.knots = knot_vector(self.n_control, k, config.clamped_knots)
         self.departure_max = float(departure_max)
         self.dimension = 3 * n_free + 1 + (1 if self.departs else 0)

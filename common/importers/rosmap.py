@@ -31,12 +31,12 @@ from shapely.geometry import LineString, MultiPolygon, Polygon
 from shapely.ops import split
 
 from common.importers import ImportFormatError
-from common.importers.pgm import read_pgm
+from common.importers.image import read_image
 from common.importers.yaml_in import number, numbers, read_yaml, require
 
 MODES = ("trinary", "scale", "raw")
 SAVER_UNKNOWN = 205   # the shade map_saver gives unknown cells
-FREE, OCCUPIED, UNKNOWN = 0, 1, 2
+FREE, OCCUPIED, UNKNOWN = 0, 1, 2   # a cell's code (common.world.occupancy)
 _ROBOTS_KEYS = ("name", "robot_defaults", "robots", "planner")
 
 
@@ -66,22 +66,24 @@ def read_map(path: Path, *, exact_thresholds: bool = False):
     if mode not in MODES:
         raise ImportFormatError(file, "mode", f"must be one of {', '.join(MODES)}, got {mode!r}")
     image_path = Path(image) if Path(image).is_absolute() else path.parent / image
-    pixels, maxval = read_pgm(image_path)
-
-    shade = pixels / maxval
+    shade, opacity = read_image(image_path)
+    if opacity is not None and mode == "trinary":
+        shade = 0.75 * shade + 0.25 * opacity   # map_server averages opacity in as a channel
     if mode == "raw":
         percent = np.rint(shade * 255)
-        cells = np.full(pixels.shape, UNKNOWN, dtype=np.int8)
+        cells = np.full(shade.shape, UNKNOWN, dtype=np.int8)
         known = percent <= 100
         cells[known & (percent > 100 * occ_th)] = OCCUPIED
         cells[known & (percent < 100 * free_th)] = FREE
     else:
         occ = shade if negate else 1.0 - shade
-        cells = np.full(pixels.shape, UNKNOWN, dtype=np.int8)
+        cells = np.full(shade.shape, UNKNOWN, dtype=np.int8)
         cells[occ > occ_th] = OCCUPIED
         cells[occ < free_th] = FREE
         if mode == "trinary" and not negate and not exact_thresholds:
             cells[np.rint(shade * 255) == SAVER_UNKNOWN] = UNKNOWN
+        if mode == "scale" and opacity is not None:
+            cells[opacity < 1.0] = UNKNOWN
     info = {"image": str(image_path), "resolution": resolution, "origin": (ox, oy),
             "mode": mode, "negate": bool(negate), "occupied_thresh": occ_th,
             "free_thresh": free_th}
@@ -129,27 +131,35 @@ def _without_holes(poly: Polygon) -> list[Polygon]:
     return done
 
 
+CELLS = ("reference", "inline", "polygons")   # how the scenario holds the map's cells
+
+
 def import_rosmap(map_path: str | Path, robots_path: str | Path, *, unknown: str = "obstacle",
-                  exact_thresholds: bool = False):
-    """The scenario document of a nav2 map with the robots of a TOML file, and the notes."""
+                  exact_thresholds: bool = False, cells: str = "reference",
+                  out_dir: str | Path = "."):
+    """The scenario document of a nav2 map with the robots of a TOML file, and the notes.
+
+    `cells`: "reference" (the default) keeps the map where it is, the scenario naming its YAML
+    (relative to `out_dir`, the folder the scenario is written to); "inline" copies the cells
+    into the scenario (compact form); "polygons" traces the blocked cells' outline as
+    polygons, as mapp did before it planned on grids (simplified to within half a cell)."""
+    if cells not in CELLS:
+        raise ValueError(f"cells must be one of {CELLS}")
     map_path, robots_path = Path(map_path), Path(robots_path)
-    cells, info = read_map(map_path, exact_thresholds=exact_thresholds)
+    grid, info = read_map(map_path, exact_thresholds=exact_thresholds)
     team = _read_robots(robots_path)
-    blocked = cells == OCCUPIED
+    blocked = grid == OCCUPIED
     if unknown == "obstacle":
-        blocked |= cells == UNKNOWN
+        blocked |= grid == UNKNOWN
     res = info["resolution"]
     ox, oy = info["origin"]
-    height, width = cells.shape
+    height, width = grid.shape
 
     def world(x: float, y: float) -> list[float]:
         return [round(ox + res * x, 9), round(oy + res * y, 9)]
 
-    obstacles = []
-    for poly in blocked_polygons(blocked):
-        ring = [world(x, y) for x, y in poly.exterior.coords[:-1]]
-        ring = [v for k, v in enumerate(ring) if v != ring[k - 1]]
-        obstacles.append({"polygon": ring})
+    obstacles = _obstacles(map_path, grid, info, blocked, world, cells=cells, unknown=unknown,
+                           exact_thresholds=exact_thresholds, out_dir=Path(out_dir))
     doc = {"name": team.get("name", map_path.stem),
            "workspace": {"xmin": world(0, 0)[0], "ymin": world(0, 0)[1],
                          "xmax": world(width, height)[0], "ymax": world(width, height)[1]}}
@@ -158,9 +168,8 @@ def import_rosmap(map_path: str | Path, robots_path: str | Path, *, unknown: str
             doc[key] = team[key]
     doc["obstacles"] = obstacles
     doc["robots"] = team["robots"]
-    counts = {name: int((cells == v).sum()) for name, v in
+    counts = {name: int((grid == v).sum()) for name, v in
               (("occupied", OCCUPIED), ("free", FREE), ("unknown", UNKNOWN))}
-    vertices = sum(len(o["polygon"]) for o in obstacles)
     header = [
         f"Imported from the ROS map {map_path.name} ({Path(info['image']).name}, {width} x "
         f"{height} cells of {res:g} m, mode {info['mode']}, negate {int(info['negate'])}, "
@@ -171,12 +180,51 @@ def import_rosmap(map_path: str | Path, robots_path: str | Path, *, unknown: str
         + ("" if exact_thresholds or info["mode"] != "trinary" or info["negate"] else
            f"; shade {SAVER_UNKNOWN} (map_saver's unknown) counts as unknown whatever the thresholds")
         + ".",
-        f"Obstacles: {len(obstacles)} polygons, {vertices} vertices: the blocked cells' outline "
-        f"simplified to within half a cell ({res / 2:g} m); free regions enclosed by an obstacle "
-        "stay free (the obstacle is cut into simple polygons around them).",
+        _obstacles_note(cells, obstacles, res, map_path),
         "Workspace: the map's extent (origin = lower-left corner of the image).",
     ]
     return doc, header
+
+
+def _obstacles(map_path: Path, grid, info, blocked, world, *, cells: str, unknown: str,
+               exact_thresholds: bool, out_dir: Path) -> list[dict]:
+    if cells == "reference":
+        entry = {"map": _relative(map_path, out_dir), "unknown": unknown}
+        if exact_thresholds:
+            entry["exact_thresholds"] = True
+        return [entry]
+    if cells == "inline":
+        from common.world.occupancy import OccupancyGrid
+        return [OccupancyGrid(grid, info["resolution"], info["origin"], unknown).to_document()]
+    out = []
+    for poly in blocked_polygons(blocked):
+        ring = [world(x, y) for x, y in poly.exterior.coords[:-1]]
+        ring = [v for k, v in enumerate(ring) if v != ring[k - 1]]
+        out.append({"polygon": ring})
+    return out
+
+
+def _relative(path: Path, folder: Path) -> str:
+    """`path` as the scenario written in `folder` names it: relative where they share a root."""
+    import os
+    try:
+        return Path(os.path.relpath(path.resolve(), folder.resolve())).as_posix()
+    except ValueError:   # another drive (Windows)
+        return path.resolve().as_posix()
+
+
+def _obstacles_note(cells: str, obstacles: list[dict], res: float, map_path: Path) -> str:
+    if cells == "reference":
+        return (f"Obstacles: the map's cells themselves, read from {map_path.name} whenever the "
+                "scenario is loaded (planned and checked exactly against the blocked cells).")
+    if cells == "inline":
+        return ("Obstacles: the map's cells themselves, copied in (planned and checked exactly "
+                "against the blocked cells).")
+    vertices = sum(len(o["polygon"]) for o in obstacles)
+    return (f"Obstacles: {len(obstacles)} polygons, {vertices} vertices: the blocked cells' "
+            f"outline simplified to within half a cell ({res / 2:g} m, inwards or outwards); "
+            "free regions enclosed by an obstacle stay free (the obstacle is cut into simple "
+            "polygons around them).")
 
 
 def _read_robots(path: Path) -> dict:

@@ -20,6 +20,8 @@ def _value(v: Any) -> str:
         return json.dumps(v, ensure_ascii=False)   # a JSON string is a TOML basic string
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_value(x) for x in v) + "]"
+    if isinstance(v, dict):   # an inline table (its keys are bare keys)
+        return "{" + ", ".join(f"{k} = {_value(x)}" for k, x in v.items()) + "}"
     raise TypeError(f"cannot write {type(v).__name__} as TOML")
 
 

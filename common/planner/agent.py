@@ -48,17 +48,32 @@ class AgentCore:
                         epoch: int = 1, planned: Curve | None = None) -> np.ndarray:
         """A population around and including the accepted best (common.planner.seeding.explicit_memory)."""
         return explicit_memory.population(self.geometry, self.robot, reference, rng, size, epoch,
-                                          planned, self._bounds(epoch))
+                                          planned, self._bounds(epoch, reference, planned))
 
-    def _bounds(self, epoch: int) -> tuple[np.ndarray, np.ndarray]:
+    def _bounds(self, epoch: int, reference: Curve | None = None, planned: Curve | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
         """Decision bounds of a run: the displacements' are widened by `initial_spread` at
-        epoch 0, by `restart_spread` after."""
+        epoch 0, by `restart_spread` after, and as far as it takes to reach the robot's route
+        seeds (and its curve in the seed plan) from the reference: on a map a route through
+        the doors runs metres from the straight line, and a seed cut back into the box would
+        run through the walls."""
         lo, hi = self.encoding.lower.copy(), self.encoding.upper.copy()
         cfg = self.scenario.planner
         spread = cfg.initial_spread if epoch == 0 else cfg.restart_spread
-        d = 2 * self.encoding.n_free
+        enc = self.encoding
+        d = 2 * enc.n_free
         lo[:d] *= spread
         hi[:d] *= spread
+        if reference is None:
+            return lo, hi
+        free0 = reference.control_points[enc.free_slice]
+        targets = [free for free, _ in (self.geometry.guide(self.robot) or [])]
+        if planned is not None:
+            targets.append(planned.control_points[enc.free_slice])
+        for free in targets:
+            disp = (np.asarray(free) - free0).ravel()
+            lo[:d] = np.minimum(lo[:d], disp - 0.1 * np.abs(disp))
+            hi[:d] = np.maximum(hi[:d], disp + 0.1 * np.abs(disp))
         return lo, hi
 
     def run(self, request: EvolveRequest) -> EvolveResult:
@@ -79,11 +94,14 @@ class AgentCore:
         else:
             others = {o.robot: o.curve for o in request.others if o.robot != self.robot}
         problem = RobotProblem(self.geometry, self.robot, reference, others)
-        size = cfg.population
+        # a path with more free points than the scenario's gets a population and a budget
+        # as many times larger as its decision vector (as many generations per run)
+        size = cfg.population_for(self.encoding.robot.id)
         population = self.explicit_memory(reference, rng, size, request.epoch, planned)
         # Initialisation only evaluates its population; every epoch then runs the full budget.
-        budget = size if request.epoch == 0 else max(epoch_evaluations(cfg, request.epoch), size)
-        lower, upper = self._bounds(request.epoch)
+        scaled = epoch_evaluations(cfg, request.epoch) * size // cfg.population
+        budget = size if request.epoch == 0 else max(scaled, size)
+        lower, upper = self._bounds(request.epoch, reference, planned)
         solver = LshadeCop(lower, upper, max_nfe=budget, rng=rng,
                            pop_init=size, initial_population=population)
         ranking = ranking_for(self.scenario, request.epoch)

@@ -16,6 +16,7 @@ from common.blas import one_blas_thread
 from common.planner.agent import AgentCore
 from common.planner.messages import EvolveRequest, EvolveResult, SharedCurve
 from common.planner.scenario_geometry import ScenarioGeometry, geometry_of
+from common.planner.seeding.free_points import with_enough_free_points
 from common.planner.seeding.seed_plan import initial_seed
 from common.planner.solution import SolutionEvaluator, SolutionTerms
 from common.plans.plan import make_plan
@@ -42,6 +43,8 @@ class InProcessPool:
     """The reference transport: every agent is an object in this process."""
 
     def __init__(self, scenario: Scenario, geometry: ScenarioGeometry | None = None):
+        # the scenario as the coordinator plans it (Coevolution: the same free points)
+        scenario, _ = with_enough_free_points(scenario)
         geometry = geometry or geometry_of(scenario)
         self.agents = [AgentCore(scenario, i, geometry) for i in range(len(scenario.robots))]
 
@@ -71,6 +74,8 @@ class Coevolution:
     """The coordinator's side of Algorithm 1: order, acceptance, explicit-memory bookkeeping."""
 
     def __init__(self, scenario: Scenario, schedule: str | None = None):
+        # the paths' free points: the scenario's, more where its route seeds need them
+        scenario, self.grew_free_points = with_enough_free_points(scenario)
         self.scenario = scenario
         self.schedule = schedule or scenario.planner.schedule
         if self.schedule not in ("ring", "parallel"):

@@ -34,7 +34,7 @@ def _clearance_weight(scenario: Scenario) -> float:
     """With obstacles the clearance weighs `clearance_weight` (W): a robot must not buy
     separation from another by cutting into an obstacle. Without obstacles (walls only) it
     weighs 1 (W = 10 measured worse there: docs/quality.md)."""
-    return scenario.planner.clearance_weight if scenario.obstacles else 1.0
+    return scenario.planner.clearance_weight if scenario.has_obstacles else 1.0
 
 
 def _clearance(sample) -> np.ndarray:

@@ -144,13 +144,13 @@ def clearance_grid(xs, ys, ws, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes):
 
 
 @njit(cache=True, inline="always")
-def _grid_clearance(x, y, ws, grid, step):
-    """(whether (x, y) is on the clearance grid, its bilinear interpolant there). Clearance
-    is 1-Lipschitz, so the interpolant is within grid_error of it, as in
-    ObstacleField.shortfall."""
+def _grid_clearance(x, y, origin, grid, step):
+    """(whether (x, y) is on the clearance grid, its bilinear interpolant there); the grid's
+    point [i, j] is origin + (i, j) step. Clearance is 1-Lipschitz, so the interpolant is
+    within grid_error of it, as in ObstacleField.shortfall."""
     nx, ny = grid.shape
-    fx = (x - ws[0]) / step
-    fy = (y - ws[1]) / step
+    fx = (x - origin[0]) / step
+    fy = (y - origin[1]) / step
     if not (fx >= 0 and fy >= 0 and fx <= nx - 1 and fy <= ny - 1):
         return False, np.inf
     ix = min(max(int(math.floor(fx)), 0), nx - 2)
@@ -162,9 +162,46 @@ def _grid_clearance(x, y, ws, grid, step):
 
 
 @njit(cache=True)
+def _cell_clearance(qx, qy, cells, cell_origin, size, cap):
+    """The distance from (qx, qy) to the nearest blocked cell of an occupancy grid (`cells`
+    (H, W), nonzero where blocked, row 0 at the bottom, cell [j, i] the square
+    cell_origin + [i, i + 1] x [j, j + 1] size) if it is below `cap`, else `cap`; -1.0 inside a
+    blocked cell. Only the cells within `cap` are looked at. (Not inlined: it runs only where
+    the grid cannot prove a point clear.)"""
+    h, w = cells.shape
+    fx = (qx - cell_origin[0]) / size
+    fy = (qy - cell_origin[1]) / size
+    ci = int(math.floor(fx))
+    cj = int(math.floor(fy))
+    if 0 <= ci < w and 0 <= cj < h and cells[cj, ci]:
+        return -1.0
+    reach = cap / size
+    i0 = max(int(math.floor(fx - reach)), 0)
+    i1 = min(int(math.floor(fx + reach)), w - 1)
+    j0 = max(int(math.floor(fy - reach)), 0)
+    j1 = min(int(math.floor(fy + reach)), h - 1)
+    best2 = cap * cap
+    for j in range(j0, j1 + 1):
+        y0 = cell_origin[1] + j * size
+        dy = max(max(y0 - qy, qy - (y0 + size)), 0.0)
+        dy2 = dy * dy
+        if dy2 >= best2:
+            continue
+        for i in range(i0, i1 + 1):
+            if cells[j, i]:
+                x0 = cell_origin[0] + i * size
+                dx = max(max(x0 - qx, qx - (x0 + size)), 0.0)
+                d2 = dx * dx + dy2
+                if d2 < best2:
+                    best2 = d2
+    return math.sqrt(best2)
+
+
+@njit(cache=True)
 def own_terms(points, weights, first, band, params, fine_first, fine_band, refine, refine_from,
               stationary_fraction, kappa_max, base_needed,
-              ws, grid, step, grid_error, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes):
+              ws, grid, origin, step, grid_error, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes,
+              cells, cell_origin, cell_size):
     """Samples, arc length, h0 and h1 of P curves.
 
     points (P, Np, 2), weights (P, Np); (first, band) the basis at the samples `params`
@@ -192,8 +229,9 @@ def own_terms(points, weights, first, band, params, fine_first, fine_band, refin
             hom[i, 1] = points[p, i, 1] * w
             hom[i, 2] = w
         total = _sample(first, band, hom, params, xs[p], ys[p], arc[p], speed, cross, tx, ty)
-        h0[p] = _clearance_term(xs[p], ys[p], arc[p], base_needed, ws, grid, step, grid_error,
-                                a, b, ab, inv_ab2, abx_per_dy, offsets, boxes)
+        h0[p] = _clearance_term(xs[p], ys[p], arc[p], base_needed, ws, grid, origin, step,
+                                grid_error, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes,
+                                cells, cell_origin, cell_size)
         stationary = stationary_fraction * max(total / n, 1e-300)
         h1[p] = (_curvature_term(fine_first, fine_band, hom, refine, refine_from, speed, cross,
                                  kappa, total, stationary, kappa_max[p])
@@ -222,23 +260,33 @@ def _sample(first, band, hom, params, x, y, arc, speed, cross, tx, ty):
 
 
 @njit(cache=True, inline="always")
-def _clearance_term(x, y, arc, base_needed, ws, grid, step, grid_error, a, b, ab, inv_ab2,
-                    abx_per_dy, offsets, boxes):
-    """h0 of one curve: clearance rho + margin + half the larger gap to the neighbour samples."""
+def _clearance_term(x, y, arc, base_needed, ws, grid, origin, step, grid_error, a, b, ab, inv_ab2,
+                    abx_per_dy, offsets, boxes, cells, cell_origin, cell_size):
+    """h0 of one curve: clearance rho + margin + half the larger gap to the neighbour samples,
+    to walls, polygons and an occupancy grid's blocked cells."""
     n = x.shape[0]
-    obstacles = offsets.shape[0] > 1
+    has_cells = cells.shape[0] > 0
+    obstacles = offsets.shape[0] > 1 or has_cells
     acc = 0.0
     for s in range(n):
         left = arc[s] - arc[s - 1] if s > 0 else 0.0
         right = arc[s + 1] - arc[s] if s < n - 1 else 0.0
         needed = base_needed + 0.5 * max(left, right)
         if obstacles:
-            on_grid, approx = _grid_clearance(x[s], y[s], ws, grid, step)
+            on_grid, approx = _grid_clearance(x[s], y[s], origin, grid, step)
             if not on_grid or approx - grid_error < needed:   # the grid proves nothing
                 # the interpolant bounds the exact clearance: polygons beyond it are skipped
                 bound = approx + grid_error + 1e-9 if on_grid else np.inf
                 clearance = _clearance(x[s], y[s], ws, a, b, ab, inv_ab2, abx_per_dy, offsets,
                                        boxes, bound)
+                if has_cells:
+                    cap = min(clearance, needed)
+                    if cap > 0.0:
+                        c = _cell_clearance(x[s], y[s], cells, cell_origin, cell_size, cap)
+                        if c < 0.0:   # in a blocked cell: the lattice's depth, at most 0
+                            clearance = min(clearance, min(approx, 0.0) if on_grid else 0.0)
+                        elif c < clearance:
+                            clearance = c
                 acc += max(0.0, needed - clearance)
         else:
             acc += max(0.0, needed - _wall_distance(x[s], y[s], ws))
@@ -275,20 +323,25 @@ def _curvature_term(fine_first, fine_band, hom, refine, refine_from, speed, cros
 @njit(cache=True, inline="always")
 def _turning_term(speed, tx, ty, arc, stationary, km):
     """Tangent turning between neighbouring samples beyond 1.05 kappa_max x their arc: what
-    the sampled curvature cannot see (a cusp between samples)."""
+    the sampled curvature cannot see (a cusp between samples). A sample where the curve
+    stands still (a cusp right on it, where the tangent is undefined) is stepped over: the
+    turning is taken between the moving samples on either side of it."""
     n = speed.shape[0]
     turning = 0.0
+    prev = 0 if speed[0] > stationary else -1
     for s in range(1, n):
-        if speed[s] > stationary and speed[s - 1] > stationary:
-            ux0, uy0 = tx[s - 1] / speed[s - 1], ty[s - 1] / speed[s - 1]
+        if speed[s] <= stationary:
+            continue
+        if prev >= 0:
+            ux0, uy0 = tx[prev] / speed[prev], ty[prev] / speed[prev]
             ux1, uy1 = tx[s] / speed[s], ty[s] / speed[s]
             c = min(max(ux1 * ux0 + uy1 * uy0, -1.0), 1.0)
-            allowed = 1.05 * km * (arc[s] - arc[s - 1]) + 1e-9
+            allowed = 1.05 * km * (arc[s] - arc[prev]) + 1e-9
             # acos(c)^2 <= (pi^2 / 2)(1 - c) (asin t <= pi t / 2 on [0, 1]): where that bound
             # is within `allowed`, the term is 0 without the acos, a fifth of a sample's time
-            if _HALF_PI_SQUARED * (1.0 - c) * (1.0 + 1e-12) <= allowed * allowed:
-                continue
-            turning += max(0.0, math.acos(c) - allowed)
+            if _HALF_PI_SQUARED * (1.0 - c) * (1.0 + 1e-12) > allowed * allowed:
+                turning += max(0.0, math.acos(c) - allowed)
+        prev = s
     return turning
 
 

@@ -135,8 +135,9 @@ class RobotProblem:
         points, weights, speed, departure = kernels.decode(
             x, self.reference.control_points, enc.free_slice.start, enc.n_free, enc.departs)
         kappa_max = (1.0 - cfg.curvature_margin) * robot.omega_max / speed
+        pb = geo.path_basis(self.index)
         xs, ys, arc, h0, h1 = kernels.own_terms(
-            points, weights, *geo.basis_band, geo.basis.params, *geo.fine_band, _REFINE,
+            points, weights, *pb.band, pb.basis.params, *pb.fine_band, _REFINE,
             _REFINE_FROM, _STATIONARY_FRACTION, kappa_max,
             clearance_needed(robot.safety_radius, cfg), *geo.compiled_field)
         length, travel_time, arrival, cost = kernels.timing_and_cost(

@@ -3,7 +3,8 @@ obstacle field, each robot's encoding and orientation points, route seeds and ti
 `geometry_of` shares one per scenario within a process."""
 from __future__ import annotations
 
-from functools import cached_property, lru_cache
+from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -21,57 +22,128 @@ _TRAJECTORY_CACHE = 512
 REFINE = 8           # curvature refinement: sub-samples per sample interval
 _GRID = 0.02         # route seeds: finest grid step (m)
 _GRID_CELLS = 18000  # route seeds: the step grows so that the grid has at most about this many
-#                      cells (the paper's arena at 0.02 m); never beyond a quarter of the smallest rho
+#                      cells (the paper's arena at 0.02 m); never beyond a quarter of the smallest rho,
+_GRID_CELLS_MAX = 200_000  # unless that makes more cells than this (maps tens of metres across)
+
+
+@dataclass(frozen=True)
+class PathBasis:
+    """The spline basis of paths of `n_control` control points at the planner's samples
+    (`basis`), the same refined REFINE times (`fine`: sample j of `basis` is row j * REFINE
+    there, used only around curvature peaks, see kernels._curvature_term), and both as the
+    compiled kernels take them (`band`, `fine_band`: kernels.compact_basis)."""
+    basis: NurbsBasis
+    fine: NurbsBasis
+    band: tuple
+    fine_band: tuple
+
+    @classmethod
+    def of(cls, n_control: int, cfg) -> "PathBasis":
+        """A path of more free points than the scenario's gets as many more samples (as
+        many per free point, so that the samples' gaps, and the clearance margin they cost,
+        stay those of the scenario's paths)."""
+        samples = cfg.samples * (n_control - cfg.n_control + cfg.free_points) // cfg.free_points
+        basis = NurbsBasis.over_moving_domain(n_control, cfg.degree, samples,
+                                              clamped=cfg.clamped_knots)
+        lo, hi = basis.params[0], basis.params[-1]
+        fine = NurbsBasis(n_control, cfg.degree,
+                          np.linspace(lo, hi, (samples - 1) * REFINE + 1), knots=basis.knots)
+        return cls(basis, fine, kernels.compact_basis(basis.stacked),
+                   kernels.compact_basis(fine.stacked))
 
 
 class ScenarioGeometry:
-    """What every subproblem of a scenario shares: basis matrices, obstacle field, encodings."""
+    """What every subproblem of a scenario shares: basis matrices, obstacle field, encodings.
 
-    def __init__(self, scenario: Scenario):
+    `like`: a geometry of the same scenario with other free-point counts, whose obstacle
+    field, route grid, and grid routes (and the route seeds of the robots whose count is the
+    same) this one takes over instead of computing them again."""
+
+    def __init__(self, scenario: Scenario, like: "ScenarioGeometry | None" = None):
         one_blas_thread()
         cfg = scenario.planner
         self.scenario = scenario
         self.config = cfg
-        self.field = ObstacleField(scenario.workspace, scenario.obstacles)
-        # each robot's orientation points (`Ends`: also the poses with no room for a turn)
-        self.ends = [self._orientation_points(r) for r in scenario.robots]
+        self.field = like.field if like is not None else ObstacleField.of(scenario)
+        # each robot's orientation points (`Ends`: also the poses with no room for a turn);
+        # they do not depend on the robot's free points
+        self.ends = (like.ends if like is not None
+                     else [self._orientation_points(r) for r in scenario.robots])
         self.encodings = [PathEncoding(r, cfg, departure_max=self.departure_max(i),
                                        orientation=ends)
                           for i, (r, ends) in enumerate(zip(scenario.robots, self.ends))]
-        self.basis = NurbsBasis.over_moving_domain(
-            self.encodings[0].n_control, cfg.degree, cfg.samples, clamped=cfg.clamped_knots
-        )
-        # The same parameters refined REFINE times: sample j of `basis` is row j * REFINE
-        # here. Used only around curvature peaks (see kernels._curvature_term).
-        lo, hi = self.basis.params[0], self.basis.params[-1]
-        fine = np.linspace(lo, hi, (cfg.samples - 1) * REFINE + 1)
-        self.fine = NurbsBasis(self.encodings[0].n_control, cfg.degree, fine,
-                               knots=self.basis.knots)
-        self.basis_band = kernels.compact_basis(self.basis.stacked)
-        self.fine_band = kernels.compact_basis(self.fine.stacked)
+        self._bases: dict[int, PathBasis] = {}
+        if like is not None:
+            self._take_over(like)
+
+    def _take_over(self, like: "ScenarioGeometry") -> None:
+        for key in ("route_grid", "grid_step", "compiled_field"):
+            if key in like.__dict__:
+                self.__dict__[key] = like.__dict__[key]
+        self._routes = like.__dict__.setdefault("_routes", {})   # shared: N-independent
+        for i, enc in enumerate(self.encodings):
+            if enc.n_control == like.encodings[i].n_control:
+                for key in ("_guides", "_seed_speeds"):
+                    if i in like.__dict__.get(key, {}):
+                        self.__dict__.setdefault(key, {})[i] = like.__dict__[key][i]
+
+    def path_basis(self, index: int) -> PathBasis:
+        """Robot `index`'s path basis (shared by the robots with as many control points)."""
+        return self.basis_for(self.encodings[index].n_control)
+
+    def basis_for(self, n_control: int) -> PathBasis:
+        found = self._bases.get(n_control)
+        if found is None:
+            found = self._bases[n_control] = PathBasis.of(n_control, self.config)
+        return found
+
+    @property
+    def basis(self) -> NurbsBasis:
+        """The basis of the scenario's own free-point count (`free_points`)."""
+        return self.basis_for(self.config.n_control).basis
+
+    @property
+    def fine(self) -> NurbsBasis:
+        return self.basis_for(self.config.n_control).fine
 
     @cached_property
     def compiled_field(self) -> tuple:
         """The obstacle field as the arguments of kernels.own_terms (built on first use: the
-        clearance grid takes a moment)."""
+        clearance grid takes a moment): walls, the clearance lattice (its values, origin, step
+        and error bound), the polygons' edges and boxes, an occupancy grid's blocked cells
+        (row 0 at the bottom), their origin and size."""
         f = self.field
         ws = self.scenario.workspace
         bounds = np.array([ws.xmin, ws.ymin, ws.xmax, ws.ymax], dtype=float)
-        if not f.n_polygons:
+        origin = np.array(f.grid_origin, dtype=float)
+        if f.cells is None:
+            cells, cell_origin, cell_size = np.zeros((0, 0), np.uint8), np.zeros(2), 1.0
+        else:
+            occ = f.occupancy
+            cells = np.ascontiguousarray(occ.blocked, dtype=np.uint8)
+            cell_origin, cell_size = np.array(occ.origin, dtype=float), float(occ.resolution)
+        cell_args = (cells, cell_origin, cell_size)
+        if not f.has_obstacles:
             none = np.zeros((0, 2))
-            return (bounds, np.zeros((1, 1)), float(f.grid_step), float(f.grid_error), none,
-                    none, none, np.zeros(0), np.zeros(0), np.zeros(1, dtype=np.int64),
-                    np.zeros((0, 4)))
-        offsets = np.append(f.edge_offsets, len(f.a)).astype(np.int64)
-        boxes = np.array([[p[:, 0].min(), p[:, 1].min(), p[:, 0].max(), p[:, 1].max()]
-                          for p in (np.asarray(poly, float) for poly in self.scenario.obstacles)])
-        edges = (np.ascontiguousarray(f.a), np.ascontiguousarray(f.b), np.ascontiguousarray(f.ab),
-                 np.ascontiguousarray(f.inv_ab2), np.ascontiguousarray(f.abx_per_dy), offsets,
-                 boxes)
-        if not f.has_grid():
+            return (bounds, np.zeros((1, 1)), origin, float(f.grid_step), float(f.grid_error),
+                    none, none, none, np.zeros(0), np.zeros(0), np.zeros(1, dtype=np.int64),
+                    np.zeros((0, 4)), *cell_args)
+        if f.n_polygons:
+            offsets = np.append(f.edge_offsets, len(f.a)).astype(np.int64)
+            boxes = np.array([[p[:, 0].min(), p[:, 1].min(), p[:, 0].max(), p[:, 1].max()]
+                              for p in (np.asarray(poly, float)
+                                        for poly in self.scenario.obstacles)])
+            edges = (np.ascontiguousarray(f.a), np.ascontiguousarray(f.b),
+                     np.ascontiguousarray(f.ab), np.ascontiguousarray(f.inv_ab2),
+                     np.ascontiguousarray(f.abx_per_dy), offsets, boxes)
+        else:
+            none = np.zeros((0, 2))
+            edges = (none, none, none, np.zeros(0), np.zeros(0), np.zeros(1, dtype=np.int64),
+                     np.zeros((0, 4)))
+        if not f.has_grid() and f.cells is None:
             f.adopt_grid(kernels.clearance_grid(*f.grid_coordinates(), bounds, *edges))
-        return (bounds, np.ascontiguousarray(f._grid()), float(f.grid_step), float(f.grid_error),
-                *edges)
+        return (bounds, np.ascontiguousarray(f._grid()), origin, float(f.grid_step),
+                float(f.grid_error), *edges, *cell_args)
 
     def departure_max(self, index: int) -> float:
         """The latest departure robot `index` may choose (0: no departure variable).
@@ -96,11 +168,34 @@ class ScenarioGeometry:
     @cached_property
     def grid_step(self) -> float:
         """Step of the route seeds' grid: 0.02 m, coarser in large arenas (Dijkstra on a
-        10 x 10 m arena at 0.02 m took seconds per robot), never coarser than rho / 4."""
+        10 x 10 m arena at 0.02 m took seconds per robot), never coarser than rho / 4 unless
+        the grid would have more than _GRID_CELLS_MAX cells; on an occupancy grid the multiple
+        of its clearance lattice's step nearest to that."""
         ws = self.scenario.workspace
         rho = min(r.safety_radius for r in self.scenario.robots)
-        return float(min(max(_GRID, np.sqrt(ws.width * ws.height / _GRID_CELLS)),
-                         max(_GRID, 0.25 * rho)))
+        area = ws.width * ws.height
+        step = float(max(min(max(_GRID, np.sqrt(area / _GRID_CELLS)), max(_GRID, 0.25 * rho)),
+                         np.sqrt(area / _GRID_CELLS_MAX)))
+        if self.field.cells is not None:
+            lattice = self.field.grid_step
+            return lattice * max(1, round(step / lattice))
+        return step
+
+    @cached_property
+    def route_grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The route seeds' grid: x (nx,), y (ny,) and the exact clearance there (ny, nx);
+        on an occupancy grid, every k-th point of the clearance lattice."""
+        f, h = self.field, self.grid_step
+        if f.cells is not None:
+            k = int(round(h / f.grid_step))
+            xs, ys = (c[::k] for c in f.grid_coordinates())
+            return xs, ys, np.ascontiguousarray(f._grid()[::k, ::k].T)
+        ws = self.scenario.workspace
+        xs = np.arange(ws.xmin, ws.xmax + 1e-9, h)
+        ys = np.arange(ws.ymin, ws.ymax + 1e-9, h)
+        gx, gy = np.meshgrid(xs, ys)
+        clearance = f.clearance(np.stack([gx, gy], -1).reshape(1, -1, 2))[0]
+        return xs, ys, clearance.reshape(gx.shape)
 
     def guide(self, index: int) -> list[tuple[np.ndarray, np.ndarray]] | None:
         """Seed curves of robot `index` through free space: a list of (free points (n, 2),
@@ -116,7 +211,7 @@ class ScenarioGeometry:
         its control polygon. Deterministic (no randomness, no fitness evaluations); cached per
         robot, or taken from the coordinator's (`adopt_guide`).
         """
-        if not self.scenario.obstacles:
+        if not self.scenario.has_obstacles:
             return None
         cache = self.__dict__.setdefault("_guides", {})
         if index not in cache:
@@ -127,14 +222,14 @@ class ScenarioGeometry:
         """Robot `index`'s route seeds if this geometry has computed them (() where there are
         none), else None: what a request hands an agent (`adopt_guide`)."""
         cache = self.__dict__.get("_guides", {})
-        if not self.scenario.obstacles or index not in cache:
+        if not self.scenario.has_obstacles or index not in cache:
             return None
         return tuple(cache[index] or ())
 
     def adopt_guide(self, index: int, routes) -> None:
         """Take robot `index`'s route seeds from another process's geometry of the same
         scenario (route seeds are deterministic, so `guide` would compute the same)."""
-        if self.scenario.obstacles:
+        if self.scenario.has_obstacles:
             cache = self.__dict__.setdefault("_guides", {})
             cache.setdefault(index, [(np.asarray(f, float), np.asarray(w, float))
                                      for f, w in routes] or None)
@@ -155,7 +250,8 @@ class ScenarioGeometry:
         return route_seed.grid_route(self, index, clearance, gx, gy, avoid)
 
     def sample(self, curve: Curve) -> CurveSamples:
-        return self.basis.evaluate(curve.control_points[None], curve.weights[None])
+        basis = self.basis_for(len(curve.control_points)).basis
+        return basis.evaluate(curve.control_points[None], curve.weights[None])
 
     def trajectory(self, index: int, curve: Curve) -> Trajectory:
         """The timed path of robot `index` along `curve` (memoised: the coordinator evaluates
@@ -174,10 +270,20 @@ class ScenarioGeometry:
         return found
 
 
-@lru_cache(maxsize=4)
-def geometry_of(scenario: Scenario) -> ScenarioGeometry:
+_GEOMETRIES: dict[Scenario, ScenarioGeometry] = {}
+_KEPT = 4
+
+
+def geometry_of(scenario: Scenario, like: ScenarioGeometry | None = None) -> ScenarioGeometry:
     """The scenario's ScenarioGeometry, shared by everything in this process that plans it
     (the coordinator, an in-process pool's agents, a service's next run of the same scenario):
     its route seeds and clearance grid are computed once. A geometry depends on the scenario
-    alone (the seed is part of it), so sharing changes no plan."""
-    return ScenarioGeometry(scenario)
+    alone (the seed is part of it), so sharing changes no plan. A new one takes over what
+    it can from `like` (ScenarioGeometry)."""
+    found = _GEOMETRIES.get(scenario)
+    if found is None:
+        found = ScenarioGeometry(scenario, like)
+        if len(_GEOMETRIES) >= _KEPT:
+            _GEOMETRIES.pop(next(iter(_GEOMETRIES)))   # the oldest
+        _GEOMETRIES[scenario] = found
+    return found

@@ -44,10 +44,14 @@ def load(path: Path, scenario: Scenario) -> Coevolution:
         raise CheckpointError(f"{path}: cannot read checkpoint: {exc}") from exc
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path}: not a {CHECKPOINT_FORMAT} file")
-    if data.get("scenario") != scenario.to_dict():
-        raise CheckpointError(f"{path}: the checkpoint is of another scenario or settings")
     try:
         coevo = Coevolution(scenario, data["schedule"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{path}: malformed checkpoint: {exc!r}") from exc
+    # (the scenario as planned: with the free points the coordinator chose for it)
+    if data.get("scenario") != coevo.scenario.to_dict():
+        raise CheckpointError(f"{path}: the checkpoint is of another scenario or settings")
+    try:
         coevo.shared = [SharedCurve(int(s["robot"]), int(s["version"]), Curve.from_wire(s))
                         for s in data["shared"]]
         if [s.robot for s in coevo.shared] != list(range(len(scenario.robots))):

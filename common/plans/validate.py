@@ -227,7 +227,7 @@ def validate_plan(plan: dict, scenario: Scenario) -> ValidationReport:
         rep.violations.append(Violation("robots", (rid,), f"{rid}: no path in the plan"))
     for rid in extra:
         rep.violations.append(Violation("robots", (rid,), f"{rid}: not a robot of the scenario"))
-    field_ = ObstacleField(scenario.workspace, scenario.obstacles)
+    field_ = ObstacleField.of(scenario)
     curves = []
     for robot in scenario.robots:
         if robot.id in entries:

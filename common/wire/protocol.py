@@ -158,6 +158,17 @@ def _is_int(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
+def n_control_of(scenario) -> Callable[[int], int]:
+    """robot index -> the control points its path has in this run (IndexError for no robot)."""
+    counts = [scenario.planner.n_control_for(r.id) for r in scenario.robots]
+
+    def of(robot: int) -> int:
+        if not _is_int(robot) or not 0 <= robot < len(counts):
+            raise IndexError(robot)
+        return counts[robot]
+    return of
+
+
 def curve_from_wire(data: dict, n_control: int) -> Curve:
     """A curve from a message, checked for the shape this run expects."""
     try:
@@ -232,17 +243,18 @@ def routes_from_wire(routes: Any, n_free: int) -> Routes:
     return out
 
 
-def seed_from_wire(seed: Any, n_robots: int, n_control: int) -> "InitialSeed":
-    """The epoch-0 seed of an `evolve` message (its planned curve and the resolved others')."""
+def seed_from_wire(seed: Any, robot: int, n_control_of: Callable[[int], int]) -> "InitialSeed":
+    """The epoch-0 seed of robot `robot`'s `evolve` message (its planned curve and the
+    resolved others'); `n_control_of(j)`: robot j's control points (IndexError out of range)."""
     try:
         planned = (None if seed["planned"] is None
-                   else curve_from_wire(seed["planned"], n_control))
-        others = tuple(sorted((int(j), curve_from_wire(c, n_control))
+                   else curve_from_wire(seed["planned"], n_control_of(robot)))
+        others = tuple(sorted((int(j), curve_from_wire(c, n_control_of(int(j))))
                               for j, c in seed["others"].items()))
+    except IndexError:
+        raise BadMessage("evolve.seed: robot out of range") from None
     except (KeyError, TypeError, ValueError, AttributeError):
         raise BadMessage("evolve.seed: malformed") from None
-    if any(not 0 <= j < n_robots for j, _ in others):
-        raise BadMessage("evolve.seed: robot out of range")
     return InitialSeed(planned, others)
 
 
@@ -254,13 +266,14 @@ def evolve_versions(msg: dict) -> dict[int, int]:
         raise BadMessage("evolve.others: bad robot or version") from None
 
 
-def inline_from_wire(inline: Any, n_robots: int, n_control: int) -> tuple[int, int, Curve]:
+def inline_from_wire(inline: Any, n_robots: int, n_control_of: Callable[[int], int]
+                     ) -> tuple[int, int, Curve]:
     """(robot, version, curve) of an `evolve` message's inline curve."""
     try:
         robot, version = int(inline["robot"]), int(inline["version"])
         if not 0 <= robot < n_robots or version < 1:
             raise BadMessage("inline curve: robot or version out of range")
-        return robot, version, curve_from_wire(inline["curve"], n_control)
+        return robot, version, curve_from_wire(inline["curve"], n_control_of(robot))
     except (KeyError, TypeError, ValueError):
         raise BadMessage("inline curve: malformed") from None
 
@@ -284,8 +297,13 @@ def result_body(request_id: int, result: "EvolveResult", stats: dict) -> dict:
             "trace": [list(t) for t in result.trace], "stats": stats}
 
 
-def result_from_wire(msg: dict, n_control: int) -> "EvolveResult":
-    """The result of a (decoded) `result` message; BadMessage for a curve of the wrong shape."""
+def result_from_wire(msg: dict, n_control_of: Callable[[int], int]) -> "EvolveResult":
+    """The result of a (decoded) `result` message; BadMessage for a curve of the wrong shape
+    (`n_control_of(robot)`: the control points robot `robot`'s path has)."""
+    try:
+        n_control = n_control_of(msg["robot"])
+    except (IndexError, TypeError):
+        raise BadMessage("result: robot out of range") from None
     curve = curve_from_wire(msg["curve"], n_control)
     trace = tuple((float(c), float(v)) for c, v in msg.get("trace", [])
                   if isinstance(c, (int, float)) and isinstance(v, (int, float)))

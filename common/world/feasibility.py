@@ -47,7 +47,7 @@ class Unplannable(ValueError):
 
 
 class _FreeSpace:
-    """Where the centre of a robot of safety radius rho may be."""
+    """Where the centre of a robot of safety radius rho may be (polygons: shapely's)."""
 
     def __init__(self, scenario: Scenario, rho: float):
         ws = scenario.workspace
@@ -57,6 +57,9 @@ class _FreeSpace:
         grown = [Polygon(p).buffer(rho, quad_segs=_QUAD_SEGS) for p in scenario.obstacles]
         self.region = inner.difference(unary_union(grown)) if grown else inner
         self.parts = list(getattr(self.region, "geoms", [self.region]))
+
+    def has_room(self, arc: LineString) -> bool:
+        return arc.intersects(self.region)
 
     def part_of(self, x: float, y: float) -> int | None:
         """The index of the connected part holding (x, y) (within 1 um: poses may sit exactly
@@ -81,6 +84,54 @@ class _FreeSpace:
         return f"the wall {wall}"
 
 
+class _GridFreeSpace:
+    """The same for a scenario with an occupancy grid, on the exact clearance (walls,
+    polygons and blocked cells: common.world.obstacle_field). Both tests lean towards room:
+    an arc has room if one of its points, `_ARC_POINTS` of them, has clearance rho less half
+    their spacing (a free point between two has a sample that near); the free space's parts
+    are those of the clearance lattice's points with clearance rho - step / sqrt(2), joined
+    8-wise (the nearest point of every point of a free path is such a point, and consecutive
+    ones are neighbours), so a start and goal in different parts are surely separated."""
+
+    def __init__(self, scenario: Scenario, rho: float):
+        from scipy import ndimage
+
+        from common.world.obstacle_field import ObstacleField
+
+        self.scenario = scenario
+        self.rho = rho
+        self.field = ObstacleField.of(scenario)
+        # corners of the cells cut finer where a cell is large against rho (the threshold
+        # rho - step / sqrt(2) should keep most of rho)
+        res = self.field.occupancy.resolution
+        refine = max(1, math.ceil(2.0 * res / (math.sqrt(2.0) * rho)))
+        xs, ys, values = self.field.corner_clearance(refine)
+        self.x0, self.y0, self.h = xs[0], ys[0], res / refine
+        open_ = values >= rho - self.h / math.sqrt(2.0)
+        self.labels, _ = ndimage.label(open_, structure=np.ones((3, 3), bool))
+
+    def has_room(self, arc: LineString) -> bool:
+        pts = np.asarray(arc.coords)
+        spacing = float(np.max(np.hypot(*np.diff(pts, axis=0).T), initial=0.0))
+        return bool((self.field.clearance(pts) >= self.rho - 0.5 * spacing).any())
+
+    def part_of(self, x: float, y: float) -> int | None:
+        i = int(round((x - self.x0) / self.h))
+        j = int(round((y - self.y0) / self.h))
+        if not (0 <= i < self.labels.shape[0] and 0 <= j < self.labels.shape[1]):
+            return None
+        return int(self.labels[i, j]) or None
+
+    def blocker(self, x: float, y: float) -> str:
+        ws = self.scenario.workspace
+        walls = {"xmin": x - ws.xmin, "xmax": ws.xmax - x, "ymin": y - ws.ymin,
+                 "ymax": ws.ymax - y}
+        wall, gap = min(walls.items(), key=lambda kv: kv[1])
+        if float(self.field.obstacle_distance(np.array([[x, y]]))[0]) < gap:
+            return "a blocked cell of the map" if self.field.cells is not None else "an obstacle"
+        return f"the wall {wall}"
+
+
 def exit_arc(x: float, y: float, heading: float, turning_radius: float, r: float) -> LineString:
     """The points at distance r from (x, y) through which a forward path of curvature at most
     1 / turning_radius first leaves the disk of radius r (r < 2 turning_radius)."""
@@ -99,17 +150,18 @@ def _blocked_within(robot: Robot, pose, heading: float, free: _FreeSpace,
     for r in _RADII * R:
         if r >= reach:
             break
-        if not exit_arc(pose[0], pose[1], heading, R, r).intersects(free.region):
+        if not free.has_room(exit_arc(pose[0], pose[1], heading, R, r)):
             return float(r)
     return None
 
 
 def check_plannable(scenario: Scenario) -> None:
     """Raise `Unplannable` for the first robot that no plan can move (module docstring)."""
-    spaces: dict[float, _FreeSpace] = {}
+    spaces: dict[float, _FreeSpace | _GridFreeSpace] = {}
+    kind = _GridFreeSpace if scenario.grid is not None else _FreeSpace
     for i, robot in enumerate(scenario.robots):
         rho = robot.safety_radius
-        free = spaces.get(rho) or spaces.setdefault(rho, _FreeSpace(scenario, rho))
+        free = spaces.get(rho) or spaces.setdefault(rho, kind(scenario, rho))
         R = robot.v_min / robot.omega_max
         for name, pose, heading, other in (
                 ("start", robot.start, robot.start[2], robot.goal),

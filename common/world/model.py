@@ -8,6 +8,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
+from common.world.occupancy import OccupancyGrid
+
 Pose = tuple[float, float, float]  # x, y, heading (rad)
 Point = tuple[float, float]
 
@@ -52,6 +54,10 @@ class PlannerConfig:
 
     degree: int = 3                  # NURBS degree k
     free_points: int = 4             # N_pfree
+    free_points_max: int = 12        # a robot whose route seeds all cut into obstacles with
+    #                                  free_points gets more, up to this many
+    free_points_of: tuple[tuple[str, int], ...] = ()   # (robot id, count) where it got more
+    #                                  (the coordinator's choice: common.planner.seeding.free_points)
     samples: int = 150               # samples along each curve for h0 / h1
     time_step: float = 0.1           # s between instants of the temporal check h2
     epochs: int = 20                 # MaxEpochs
@@ -99,6 +105,16 @@ class PlannerConfig:
     def dimension(self) -> int:
         return 3 * self.free_points + 1
 
+    def free_points_for(self, robot_id: str) -> int:
+        """The free points of robot `robot_id`'s path: `free_points` unless it got more."""
+        return dict(self.free_points_of).get(robot_id, self.free_points)
+
+    def n_control_for(self, robot_id: str) -> int:
+        return 2 * (self.pose_copies + 2) + self.free_points_for(robot_id)
+
+    def population_for(self, robot_id: str) -> int:
+        return self.population_factor * (3 * self.free_points_for(robot_id) + 1)
+
     @property
     def pose_copies(self) -> int:
         """Copies of each pose among a path's control points: 1 on clamped knots, k + 1 on the
@@ -120,7 +136,9 @@ class PlannerConfig:
         return replace(self, **{k: v for k, v in changes.items() if k in known and v is not None})
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        out = asdict(self)
+        out["free_points_of"] = dict(self.free_points_of)
+        return out
 
 
 PLANNER_FIELDS = tuple(f.name for f in fields(PlannerConfig))
@@ -133,6 +151,11 @@ class Scenario:
     obstacles: tuple[tuple[Point, ...], ...]
     robots: tuple[Robot, ...]
     planner: PlannerConfig = field(default_factory=PlannerConfig)
+    grid: OccupancyGrid | None = None   # a map's cells, besides the polygons
+
+    @property
+    def has_obstacles(self) -> bool:
+        return bool(self.obstacles) or self.grid is not None
 
     @property
     def robot_ids(self) -> tuple[str, ...]:
@@ -149,7 +172,8 @@ class Scenario:
         return {
             "name": self.name,
             "workspace": asdict(self.workspace),
-            "obstacles": [{"polygon": [list(p) for p in poly]} for poly in self.obstacles],
+            "obstacles": [{"polygon": [list(p) for p in poly]} for poly in self.obstacles]
+            + ([self.grid.to_document()] if self.grid is not None else []),
             "robots": [_robot_dict(r) for r in self.robots],
             "planner": self.planner.to_dict(),
         }

@@ -18,11 +18,14 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from shapely.geometry import LinearRing, Point, Polygon
 
 from common.ros2.names import RosNameError, check_namespace
 from common.world import document as doc
 from common.world.document import ScenarioError
+from common.world.grid_obstacle import is_grid_entry, read_grid_entry
+from common.world.occupancy import BlockedCells, OccupancyGrid
 from common.world.model import (
     PLANNER_FIELDS,
     ROBOT_DEFAULT_FIELDS,
@@ -45,7 +48,7 @@ _ID_RE = re.compile(r"[A-Za-z0-9_-]+")
 _TOP_KEYS = ("name", "workspace", "robot_defaults", "obstacles", "robots", "planner")
 _WORKSPACE_KEYS = ("xmin", "ymin", "xmax", "ymax")
 _ROBOT_KEYS = ("id", "start", "goal", *ROBOT_DEFAULT_FIELDS, "ros_namespace")
-_OBSTACLE_KEYS = ("polygon",)
+_OBSTACLE_KEYS = ("polygon",)   # or those of an occupancy grid (common.world.grid_obstacle)
 _SCHEDULES = ("ring", "parallel")
 # Clearances are compared with this slack (metres) so that a pose placed exactly rho away
 # from a wall is not refused because of floating-point rounding.
@@ -77,7 +80,7 @@ def load_scenario(source: str | os.PathLike) -> Scenario:
         path = builtin_path(str(source))
     file = str(path)
     data = _read_document(path, file)
-    return scenario_from_dict(data, file=file, default_name=path.stem)
+    return scenario_from_dict(data, file=file, default_name=path.stem, base=path.parent)
 
 
 def _read_document(path: Path, file: str) -> dict[str, Any]:
@@ -122,6 +125,7 @@ _PLANNER_SPECS: dict[str, doc.Spec] = {
     # typo from ending in an out-of-memory kill instead of a refusal.
     "degree": doc.between(2, 10, " (2: the lowest with a curvature)"),
     "free_points": doc.between(1, 64),
+    "free_points_max": doc.between(1, 64),
     "samples": doc.between(10, 20000),
     "time_step": doc.POSITIVE,
     "epochs": doc.between(1, 100000),
@@ -169,11 +173,13 @@ def _planner_spec(name: str) -> doc.Spec:
 
 
 def scenario_from_dict(
-    data: dict, file: str = "<dict>", default_name: str | None = None
+    data: dict, file: str = "<dict>", default_name: str | None = None,
+    base: Path | None = None,
 ) -> Scenario:
     """Validate a parsed scenario document and build the `Scenario`.
 
-    `default_name` is used when the document has no ``name`` (load_scenario passes the stem).
+    `default_name` is used when the document has no ``name`` (load_scenario passes the stem);
+    `base` is the folder a map an obstacle refers to is read from (the file's).
     """
     top = doc.table(file, "", data, _TOP_KEYS)
     if "name" in top:
@@ -183,17 +189,24 @@ def scenario_from_dict(
     else:
         name = default_name if default_name is not None else _name_from_file(file)
 
-    workspace = _workspace(file, doc.require(file, "", top, "workspace"))
+    obstacles, grid = _obstacles(file, top.get("obstacles", []), base)
+    if "workspace" in top or grid is None:
+        workspace = _workspace(file, doc.require(file, "", top, "workspace"))
+    else:
+        workspace = Workspace(*grid.extent)   # a map's extent, unless a workspace is given
     defaults = _robot_defaults(file, top.get("robot_defaults", {}))
-    obstacles = _obstacles(file, top.get("obstacles", []))
     robots = _robots(file, doc.require(file, "", top, "robots"), defaults)
     planner = _planner(file, top.get("planner", {}))
+    for rid, _ in planner.free_points_of:
+        if rid not in {r.id for r in robots}:
+            raise ScenarioError(file, f"planner.free_points_of.{rid}", "not a robot's id")
 
     polygons = [Polygon(poly) for poly in obstacles]
+    cells = _Cells(grid, len(obstacles)) if grid is not None else None
     for i, robot in enumerate(robots):
         for pose_name in ("start", "goal"):
             _check_clearance(file, f"robots[{i}].{pose_name}", getattr(robot, pose_name),
-                             robot.safety_radius, workspace, polygons)
+                             robot.safety_radius, workspace, polygons, cells)
     for pose_name in ("start", "goal"):
         _check_separation(file, robots, pose_name)
 
@@ -203,6 +216,7 @@ def scenario_from_dict(
         obstacles=tuple(obstacles),
         robots=tuple(robots),
         planner=planner,
+        grid=grid,
     )
 
 
@@ -233,14 +247,22 @@ def _robot_defaults(file: str, value: Any) -> dict[str, float]:
     }
 
 
-def _obstacles(file: str, value: Any) -> list[tuple[tuple[float, float], ...]]:
+def _obstacles(file: str, value: Any, base: Path | None
+               ) -> tuple[list[tuple[tuple[float, float], ...]], OccupancyGrid | None]:
+    """The polygons, and the occupancy grid if an entry gives one (at most one may)."""
     items = doc.array(file, "obstacles", value)
-    result = []
+    result, grid, grid_at = [], None, None
     for i, item in enumerate(items):
         where = f"obstacles[{i}]"
+        if isinstance(item, dict) and is_grid_entry(item):
+            if grid is not None:
+                raise ScenarioError(file, where, f"a second occupancy grid (the first is "
+                                                 f"{grid_at}); merge the maps into one")
+            grid, grid_at = read_grid_entry(file, where, item, base), where
+            continue
         table = doc.table(file, where, item, _OBSTACLE_KEYS)
         result.append(_polygon(file, f"{where}.polygon", doc.require(file, where, table, "polygon")))
-    return result
+    return result, grid
 
 
 def _polygon(file: str, field: str, value: Any) -> tuple[tuple[float, float], ...]:
@@ -333,7 +355,15 @@ def _planner(file: str, value: Any) -> PlannerConfig:
     table = doc.table(file, "planner", value, PLANNER_FIELDS)
     settings = {
         key: doc.read(file, f"planner.{key}", v, _planner_spec(key)) for key, v in table.items()
+        if key != "free_points_of"
     }
+    if "free_points_of" in table:
+        counts = doc.table(file, "planner.free_points_of", table["free_points_of"],
+                           table["free_points_of"] if isinstance(table["free_points_of"], dict)
+                           else ())
+        settings["free_points_of"] = tuple(sorted(
+            (str(rid), doc.read(file, f"planner.free_points_of.{rid}", n, doc.between(1, 64)))
+            for rid, n in counts.items()))
     config = PlannerConfig(**settings)
     if config.weight_min > config.weight_max:
         field = "planner.weight_min" if "weight_min" in settings else "planner.weight_max"
@@ -346,6 +376,14 @@ def _planner(file: str, value: Any) -> PlannerConfig:
 # --------------------------------------------------------------------------- geometry
 
 
+class _Cells:
+    """An occupancy grid's blocked cells, for the poses' clearance (the `k` of obstacles[k])."""
+
+    def __init__(self, grid: OccupancyGrid, k: int):
+        self.grid, self.k = grid, k
+        self.distance = BlockedCells(grid).distance
+
+
 def _check_clearance(
     file: str,
     field: str,
@@ -353,6 +391,7 @@ def _check_clearance(
     rho: float,
     ws: Workspace,
     polygons: list[Polygon],
+    cells: _Cells | None = None,
 ) -> None:
     x, y = pose[0], pose[1]
     walls = {"xmin": x - ws.xmin, "xmax": ws.xmax - x, "ymin": y - ws.ymin, "ymax": ws.ymax - y}
@@ -372,6 +411,13 @@ def _check_clearance(
                 file, field,
                 f"({x!r}, {y!r}) is {distance:.6g} m from obstacles[{k}], closer than rho = {rho!r}",
             )
+    if cells is not None:
+        distance = max(0.0, float(cells.distance(np.array([[x, y]]))[0]))
+        if distance < rho - _CLEARANCE_EPS:
+            where = ("inside a blocked cell of the map" if distance == 0 else
+                     f"{distance:.6g} m from a blocked cell of the map")
+            raise ScenarioError(file, field, f"({x!r}, {y!r}) is {where} (obstacles[{cells.k}]), "
+                                             f"closer than rho = {rho!r}")
 
 
 def _check_separation(file: str, robots: list[Robot], pose_name: str) -> None:

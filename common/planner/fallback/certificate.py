@@ -51,7 +51,9 @@ POSE_MARGIN = 0.05    # m: starts (and goals) pairwise at least rho_i + rho_j + 
 # planner keeps 2 % below the curvature bound) and keeps this much beyond every rho.
 TURN_FACTOR = 1.05
 CLEARANCE_MARGIN = 0.01  # m
-MAX_CELLS = 20000     # grid size bound: the step grows with the arena
+MAX_CELLS = 20000     # grid size bound: the step grows with the arena, but no further than
+STEP_OF_DISK = 0.5    # this fraction of the smallest turning disk (a door of a map stays
+CELLS_LIMIT = 500_000  # open), unless the grid would have more cells than this
 
 
 @dataclass
@@ -83,10 +85,12 @@ def circle_centres(pose, radius: float) -> dict[int, np.ndarray]:
 
 
 class _Space:
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: Scenario, disk: float):
         ws = scenario.workspace
-        self.field = ObstacleField(ws, scenario.obstacles)
-        step = max(0.02, math.sqrt(ws.width * ws.height / MAX_CELLS))
+        self.field = ObstacleField.of(scenario)
+        area = ws.width * ws.height
+        step = max(0.02, min(math.sqrt(area / MAX_CELLS), STEP_OF_DISK * disk),
+                   math.sqrt(area / CELLS_LIMIT))
         self.step = step
         nx, ny = max(2, int(ws.width / step)), max(2, int(ws.height / step))
         xs = ws.xmin + (np.arange(nx) + 0.5) * ws.width / nx
@@ -122,10 +126,10 @@ class Step:
 class _Witness:
     def __init__(self, scenario: Scenario):
         self.sc = scenario
-        self.space = _Space(scenario)
         self.R = [TURN_FACTOR * turning_radius(r) for r in scenario.robots]
         self.D = [self.R[i] + r.safety_radius + CLEARANCE_MARGIN
                   for i, r in enumerate(scenario.robots)]
+        self.space = _Space(scenario, min(self.D))
 
     def free_circles(self, i: int, pose) -> dict[int, np.ndarray]:
         return {side: c for side, c in circle_centres(pose, self.R[i]).items()

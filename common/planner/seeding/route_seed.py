@@ -3,7 +3,7 @@
 `ScenarioGeometry.guide` (common.planner.problem) caches what `route_seeds` returns:
 
 * `grid_route`: a shortest route on a grid of the free space inflated by the safety radius
-  (`FreeGrid`), beginning (ending) with a turning arc where the pose's heading points away from
+  (`GridGraph`), beginning (ending) with a turning arc where the pose's heading points away from
   the route (`end_arc`);
 * `least_squares_free_points`: the free points whose curve follows a route best (with unit
   weights the curve is linear in them), the first start of `route_fit.fit_route`, which then
@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from common.planner.constraints import clearance_needed
+from common.planner.seeding.grid_graph import GridGraph
 from common.planner.seeding.route_fit import GridField, fit_route
 
 
@@ -61,69 +62,12 @@ def least_squares_free_points(encoding, basis, route: np.ndarray, smooth: float 
     return p
 
 
-class FreeGrid:
-    """The route grid's free cells (clearance at least rho + margin) as a weighted graph: cost
-    rising near obstacles so routes keep to the middle of passages, `avoid` cells dearer."""
-
-    def __init__(self, gx, gy, excess: np.ndarray, margin: float, penalty: np.ndarray,
-                 hug_cost: float = 0.02):
-        from scipy.sparse import coo_matrix
-
-        h = float(gx[0, 1] - gx[0, 0])
-        self.h, self.shape = h, gx.shape
-        self.grid = np.stack([gx, gy], axis=-1).reshape(-1, 2)
-        self.free = excess >= margin
-        ny, nx = gx.shape
-        ids = np.arange(nx * ny).reshape(ny, nx)
-        src, dst, wgt = [], [], []
-        for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
-            s0 = ids[max(0, -dy): ny - max(0, dy), max(0, -dx): nx - max(0, dx)]
-            s1 = ids[max(0, dy): ny + min(0, dy) or None, max(0, dx): nx + min(0, dx) or None]
-            s0, s1 = s0.ravel(), s1.ravel()
-            ok = self.free[s0] & self.free[s1]
-            s0, s1 = s0[ok], s1[ok]
-            near = np.minimum(excess[s0], excess[s1]) - margin
-            w = (h * np.hypot(dx, dy) * (1.0 + hug_cost / (near + 0.01))
-                 * 0.5 * (penalty[s0] + penalty[s1]))
-            src += [s0, s1]
-            dst += [s1, s0]
-            wgt += [w, w]
-        n = nx * ny
-        self.graph = coo_matrix((np.concatenate(wgt), (np.concatenate(src), np.concatenate(dst))),
-                                shape=(n, n)).tocsr()
-        self.cells = np.flatnonzero(self.free)
-
-    def nearest(self, point) -> int:
-        return int(self.cells[np.argmin(np.hypot(*(self.grid[self.cells] - point).T))])
-
-    def search(self, source: int) -> tuple[np.ndarray, np.ndarray]:
-        from scipy.sparse.csgraph import dijkstra
-        return dijkstra(self.graph, indices=source, return_predecessors=True)
-
-    def cells_to(self, pred: np.ndarray, source: int, target: int) -> np.ndarray:
-        path = [target]
-        while path[-1] != source:
-            path.append(pred[path[-1]])
-        return np.array(path[::-1])
-
-    def value_at(self, field: np.ndarray, points: np.ndarray) -> np.ndarray:
-        """`field` (one value per cell) at the cells nearest to `points` (inf outside)."""
-        ny, nx = self.shape
-        x0, y0 = self.grid[0]
-        ix = np.rint((points[:, 0] - x0) / self.h).astype(int)
-        iy = np.rint((points[:, 1] - y0) / self.h).astype(int)
-        inside = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
-        out = np.full(len(points), np.inf)
-        out[inside] = field[iy[inside] * nx + ix[inside]]
-        return out
-
-
 # Turning arcs tried at a route's ends: turn angles (rad) and how far ahead progress is judged.
 _ARC_ANGLES = np.radians(np.arange(0, 271, 22.5))
 _PROGRESS = 0.6   # moving along the exit heading must lower the distance to go by this fraction
 
 
-def end_arc(inner, heading: float, radius: float, dist: np.ndarray, grid: FreeGrid,
+def end_arc(inner, heading: float, radius: float, dist: np.ndarray, grid: GridGraph,
             clear_ok) -> np.ndarray:
     """Points of the turning arc (radius `radius`) from the inner orientation point `inner`
     with the pose's `heading` after which
@@ -169,6 +113,7 @@ def seed_speeds(geo, index: int) -> list[float]:
     """The fastest speed within [v_min, v_max] at which each route seed of robot `index`
     keeps the curvature bound (v_min where none does)."""
     robot, enc = geo.scenario.robots[index], geo.encodings[index]
+    basis = geo.path_basis(index).basis
     omega = (1.0 - geo.config.curvature_margin) * robot.omega_max
     speeds = []
     for free, weights in geo.guide(index) or []:
@@ -176,7 +121,7 @@ def seed_speeds(geo, index: int) -> list[float]:
         points[enc.free_slice] = free
         w = np.ones(enc.n_control)
         w[enc.free_slice] = weights
-        peak = float(geo.basis.evaluate(points[None], w[None]).curvature().max())
+        peak = float(basis.evaluate(points[None], w[None]).curvature().max())
         v = 0.97 * omega / max(peak, 1e-9)
         speeds.append(float(np.clip(v, robot.v_min, robot.v_max)))
     return speeds
@@ -184,19 +129,12 @@ def seed_speeds(geo, index: int) -> list[float]:
 
 def route_seeds(geo, index: int) -> list[tuple[np.ndarray, np.ndarray]]:
     """Up to _ROUTES seeds (free points, free weights) of robot `index` of the
-    ScenarioGeometry `geo` (see its `guide`)."""
-    from scipy.ndimage import distance_transform_edt
-
-    robot, enc, ws = geo.scenario.robots[index], geo.encodings[index], geo.scenario.workspace
+    ScenarioGeometry `geo` (see its `guide`): its grid routes (`grid_routes`), each with the
+    free points fitted to it."""
+    robot, enc = geo.scenario.robots[index], geo.encodings[index]
+    basis = geo.path_basis(index).basis
     h = geo.grid_step
-    xs = np.arange(ws.xmin, ws.xmax + 1e-9, h)
-    ys = np.arange(ws.ymin, ws.ymax + 1e-9, h)
-    gx, gy = np.meshgrid(xs, ys)
-    clearance = geo.__dict__.get("_clearance_grid")
-    if clearance is None:
-        clearance = geo.field.clearance(np.stack([gx, gy], -1).reshape(1, -1, 2))[0]
-        clearance = clearance.reshape(gx.shape)
-        geo._clearance_grid = clearance
+    xs, ys, clearance = geo.route_grid
     clear_fn = GridField(xs[0], ys[0], h, clearance)
     cfg = geo.config
     # seed targets a little stricter than the planner's (the grid's interpolation error)
@@ -205,7 +143,36 @@ def route_seeds(geo, index: int) -> list[tuple[np.ndarray, np.ndarray]]:
     # v_min let cusps form; docs/quality.md 2026-12-17): seed_speeds then gives each seed the
     # speed its curvature allows
     kappa_max = 0.9 * (1.0 - cfg.curvature_margin) * robot.omega_max / robot.v_pref
-    seeds, used, dist_prev = [], np.zeros(gx.shape, bool), None
+    seeds = []
+    for route, dist in grid_routes(geo, index):
+        seg = np.hypot(*np.diff(route, axis=0).T)
+        arc = np.concatenate([[0.0], np.cumsum(seg)])
+        starts = [least_squares_free_points(enc, basis, route)]
+        for shift in (0.0, 0.5):
+            t = arc[-1] * (np.arange(1, enc.n_free + 1) - shift * 0.5) / (enc.n_free + 1 - shift)
+            starts.append(np.stack([np.interp(t, arc, route[:, 0]),
+                                    np.interp(t, arc, route[:, 1])], -1))
+        fitted = fit_route(enc, basis, clear_fn, GridField(xs[0], ys[0], h, dist),
+                           need=need, kappa_max=kappa_max, starts=starts)
+        if fitted is not None:
+            seeds.append((fitted, np.ones(enc.n_free)))
+    return seeds
+
+
+def grid_routes(geo, index: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Up to _ROUTES grid routes of robot `index` (`grid_route`; each next one pays _AVOID x
+    near the earlier ones), each as (polyline, distance to it on the route grid); cached in
+    the geometry (they do not depend on the robot's free points)."""
+    from scipy.ndimage import distance_transform_edt
+
+    cache = geo.__dict__.setdefault("_routes", {})
+    if index in cache:
+        return cache[index]
+    enc = geo.encodings[index]
+    h = geo.grid_step
+    xs, ys, clearance = geo.route_grid
+    gx, gy = np.meshgrid(xs, ys)
+    routes, used, dist_prev = [], np.zeros(gx.shape, bool), None
     a, b = enc.fixed_points[enc.inner_start], enc.fixed_points[enc.inner_goal]
     ends = np.minimum(np.hypot(gx - a[0], gy - a[1]), np.hypot(gx - b[0], gy - b[1]))
     for _ in range(_ROUTES):
@@ -222,18 +189,9 @@ def route_seeds(geo, index: int) -> list[tuple[np.ndarray, np.ndarray]]:
         # the next route pays _AVOID x within 0.3 m of the earlier ones, except near the
         # start and goal (which every route shares)
         used = (dist_prev < 0.3) & (ends > 0.4)
-        seg = np.hypot(*np.diff(route, axis=0).T)
-        arc = np.concatenate([[0.0], np.cumsum(seg)])
-        starts = [least_squares_free_points(enc, geo.basis, route)]
-        for shift in (0.0, 0.5):
-            t = arc[-1] * (np.arange(1, enc.n_free + 1) - shift * 0.5) / (enc.n_free + 1 - shift)
-            starts.append(np.stack([np.interp(t, arc, route[:, 0]),
-                                    np.interp(t, arc, route[:, 1])], -1))
-        fitted = fit_route(enc, geo.basis, clear_fn, GridField(xs[0], ys[0], h, dist),
-                           need=need, kappa_max=kappa_max, starts=starts)
-        if fitted is not None:
-            seeds.append((fitted, np.ones(enc.n_free)))
-    return seeds
+        routes.append((route, dist))
+    cache[index] = routes
+    return routes
 
 
 def grid_route(geo, index: int, clearance: np.ndarray, gx: np.ndarray, gy: np.ndarray,
@@ -259,16 +217,20 @@ def grid_route(geo, index: int, clearance: np.ndarray, gx: np.ndarray, gy: np.nd
     omega = (1.0 - cfg.curvature_margin) * robot.omega_max
     radii = [1.08 * v / omega for v in (robot.v_pref, robot.v_min)]
     hs, hg = enc.outward_headings   # the pose's headings, or a turned end's
+    h = geo.grid_step
+    # what end_arc reads of a search: the distances within its arcs' reach of the pose (and
+    # the 5-cell filter around them): the searches need settle no more than that
+    reach = 2.0 * max(radii) + max(2.0 * h, 0.5 * max(radii)) + 4.0 * h
     for margin in (0.03, 0.015, 0.0):
-        grid = FreeGrid(gx, gy, excess, margin, penalty)
+        grid = GridGraph(gx, gy, excess, margin, penalty)
         if not grid.free.any():
             continue
         i1 = grid.nearest(b)
-        to_goal, _ = grid.search(i1)
+        to_goal, _ = grid.search(i1, near=a, reach=reach)
         arc_s = next((arc for arc in (end_arc(a, hs, r, to_goal, grid, clear_ok)
                                       for r in radii) if arc is not None), a[None])
         i0 = grid.nearest(arc_s[-1])
-        dist, pred = grid.search(i0)
+        dist, pred = grid.search(i0, near=b, reach=reach)
         arc_g = next((arc for arc in (end_arc(b, hg, r, dist, grid, clear_ok)
                                       for r in radii) if arc is not None), b[None])
         i1 = grid.nearest(arc_g[-1])

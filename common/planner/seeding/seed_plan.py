@@ -136,7 +136,7 @@ def _make_seed_plan(geometry: ScenarioGeometry) -> SeedPlan | None:
     n = len(scenario.robots)
     if n < 2:
         return None
-    if scenario.obstacles:
+    if scenario.has_obstacles:
         routes = [geometry.guide(i) for i in range(n)]
     else:
         routes = [_right_bends(geometry, i) for i in range(n)]
