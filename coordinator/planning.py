@@ -89,12 +89,21 @@ def plan_over_zenoh(pool: ZenohPool, scenario: Scenario, *, progress: Progress,
     background thread) after every epoch. `on_ready()` runs once every robot has a ready
     agent, as planning starts. `events`: the pool's events so far (it appends to it).
     """
+    began = time.perf_counter()
+    timing: dict[str, float] = {}
+
+    def stamp(name: str) -> None:   # seconds since the planning stage began
+        timing[name] = round(time.perf_counter() - began, 3)
+
     coevo = coevo or Coevolution(scenario)
+    stamp("set_up_s")
     note_free_points(coevo, progress)
     pool.use_scenario(coevo.scenario)   # as planned: with the free points chosen for it
     writer = CheckpointWriter(checkpoint_path) if checkpoint_path is not None else None
 
     def on_epoch(record) -> None:
+        if "epoch0_s" not in timing:
+            stamp("epoch0_s")
         progress.epoch(record)
         if writer is not None:
             writer.save(coevo)
@@ -103,7 +112,9 @@ def plan_over_zenoh(pool: ZenohPool, scenario: Scenario, *, progress: Progress,
     pool.accepted.update({(s.robot, s.version): s.curve for s in coevo.shared if s.version})
     try:
         coevo.prepare()    # the seed plan, while the agents start
+        stamp("seed_plan_s")
         pool.assign_all()
+        stamp("agents_ready_s")
         if on_ready is not None:
             on_ready()
         run_coevolution(coevo, pool, on_epoch=on_epoch)
@@ -120,5 +131,7 @@ def plan_over_zenoh(pool: ZenohPool, scenario: Scenario, *, progress: Progress,
                                        + stats["agent_messages_sent"]) / epochs,
                 "bytes_per_epoch": (stats["coordinator_bytes_sent"]
                                     + stats["agent_bytes_sent"]) / epochs}
-    return planned(coevo, transport="zenoh", agents=pool.agent_entries(), dropped=pool.dropped,
-                   events=events, messages=messages)
+    result = planned(coevo, transport="zenoh", agents=pool.agent_entries(),
+                     dropped=pool.dropped, events=events, messages=messages)
+    result.extra["timing"] = timing   # docs/formats.md, report files
+    return result

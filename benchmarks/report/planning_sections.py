@@ -118,3 +118,55 @@ def generality_section(results: dict) -> str:
                                "epoch", "plan", "cost", "violation", "CPU s", "wall s",
                                "first violations (mapp validate)"], rows)
             + "\n\n![instances](figures/generality_instances.png)")
+
+
+def maps_section(results: dict) -> str:
+    g = results.get("maps")
+    if not g:
+        return "_not measured yet (`python -m benchmarks --only maps`)_"
+    meta = g.get("meta") or {}
+    commit = meta.get("commit") or (results.get("machine") or {}).get("commit", "?")
+    rows = [[name, ", ".join(str(n) for n in v["robots"]), f"{v['solved']}/{v['instances']}",
+             f"{100 * v['rate']:.0f} %", v["by_coevolution"], med(v["agents_ready_s"]),
+             med(v["epoch0_after_ready_s"]), med(v["wall_s"]), med(v["cost_solved"])]
+            for name, v in g["summary"].items()]
+
+    def verdict(r):
+        if r["error"]:
+            return f"exit {r['returncode']}"
+        if r["violations"]:
+            return "; ".join(v.removeprefix("violation ") for v in r["violations"][:2])
+        if r["valid"] and not r["raw_ok"]:
+            return f"the raw-image check fails by {num(-(r['raw_margin_m'] or 0), 3)} m"
+        return ""
+
+    detail = [[r["name"], r["robots"], yes(r["solved"]).strip("*"),
+               r["method"] if r["solved"] else "-",
+               r["epochs_to_feasible"] if r["epochs_to_feasible"] is not None else "-",
+               num(r["timing"].get("agents_ready_s")), num(r["epoch0_after_ready_s"]),
+               num(r["wall_s"]), num(r["cost"], 4), verdict(r).replace("|", "/")]
+              for r in g["rows"]]
+    total = sum(v["instances"] for v in g["summary"].values())
+    solved = sum(v["solved"] for v in g["summary"].values())
+    cpu = f" on {meta['cpu']}" if meta.get("cpu") else ""
+    load = f", load average {meta.get('load_before')} before" if meta.get("load_before") else ""
+    return (f"Measured {meta.get('date', '?')} at commit {commit}{cpu}{load}: {solved}/{total} "
+            "solved. `python -m benchmarks --only maps` (`--quick`: one two-robot team per map; "
+            "the files alone: `python -m benchmarks.map_family --out DIR`). The maps are our "
+            "own drawing (benchmarks/map_drawing.py, in benchmarks/maps/ as map_server YAML + "
+            "PNG): walls a few cells thick with ragged edges, unknown space outside, doors, "
+            "shelves, sensor specks. Teams of TurtleBot3-like robots (radius 0.105 m, rho "
+            "0.18 m, v 0.05-0.22 m/s, omega_max 1.5 rad/s) between random poses in known free "
+            "space at least 3 m apart, every instance certified solvable. Each runs alone: "
+            "`mapp run FILE --no-track` (an agent process per robot over zenoh, default "
+            "settings). *Solved*: feasible, `mapp validate` passes, and every curve, rebuilt "
+            "with geomdl and sampled every 5 mm, keeps rho from the raw image's blocked cells "
+            "(classified in the benchmark itself). *Agents ready*: seconds from the planning "
+            "stage's start until every robot's agent is ready (the set-up of the route seeds "
+            "and the seed plan runs while they start); *epoch 0*: seconds from then until epoch "
+            "0 closed (report.json `timing`).\n\n"
+            + table(["map", "robots", "solved", "rate", "by co-evolution", "agents ready s",
+                     "epoch 0 s after", "wall s", "cost (solved)"], rows)
+            + "\n\n" + table(["instance", "robots", "solved", "method", "epoch",
+                               "agents ready s", "epoch 0 s after", "wall s", "cost", "verdict"],
+                              detail))

@@ -1,0 +1,8 @@
+# 24 x 18 m, 0.05 m cells: corridors, rooms behind 0.9 m doors; drawn by benchmarks/map_drawing.py (not a map of nav2's)
+image: office.png
+mode: trinary
+resolution: 0.05
+origin: [0.0, 0.0, 0.0]
+negate: 0
+occupied_thresh: 0.65
+free_thresh: 0.25
