@@ -4,7 +4,9 @@ Every robot gets ``<ns>/cmd_vel`` (geometry_msgs/Twist, or TwistStamped with --r
 linear.x = v, angular.z = omega) and ``<ns>/plan`` (nav_msgs/Path in frame ``map``), where
 ``<ns>`` is the robot's ``ros_namespace`` or ``/<id>``. Commands go out at a fixed rate of the
 tracker's clock (real time at --time-scale 1), and a zero command ends every drive: at the
-goal, on a failure, and when the tracker exits. With --ros2-odom the tracker's pose is the
+goal, on a failure, and when the tracker exits. The plan is transient local (a late subscriber
+asking for it gets it from the publisher's cache) and is sent again every PLAN_PERIOD_S of the
+drive for volatile subscribers (RViz's default). With --ros2-odom the tracker's pose is the
 robot's ``<ns>/odom`` (closed loop) instead of its own simulation.
 """
 from __future__ import annotations
@@ -21,6 +23,7 @@ import numpy as np
 
 from common.world.model import Robot
 from common.ros2 import messages
+from common.ros2 import qos as Q
 from common.ros2.cdr import CdrError
 from common.ros2.names import RosNameError, check_namespace
 
@@ -140,18 +143,21 @@ class OdometryModel:
 
 
 PLAN_POSES = 200   # poses of a published plan, evenly spaced along the tracker's path
+PLAN_PERIOD_S = 1.0   # the plan again every this many seconds of the drive (tracker's clock)
 
 
 class RobotTopics:
     """A robot's ROS 2 publishers and its plan."""
 
-    def __init__(self, node, namespace: str, stamped: bool, plan, stride: int):
+    def __init__(self, node, namespace: str, stamped: bool, plan, stride: int, plan_stride: int):
         self.stamped = stamped
         self.plan_poses = plan
-        self.stride = stride
+        self.stride = stride              # steps per command
+        self.plan_stride = plan_stride    # steps per plan
         self.cmd_vel = node.publisher(f"{namespace}/cmd_vel",
-                                      messages.TWIST_STAMPED if stamped else messages.TWIST)
-        self.plan = node.publisher(f"{namespace}/plan", messages.PATH)
+                                      messages.TWIST_STAMPED if stamped else messages.TWIST,
+                                      Q.COMMANDS)
+        self.plan = node.publisher(f"{namespace}/plan", messages.PATH, Q.LATCHED)
 
 
 def plan_poses(points: np.ndarray, count: int = PLAN_POSES) -> list[tuple[float, float, float]]:
@@ -195,21 +201,23 @@ class Ros2Output:
                   "commands go out as fast as the simulation runs; give the coordinator "
                   "--time-scale 1", file=sys.stderr, flush=True)
         dt = options.dt
-        stride = max(1, int(round(1.0 / (self.settings.rate_hz * dt))))   # steps per command
+        stride = max(1, int(round(1.0 / (self.settings.rate_hz * dt))))
+        plan_stride = max(1, int(round(PLAN_PERIOD_S / dt)))
+        poses = plan_poses(tracker.path.points)
         old = self.robots.get(robot.id)
         if old is not None and old.cmd_vel.topic == f"{namespace}/cmd_vel":
-            old.plan_poses, old.stride = plan_poses(tracker.path.points), stride
+            old.plan_poses, old.stride, old.plan_stride = poses, stride, plan_stride
         else:
             self.robots[robot.id] = RobotTopics(self.node, namespace, self.settings.stamped,
-                                                plan_poses(tracker.path.points), stride)
+                                                poses, stride, plan_stride)
         self.publish_plan(robot.id)
 
     def on_command(self, robot_id: str, k: int, v: float, omega: float) -> None:
         """The tracker's command of step k (TrackerService.command_out): published every
         `stride` steps."""
         topics = self.robots[robot_id]
-        if k == 0:
-            self.publish_plan(robot_id)   # again at the start, for viewers that joined since
+        if k % topics.plan_stride == 0:   # at the start and periodically: volatile viewers
+            self.publish_plan(robot_id)
         if k % topics.stride == 0:
             self.publish_cmd(robot_id, v, omega)
 

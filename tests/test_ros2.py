@@ -1,16 +1,14 @@
-"""ROS 2 output over rmw_zenoh: messages, type hashes, key expressions, and a tracked run."""
+"""ROS 2 output over rmw_zenoh: messages, type hashes, key expressions, and tracked runs seen
+by ROS 2 subscribers and driving a ROS 2 robot (tests/rmw_zenoh_reference.py)."""
 from __future__ import annotations
 
 import collections
 import json
 import math
 import os
-import queue
-import threading
 import signal
 import time
 
-import numpy as np
 import pytest
 import zenoh
 from zenoh.ext import Int64, UInt8, z_deserialize
@@ -21,6 +19,8 @@ from common.ros2.rmw_zenoh import Ros2Node, attachment, data_key
 from common.world.scenario import ScenarioError, load_scenario
 from common.wire.session import free_port, make_config, open_session
 from helpers import mapp, processes_with, start_mapp, stop_processes, wait_for
+from rmw_zenoh_reference import (ODOMETRY_HASH, Entity, Ros2Robot, read_attachment,
+                                 transient_local_subscriber)
 
 rosbags = pytest.importorskip("rosbags.typesys", reason="rosbags decodes the messages in tests")
 STORE = rosbags.get_typestore(rosbags.Stores.ROS2_JAZZY)
@@ -114,7 +114,7 @@ def test_node_and_publisher_tokens_follow_rmw_zenoh():
     assert puts[0] == f"@ros2_lv/3/{zid}/0/0/NN/%/%/mapp_test"
     assert puts[1] == (f"@ros2_lv/3/{zid}/0/1/MP/%/%/mapp_test/%r1%cmd_vel/"
                        f"geometry_msgs::msg::dds_::Twist_/{PUBLISHED['geometry_msgs/msg/Twist']}"
-                       "/::,:,:,:,,")
+                       "/::,10:,:,:,,")   # reliable, volatile, keep last 10
     assert sorted(k for k, kind in seen if kind == zenoh.SampleKind.DELETE) == sorted(puts)
 
 
@@ -150,62 +150,115 @@ goal = [2.0, 1.2, 0.0]
 
 @pytest.mark.parametrize("stamped", [False, True])
 def test_tracked_run_publishes_every_robots_commands_to_a_ros2_subscriber(tmp_path, stamped):
-    """A router of the test's own (as rmw_zenohd would be), `mapp run --connect` to it, and a
-    subscriber on rmw_zenoh's key expressions: commands, plans, attachments, tokens, final zero."""
+    """A router of the test's own (as rmw_zenohd would be), `mapp run --connect` to it, and
+    subscribers on rmw_zenoh's key expressions: everything published decoded by rosbags and
+    read by rmw_zenoh's rules (rmw_zenoh_reference): commands, plans, attachments and their
+    GIDs, tokens and their QoS, a final zero; and viewers joining mid-drive get the plan."""
     src = tmp_path / "lanes.toml"
     src.write_text(LANES)
     msgtype = messages.TWIST_STAMPED if stamped else messages.TWIST
-    run, samples, tokens = _run_and_record_ros2(src, tmp_path / "out", stamped)
-    assert run.returncode == 0, run.stderr
+    rec = _run_and_record_ros2(src, tmp_path / "out", stamped)
+    assert rec.returncode == 0, rec.output
     scenario = load_scenario(src)
+    publishers = _publisher_entities(rec.tokens)
     for robot, ns in zip(scenario.robots, ("r1", "fleet/tb3")):
         cmd_key = f"0/{ns}/cmd_vel/{msgtype.dds_name}/{msgtype.hash}"
-        _check_commands(samples, cmd_key, robot, msgtype, stamped)
-        _check_plan(samples, ns, robot)
-        _check_command_token(tokens, ns, msgtype)
-    nodes = [k for k, kind in tokens if kind == zenoh.SampleKind.PUT and "/NN/" in k]
-    assert len(nodes) == 2
-    gone = {k for k, kind in tokens if kind == zenoh.SampleKind.DELETE}
+        plan_key = f"0/{ns}/plan/{messages.PATH.dds_name}/{messages.PATH.hash}"
+        _check_commands(rec.samples[cmd_key], robot, msgtype, stamped,
+                        publishers[(f"/{ns}/cmd_vel", msgtype.dds_name)])
+        _check_plans(rec.samples[plan_key], robot, publishers[(f"/{ns}/plan",
+                                                               messages.PATH.dds_name)])
+        _check_plans(rec.late_latched[plan_key], robot)   # from the cache, or republished
+        _check_plans(rec.late_volatile[plan_key], robot)  # republished while driving
+    nodes = [k for k, kind in rec.tokens if kind == zenoh.SampleKind.PUT and "/NN/" in k]
+    assert len(nodes) == 2 and all(Entity.parse(k).node.startswith("mapp_tracker_")
+                                   for k in nodes)
+    gone = {k for k, kind in rec.tokens if kind == zenoh.SampleKind.DELETE}
     assert set(nodes) <= gone   # the trackers' nodes left the graph when they exited
 
 
-def _run_and_record_ros2(src, out, stamped: bool):
-    """`mapp run SRC --ros2` connected to a router of the test's own: the finished run, every
-    sample under 0/** (key -> [(payload, attachment)]) and every liveliness token event."""
+class Ros2Recording:
+    def __init__(self):
+        self.samples = collections.defaultdict(list)        # key -> [(payload, attachment)]
+        self.late_latched = collections.defaultdict(list)   # the same, of a late viewer
+        self.late_volatile = collections.defaultdict(list)
+        self.tokens: list[tuple[str, zenoh.SampleKind]] = []
+        self.returncode, self.output = None, ""
+
+    @staticmethod
+    def recorder(into):
+        return lambda s: into[str(s.key_expr)].append(
+            (s.payload.to_bytes(), s.attachment.to_bytes() if s.attachment else None))
+
+
+def _run_and_record_ros2(src, out, stamped: bool) -> Ros2Recording:
+    """`mapp run SRC --ros2` connected to a router of the test's own, recorded from the start;
+    once both robots drive, a viewer joins with a transient-local subscription to the plans
+    (as RViz set to transient local, or `ros2 topic echo --qos-durability transient_local`) and
+    a volatile one (RViz's default)."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    samples = collections.defaultdict(list)
-    tokens = []
+    rec = Ros2Recording()
     with open_session(make_config("router", listen=[endpoint])) as router:
-        subs = [
-            router.declare_subscriber("0/**", lambda s: samples[str(s.key_expr)].append(
-                (s.payload.to_bytes(), s.attachment.to_bytes() if s.attachment else None))),
-            router.liveliness().declare_subscriber(
-                "@ros2_lv/0/**", lambda s: tokens.append((str(s.key_expr), s.kind)),
-                history=True),
-        ]
-        run = mapp("run", str(src), "--epochs", "2", "--evaluations", "200", "--no-figures",
-                   "--out", str(out), "--connect", endpoint, "--ros2",
-                   "--time-scale", "5", *(["--ros2-stamped"] if stamped else []))
+        subs = [router.declare_subscriber("0/**", rec.recorder(rec.samples)),
+                router.liveliness().declare_subscriber(
+                    "@ros2_lv/0/**", lambda s: rec.tokens.append((str(s.key_expr), s.kind)),
+                    history=True)]
+        run = start_mapp("run", str(src), "--epochs", "2", "--evaluations", "200",
+                         "--no-figures", "--out", str(out), "--connect", endpoint, "--ros2",
+                         "--time-scale", "5", *(["--ros2-stamped"] if stamped else []))
+        try:
+            driving = lambda: sum(len(v) >= 10 for k, v in list(rec.samples.items())   # noqa
+                                  if "/cmd_vel/" in k) == 2
+            assert wait_for(driving, 180), "the robots never drove"
+            plans = f"0/**/plan/{messages.PATH.dds_name}/{messages.PATH.hash}"
+            with open_session(make_config("client", connect=[endpoint])) as viewer:
+                late = [transient_local_subscriber(viewer, plans,
+                                                   rec.recorder(rec.late_latched), depth=5),
+                        viewer.declare_subscriber(plans, rec.recorder(rec.late_volatile))]
+                rec.output = run.communicate(timeout=180)[0]
+                for sub in late:
+                    sub.undeclare()
+        finally:
+            stop_processes([run])
+        rec.returncode = run.returncode
         for sub in subs:
             sub.undeclare()
-    return run, samples, tokens
+    return rec
 
 
-def _check_commands(samples, cmd_key: str, robot, msgtype, stamped: bool) -> None:
-    """One robot's cmd_vel: rmw_zenoh's attachments, rising sequence numbers, speeds and turn
-    rates within the robot's limits, a zero command last."""
-    received = samples[cmd_key]
-    assert len(received) > 100, sorted(samples)   # ~13 s of motion at 20 Hz
-    seqs, gids = [], set()
-    for payload, att in received:
-        seq, stamp_ns, gid = z_deserialize(tuple[Int64, Int64, list[UInt8]], zenoh.ZBytes(att))
+def _publisher_entities(tokens) -> dict:
+    """(topic, DDS type) -> the publisher as rmw_zenoh's graph reads its token."""
+    found = {}
+    for key, kind in tokens:
+        if kind == zenoh.SampleKind.PUT and "/MP/" in key:
+            entity = Entity.parse(key)
+            assert entity.key() == key   # canonical: the graph derives the same GID
+            assert (entity.topic, entity.type_name) not in found
+            found[(entity.topic, entity.type_name)] = entity
+    return found
+
+
+def _check_attachments(received, publisher) -> None:
+    """rmw_zenoh's attachment on every sample: rising sequence numbers, the wall clock, and
+    the GID rmw_zenoh derives from the publisher's token (what `ros2 topic info -v` shows)."""
+    seqs = []
+    for _payload, att in received:
+        seq, stamp_ns, gid = read_attachment(att)
         seqs.append(seq)
-        gids.add(bytes(gid))
+        assert gid == publisher.gid()
         assert abs(stamp_ns / 1e9 - time.time()) < 600
     # rising sequence numbers from 1; under load the publisher may drop a sample, as
     # rmw_zenoh's own (congestion control DROP) does
     assert seqs[0] >= 1 and all(b > a for a, b in zip(seqs, seqs[1:]))
-    assert len(seqs) >= 0.95 * seqs[-1] and len(gids) == 1
+    assert len(seqs) >= 0.95 * seqs[-1]
+
+
+def _check_commands(received, robot, msgtype, stamped: bool, publisher) -> None:
+    """One robot's cmd_vel: announced reliable, volatile, keep last 10; speeds and turn rates
+    within the robot's limits; a zero command last."""
+    assert len(received) > 100   # ~13 s of motion at 20 Hz
+    assert publisher.qos[:4] == (1, 2, 1, 10)
+    _check_attachments(received, publisher)
     decoded = [STORE.deserialize_cdr(p, msgtype.name) for p, _ in received]
     twists = [d.twist if stamped else d for d in decoded]
     speeds = [t.linear.x for t in twists]
@@ -216,23 +269,21 @@ def _check_commands(samples, cmd_key: str, robot, msgtype, stamped: bool) -> Non
         assert decoded[-1].header.stamp.sec > 1.6e9
 
 
-def _check_plan(samples, ns: str, robot) -> None:
-    """The robot's plan topic: a nav_msgs/Path in the map frame from its start to its goal."""
-    plan_key = f"0/{ns}/plan/{messages.PATH.dds_name}/{messages.PATH.hash}"
-    path = STORE.deserialize_cdr(samples[plan_key][0][0], messages.PATH.name)
-    assert path.header.frame_id == "map" and len(path.poses) > 10
-    first, last = path.poses[0].pose.position, path.poses[-1].pose.position
-    assert (first.x, first.y) == pytest.approx(robot.start[:2], abs=1e-6)
-    assert (last.x, last.y) == pytest.approx(robot.goal[:2], abs=1e-6)
-
-
-def _check_command_token(tokens, ns: str, msgtype) -> None:
-    """One liveliness token of the robot's tracker announcing its cmd_vel publisher."""
-    mangled = "%" + ns.replace("/", "%")
-    lv_cmd = [k for k, kind in tokens if kind == zenoh.SampleKind.PUT
-              and "/MP/%/%/mapp_tracker_" in k and f"/{mangled}%cmd_vel/" in k]
-    assert len(lv_cmd) == 1 and lv_cmd[0].endswith(f"/{msgtype.dds_name}/{msgtype.hash}"
-                                                   "/::,:,:,:,,")
+def _check_plans(received, robot, publisher=None) -> None:
+    """A robot's plan topic: nav_msgs/Path in the map frame from its start to its goal; the
+    publisher announced transient local, keep last 1, and published it every second of the
+    drive (~13 s)."""
+    assert received, "no plan"
+    if publisher is not None:
+        assert publisher.qos[:4] == (1, 1, 1, 1)
+        _check_attachments(received, publisher)
+        assert len(received) >= 10
+    for payload, _ in received:
+        path = STORE.deserialize_cdr(payload, messages.PATH.name)
+        assert path.header.frame_id == "map" and len(path.poses) > 10
+        first, last = path.poses[0].pose.position, path.poses[-1].pose.position
+        assert (first.x, first.y) == pytest.approx(robot.start[:2], abs=1e-6)
+        assert (last.x, last.y) == pytest.approx(robot.goal[:2], abs=1e-6)
 
 
 def test_a_tracker_that_is_stopped_mid_drive_sends_a_zero_command(tmp_path):
@@ -287,90 +338,19 @@ def test_ros2_flag_refusals(tmp_path, capsys, flags, scenario_edit, words):
     assert not (tmp_path / "out").exists()
 
 
-class FakeRobot:
-    """A ROS 2 unicycle as a test double: integrates every cmd_vel it gets over one command
-    period, turning YAW_BIAS faster than told (a wheel slips), and reports its pose on odom
-    (serialised by rosbags) in an odometry frame of its own, rotated and shifted against the
-    scenario's."""
-
-    ODOM_FRAME = (5.0, -3.0, 1.2)   # where the odometry frame puts the robot's start pose
-    YAW_BIAS = 0.15                 # rad/s
-
-    def __init__(self, session, namespace: str, period: float):
-        from common.ros2.rmw_zenoh import Ros2Node
-        self.period = period
-        self.pose = list(self.ODOM_FRAME)
-        self.commands = queue.Queue()
-        self.node = Ros2Node(session, "fake_robot")
-        self.odom = self.node.publisher(f"{namespace}/odom", messages.ODOMETRY)
-        self.sub = session.declare_subscriber(
-            data_key(0, f"{namespace}/cmd_vel", messages.TWIST),
-            lambda s: self.commands.put(s.payload.to_bytes()))
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._run)
-        self.thread.start()
-
-    def _run(self) -> None:
-        while not self.stop.is_set():
-            try:
-                payload = self.commands.get(timeout=0.02)
-            except queue.Empty:
-                self._publish()   # idle: odometry at about 50 Hz
-                continue
-            t = STORE.deserialize_cdr(payload, messages.TWIST.name)
-            x, y, yaw = self.pose
-            v, w = t.linear.x, t.angular.z + (self.YAW_BIAS if t.linear.x else 0.0)
-            self.pose = [x + v * math.cos(yaw) * self.period, y + v * math.sin(yaw) * self.period,
-                         yaw + w * self.period]
-            self._publish()
-
-    def _publish(self) -> None:
-        T = STORE.types
-        x, y, yaw = self.pose
-        zero = T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
-        msg = T["nav_msgs/msg/Odometry"](
-            header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=1, nanosec=0),
-                                            frame_id="odom"),
-            child_frame_id="base_link",
-            pose=T["geometry_msgs/msg/PoseWithCovariance"](
-                pose=T["geometry_msgs/msg/Pose"](
-                    position=T["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
-                    orientation=T["geometry_msgs/msg/Quaternion"](
-                        x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))),
-                covariance=np.zeros(36)),
-            twist=T["geometry_msgs/msg/TwistWithCovariance"](
-                twist=T["geometry_msgs/msg/Twist"](linear=zero, angular=zero),
-                covariance=np.zeros(36)))
-        self.odom.put(bytes(STORE.serialize_cdr(msg, messages.ODOMETRY.name)))
-
-    def in_scenario_frame(self, start) -> tuple[float, float]:
-        ox, oy, oyaw = self.ODOM_FRAME
-        dx, dy = self.pose[0] - ox, self.pose[1] - oy
-        rx, ry = math.cos(oyaw) * dx + math.sin(oyaw) * dy, -math.sin(oyaw) * dx + math.cos(oyaw) * dy
-        sx, sy, syaw = start
-        return (sx + math.cos(syaw) * rx - math.sin(syaw) * ry,
-                sy + math.sin(syaw) * rx + math.cos(syaw) * ry)
-
-    def close(self) -> None:
-        self.stop.set()
-        self.thread.join(timeout=5)
-        self.sub.undeclare()
-        self.node.close()
-
-
 @pytest.mark.parametrize("odom", [True, False])
 def test_odometry_closes_the_loop_through_a_ros2_robot(tmp_path, odom):
-    """--ros2-odom: the tracker drives a slipping ROS 2 robot (a test double integrating
-    cmd_vel, its odometry in a frame of its own) to the goal from the robot's odometry; without
-    it the commands of the simulated unicycle leave the robot off its goal."""
-    assert messages.ODOMETRY.hash == STORE.hash_rihs01("nav_msgs/msg/Odometry") == (
-        "RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0")
+    """--ros2-odom: the tracker drives a slipping ROS 2 robot (a test double publishing as
+    rmw_zenoh does, in big-endian CDR, its odometry in a frame of its own) to the goal from the
+    robot's odometry; without it the commands of the simulated unicycle leave the robot off
+    its goal. Either way every command reached the robot with rmw_zenoh's attachment."""
+    assert messages.ODOMETRY.hash == STORE.hash_rihs01("nav_msgs/msg/Odometry") == ODOMETRY_HASH
     src = tmp_path / "one.toml"
     src.write_text(LANES.split("[[robots]]")[0] + "[[robots]]" + LANES.split("[[robots]]")[1])
     scenario = load_scenario(src)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     with open_session(make_config("router", listen=[endpoint])) as router:
-        robot = FakeRobot(router, "r1", period=1 / 20)
+        robot = Ros2Robot(router, "r1", 1 / 20, STORE, little_endian=not odom)
         try:
             run = mapp("run", str(src), "--epochs", "2", "--evaluations", "200", "--no-figures",
                        "--out", str(tmp_path / "out"), "--connect", endpoint, "--ros2",
@@ -379,6 +359,8 @@ def test_odometry_closes_the_loop_through_a_ros2_robot(tmp_path, odom):
         finally:
             robot.close()
     assert run.returncode == 0, run.stderr
+    assert len(robot.command_attachments) > 100
+    assert all(read_attachment(a) for a in robot.command_attachments)
     x, y = robot.in_scenario_frame(scenario.robots[0].start)
     goal = scenario.robots[0].goal
     miss = math.hypot(x - goal[0], y - goal[1])

@@ -1,7 +1,10 @@
-"""OMG CDR (XCDR1), little-endian, as ROS 2 serialises messages (the rmw's "cdr" format).
+"""OMG CDR (XCDR1), as ROS 2 serialises messages (the rmw's "cdr" format).
 
-A payload starts with the 4-byte encapsulation header 00 01 00 00 (CDR_LE, no options);
-every primitive is aligned to its own size relative to the byte after that header.
+A payload starts with the 4-byte encapsulation header: 00 01 (CDR_LE) or 00 00 (CDR_BE), then
+two option bytes; every primitive is aligned to its own size relative to the byte after that
+header. The writer writes little-endian without options (what ROS 2 on every supported platform
+sends); the reader takes either byte order and ignores the options (nothing a plain CDR
+reader needs: XCDR1 reserves them, and trailing padding is harmless).
 """
 from __future__ import annotations
 
@@ -50,12 +53,17 @@ class CdrError(ValueError):
     pass
 
 
+BYTE_ORDERS = {b"\x00\x00": ">", b"\x00\x01": "<"}   # encapsulation kind: CDR_BE, CDR_LE
+
+
 class CdrReader:
-    """Reads a little-endian CDR payload (the header is checked)."""
+    """Reads a plain CDR payload of either byte order (the encapsulation kind is checked)."""
 
     def __init__(self, payload: bytes):
-        if payload[:4] != ENCAPSULATION_LE:
-            raise CdrError(f"not little-endian CDR (header {payload[:4].hex()})")
+        order = BYTE_ORDERS.get(bytes(payload[:2]))
+        if order is None or len(payload) < 4:
+            raise CdrError(f"not plain CDR (encapsulation header {bytes(payload[:4]).hex()})")
+        self._order = order
         self._body = memoryview(payload)[4:]
         self._pos = 0
 
@@ -64,18 +72,18 @@ class CdrReader:
         end = self._pos + size
         if end > len(self._body):
             raise CdrError("payload too short")
-        (value,) = struct.unpack_from(fmt, self._body, self._pos)
+        (value,) = struct.unpack_from(self._order + fmt, self._body, self._pos)
         self._pos = end
         return value
 
     def int32(self) -> int:
-        return self._take("<i", 4)
+        return self._take("i", 4)
 
     def uint32(self) -> int:
-        return self._take("<I", 4)
+        return self._take("I", 4)
 
     def float64(self) -> float:
-        return self._take("<d", 8)
+        return self._take("d", 8)
 
     def string(self) -> str:
         n = self.uint32()
