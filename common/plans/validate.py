@@ -18,8 +18,10 @@ import numpy as np
 from common.world.obstacle_field import ObstacleField
 from common.world.model import Robot, Scenario
 from common.curves.nurbs import CurveSamples, NurbsBasis, valid_domain
+from common.plans.curvature_bound import certify_curvature
 
 DENSE_SAMPLES = 6000
+CURVATURE_SAMPLES = 2000  # intervals of the curvature bound before refinement
 POSITION_TOL = 1e-6      # m, start/goal position
 HEADING_TOL = 1e-3       # rad
 DISTANCE_TOL = 1e-9      # m, below the required clearance / separation
@@ -131,6 +133,8 @@ def _check_robot(rep: ValidationReport, dc: DenseCurve, entry: dict,
         _add(rep, dc, "speed", f"speed {dc.speed:.4g} m/s outside [{r.v_min}, {r.v_max}]",
              amount=float(max(r.v_min - dc.speed, dc.speed - r.v_max)))
     _check_clearance_and_curvature(rep, dc, field_)
+    if not any(v.kind == "curvature" and v.robots == (r.id,) for v in rep.violations):
+        _check_curvature_between_samples(rep, dc, entry)
     claimed = entry.get("travel_time")
     actual = dc.length / dc.speed
     if claimed is not None and abs(float(claimed) - actual) > 1e-3 * actual + 1e-6:
@@ -186,6 +190,30 @@ def _check_clearance_and_curvature(rep: ValidationReport, dc: DenseCurve,
                                    f"omega_max/v = {r.omega_max / dc.speed:.4g} 1/m near "
                                    f"({pts[k, 0]:.3f}, {pts[k, 1]:.3f})", k,
              float((ratio[k] - 1.0) * r.omega_max / dc.speed))
+
+
+def _check_curvature_between_samples(rep: ValidationReport, dc: DenseCurve, entry: dict) -> None:
+    """The curvature bound certified between samples too (common.plans.curvature_bound)."""
+    r = dc.robot
+    limit = r.omega_max / dc.speed
+    bound = certify_curvature(int(entry["degree"]), entry["knots"], entry["control_points"],
+                              entry["weights"], limit, float(dc.samples.stationary_speed[0, 0]),
+                              CURVATURE_SAMPLES)
+    if bound.certified:
+        return
+    lo, hi = dc.samples.params[0], dc.samples.params[-1]
+    at = bound.param if bound.corner == 0.0 else bound.corner_param
+    k = int(np.clip(round((at - lo) / (hi - lo) * (len(dc.arc) - 1)), 0, len(dc.arc) - 1))
+    p = dc.points[k]
+    if bound.corner > 0.0:
+        _add(rep, dc, "curvature", f"the path turns on the spot near ({p[0]:.3f}, {p[1]:.3f}): "
+                                   f"a corner {np.degrees(bound.corner):.3g} deg sharper than "
+                                   f"omega_max/v allows", k)      # no finite amount in 1/m
+    else:
+        _add(rep, dc, "curvature", f"curvature between samples not certified below "
+                                   f"omega_max/v = {limit:.4g} 1/m near ({p[0]:.3f}, {p[1]:.3f}): "
+                                   f"bounded by {bound.bound:.4g} 1/m only", k,
+             float(bound.bound - limit) if np.isfinite(bound.bound) else None)
 
 
 def _check_pairs(rep: ValidationReport, curves: list[DenseCurve]):
