@@ -2,6 +2,7 @@
 paths.png)."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -108,16 +109,61 @@ def test_mapp_run_without_a_feasible_plan_lists_the_failures(tmp_path):
     assert (out / "paths.png").exists()
 
 
+HEAD_ON = {"name": "head-on", "workspace": {"xmin": -2.5, "ymin": -2.5, "xmax": 2.5, "ymax": 2.5},
+           "robot_defaults": LARGE, "planner": {"seed_plan": False},
+           "robots": [{"id": "left", "start": [-1.8, 0.0, 0.0], "goal": [1.8, 0.0, 0.0]},
+                      {"id": "right", "start": [1.8, 0.0, math.pi],
+                       "goal": [-1.8, 0.0, math.pi]}]}
+
+
+def test_a_fallback_plan_that_fails_the_dense_check_is_not_reported_feasible(tmp_path,
+                                                                             monkeypatch):
+    """The fallback's plan is judged like any other. With the fallback made to send every
+    robot at once (its departures dropped, before and after compaction), the head-on pair
+    collides: the run ends with the co-evolution's plan, exit 3, feasible false, what fails
+    listed and why the fallback did not help. Without that change the same run ends with the
+    fallback's plan (the positive control)."""
+    from coordinator import cli
+    from common.planner.fallback import sequential_plan
+    path = tmp_path / "head-on.json"
+    path.write_text(json.dumps(HEAD_ON))
+    args = ["run", str(path), "--transport", "inprocess", "--no-track", "--no-figures",
+            "--epochs", "1", "--evaluations", "50", "--extra-epochs", "0"]
+    assert cli.main([*args, "--out", str(tmp_path / "good")]) == 0
+    good = read_json(tmp_path / "good" / "plan.json")
+    assert good["method"] == "sequential" and good["feasible"] is True
+    assert any(r.get("departure") for r in good["robots"])     # one waits for the other
+
+    real = sequential_plan.plan_sequentially
+
+    def at_once(*a, **kw):
+        plan = real(*a, **kw)
+        return plan and dataclasses.replace(plan, robots=[
+            {k: v for k, v in e.items() if k != "departure"} for e in plan.robots])
+
+    monkeypatch.setattr(sequential_plan, "plan_sequentially", at_once)
+    monkeypatch.setattr(sequential_plan.SequentialPlan, "compacted", lambda self: self.robots)
+    out = tmp_path / "bad"
+    assert cli.main([*args, "--out", str(out)]) == 3
+    plan, report = read_json(out / "plan.json"), read_json(out / "report.json")
+    assert plan["feasible"] is False and report["feasible"] is False
+    assert "method" not in plan and report["method"] == "coevolution"
+    assert report["fallback"].startswith("no sequential plan: the sequential plan fails the "
+                                         "dense check: left-right: separation")
+    assert report["failures"] and {f["robot"] for f in report["failures"]} <= {"left", "right"}
+    assert all(f["constraint"] and f["message"] for f in report["failures"])
+    assert report["dense_check"]["passed"] is False
+
+
 def test_a_feasible_run_reports_no_failures(tmp_path):
     out = tmp_path / "out"
     proc = mapp("run", "scenario1-2", "--transport", "inprocess", "--no-track", "--no-figures",
                 "--epochs", "3", "--evaluations", "300", "--out", str(out), timeout=300)
+    assert proc.returncode == 0, proc.stderr          # scenario1-2 is solved at this budget
     report = read_json(out / "report.json")
-    if proc.returncode == 0:
-        assert report["feasible"] and "failures" not in report
-        assert "still failing" not in proc.stderr
-    else:
-        assert report["failures"]
+    assert report["feasible"] is True and "failures" not in report
+    assert report["dense_check"] == {"passed": True, "violations": []}
+    assert "still failing" not in proc.stderr
 
 
 def test_the_dense_check_decides_feasible_when_only_the_planners_margins_are_missed(tmp_path):
