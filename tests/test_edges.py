@@ -57,15 +57,40 @@ def test_a_plan_with_a_non_numeric_travel_time_is_refused(tmp_path):
 
 def test_a_departure_is_judged_and_a_malformed_one_refused(tmp_path):
     """A departure of 0 is the same as none; a positive one is judged (the dense check models
-    the wait: tests/test_departures.py); a negative or non-numeric one is refused (exit 2)."""
+    the wait: tests/test_departures.py): one that brings the robot to the paths' crossing
+    with the other is rejected, one after the other has arrived is not; a negative or
+    non-numeric one is refused (exit 2)."""
+    from shapely.geometry import LineString, Point
+
+    from common.plans.validate import dense_curve
     plan = reference_plan("scenario1-2", 1, "ring")
+    scenario = load_scenario("scenario1-2")
     path = tmp_path / "plan.json"
-    plan["robots"][0]["departure"] = 0.0
-    path.write_text(json.dumps(plan))
-    assert mapp("validate", str(path)).returncode in (0, 1)
-    plan["robots"][0]["departure"] = 2.5
-    path.write_text(json.dumps(plan))
-    assert mapp("validate", str(path)).returncode in (0, 1)
+
+    def verdict(departures: dict) -> int:
+        for r in plan["robots"]:
+            r.pop("departure", None)
+            if r["id"] in departures:
+                r["departure"] = departures[r["id"]]
+        path.write_text(json.dumps(plan))
+        return mapp("validate", str(path)).returncode
+
+    assert verdict({}) == 0                                   # the premise: a feasible plan
+    assert verdict({"r1": 0.0}) == 0
+    # where the paths cross, and when each robot is there
+    curves = [dense_curve(r, e) for r, e in zip(scenario.robots, plan["robots"])]
+    lines = [LineString(c.points) for c in curves]
+    cross = lines[0].intersection(lines[1])
+    assert cross.geom_type == "Point"
+    at = [line.project(cross) / c.speed for line, c in zip(lines, curves)]
+    late, early = (0, 1) if at[0] < at[1] else (1, 0)        # `late` waits for `early`
+    ids = [r.id for r in scenario.robots]
+    assert verdict({ids[late]: at[early] - at[late]}) == 1    # both at the crossing at once
+    # `late` leaves once `early` has arrived: neither's path passes the other's pose
+    for c, other in ((curves[early], curves[late]), (curves[late], curves[early])):
+        for pose in (other.robot.start, other.robot.goal):
+            assert LineString(c.points).distance(Point(pose[:2])) > 0.3
+    assert verdict({ids[late]: curves[early].arrival + 1.0}) == 0
     for bad in (-1.0, "soon"):
         plan["robots"][0]["departure"] = bad
         path.write_text(json.dumps(plan))
@@ -253,7 +278,9 @@ def test_a_path_that_doubles_back_is_not_reported_feasible(tmp_path):
         "goal = [1.3, 0.7, 0.4939413689195812]", "goal = [-1.3, -0.7, 0.4939413689195812]"))
     proc = mapp("run", str(looped), "--transport", "inprocess", "--no-track", "--no-figures",
                 "--out", str(tmp_path / "l"), "--epochs", "1", "--evaluations", "100")
+    assert proc.returncode in (0, 3), proc.stderr            # planned (feasible or not)
     check = mapp("validate", str(tmp_path / "l" / "plan.json"))
+    assert check.returncode == (0 if proc.returncode == 0 else 1), check.stdout + check.stderr
     assert "[reversal]" not in check.stdout, check.stdout
 
 

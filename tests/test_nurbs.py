@@ -75,7 +75,6 @@ def test_start_and_goal_poses_are_reached_exactly(sx, sy, sh, gx, gy, gh, degree
     np.testing.assert_allclose(cs.points[:, -1], np.broadcast_to([gx, gy], (4, 2)), atol=1e-12)
     # Headings: the first and last motion go along the start and goal headings (clamped: at
     # the poses themselves; uniform: inside the first and last moving spans).
-    lam = 2 * robot.radius
     if clamped:
         a, b = lo, hi
     else:
@@ -86,7 +85,6 @@ def test_start_and_goal_poses_are_reached_exactly(sx, sy, sh, gx, gy, gh, degree
     for t, h in ((tan[:, 0], sh), (tan[:, 1], gh)):
         unit = t / np.linalg.norm(t, axis=1, keepdims=True)
         np.testing.assert_allclose(unit, np.broadcast_to([np.cos(h), np.sin(h)], (4, 2)), atol=1e-9)
-    assert lam > 0
 
 
 def test_clamped_ends_move_from_the_first_sample():

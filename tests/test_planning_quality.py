@@ -55,20 +55,22 @@ def test_same_seed_same_plan():
 
 
 def test_curvature_peak_between_samples_is_caught():
-    """A sharp peak (large weight) between the 150 samples still counts as a violation."""
+    """A peak between the planner's 150 samples (all of them within the bound with its margin,
+    the curve 6 % over it between two) still counts as a violation: the refinement around
+    near-critical samples finds it. The decision vector was found by a random search for one."""
     sc = load_scenario("scenario1-2")
     geo = geometry_of(sc)
     enc = geo.encodings[0]
     ref = enc.straight_reference()
-    x = enc.encode_at_reference(ref)
-    x[1] = 0.3                      # push the first free point sideways ...
-    x[2 * enc.n_free] = 5.0         # ... and pull the curve hard towards it
-    problem = RobotProblem(geo, 0, ref, {})
+    x = np.array([-0.43, -0.24, 0.12, 0.18, 0.35, -0.06, -0.13, 0.49, 0.33, 4.14, 4.27, 1.76,
+                  0.06, 43.31])
     curve = enc.curve(x, ref)
-    ev = problem.evaluate(x[None])
-    dense = geo.fine.evaluate(curve.control_points[None], curve.weights[None]).curvature()[0]
     kmax = (1 - sc.planner.curvature_margin) * sc.robots[0].omega_max / curve.speed
-    assert (ev.curvature[0] > 0) == (dense.max() > kmax)
+    sampled = geo.basis.evaluate(curve.control_points[None], curve.weights[None]).curvature()[0]
+    dense = geo.fine.evaluate(curve.control_points[None], curve.weights[None]).curvature()[0]
+    assert len(sampled) == 150 and sampled.max() < 0.99 * kmax < 1.02 * kmax < dense.max()
+    ev = RobotProblem(geo, 0, ref, {}).evaluate(x[None])
+    assert ev.curvature[0] > 0
 
 
 def test_scenario3_route_seeds_clear_obstacles():
@@ -303,7 +305,9 @@ def test_mapp_run_notes_a_pose_with_no_room_for_a_turning_end(tmp_path):
     path.write_text(json.dumps(doc))
     proc = mapp("run", str(path), "--transport", "inprocess", "--no-track", "--no-figures",
                 "--epochs", "1", "--evaluations", "50", "--out", str(tmp_path / "o"))
-    assert proc.returncode in (0, 3), proc.stderr
+    # planned or not (the note is the point), the exit code is the plan's verdict
+    feasible = json.loads((tmp_path / "o" / "report.json").read_text())["feasible"]
+    assert proc.returncode == (0 if feasible else 3), proc.stderr
     assert "note: a's start (0.000, 0.830" in proc.stderr
     # the budget it chose, and how it grows while the plan fails the dense check
     assert ("1 epochs x 50 evaluations, then up to 20 more x 150 while the plan fails the "
