@@ -37,13 +37,14 @@ def test_an_interrupted_run_does_not_wait_out_a_stuck_writer(tmp_path):
     thread then never writes again. close() waits its full timeout and raises; abandon(), what
     an interrupted run calls, gives up after its short one and raises nothing over the
     interrupt."""
-    import time
     writer = CheckpointWriter(tmp_path / "checkpoint.json")
+    # how long each close waits for the writer thread (judged so, not by a wall-time bound)
+    waits, join = [], writer._thread.join
+    writer._thread.join = lambda timeout=None: (waits.append(timeout), join(timeout))[1]
     writer._cond.acquire()                 # the lock a cut-short `with` block leaves behind
     try:
-        started = time.monotonic()
-        writer.abandon(timeout=0.3)
-        assert time.monotonic() - started < 2.0
+        writer.abandon(timeout=0.3)        # raises nothing
+        assert waits == [0.3] and writer._thread.is_alive()
         with pytest.raises(OSError, match="still not written"):
             writer.close(timeout=0.1)
     finally:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from common.wire import protocol as P
-from common.wire.session import free_port, make_config, open_session
+from common.wire.session import open_listening
 from coordinator.local import AgentSupervisor
 from coordinator.planning import coordinator_presence
 from coordinator.pipeline import track_options
@@ -25,11 +25,9 @@ def test_worst_case_on_scenario1_4_through_tracker_processes_keeps_bodies_apart(
     scenario, plan = planned("scenario1-4", 3)
     options = track_options(plan, scenario, None, mode="worst")   # the largest accepted Du
     assert options.disturbance > 0.01 and options.time_scale == 0
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
     run_id = f"clock-{os.getpid()}"
     n = len(scenario.robots)
-    with open_session(make_config("router", listen=[endpoint])) as session, \
-            coordinator_presence(session, run_id):
+    with open_listening() as (session, endpoint), coordinator_presence(session, run_id):
         captured: list[bytes] = []
         tap = session.declare_subscriber(P.clock(run_id),
                                          lambda sample: captured.append(sample.payload.to_bytes()))

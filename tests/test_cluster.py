@@ -15,7 +15,7 @@ import msgpack
 import pytest
 
 from common.wire import protocol as P
-from common.wire.session import Inbox, free_port, make_config, open_session
+from common.wire.session import Inbox, open_listening
 from helpers import pid_alive, read_json, reference_plan, stop_processes, wait_for
 
 pytestmark = pytest.mark.timeout(240)
@@ -29,8 +29,7 @@ def start(module: str, *args: str, env=None) -> subprocess.Popen:
 
 @pytest.fixture
 def router():
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    with open_session(make_config("router", listen=[endpoint])) as session:
+    with open_listening() as (session, endpoint):
         yield session, endpoint
 
 

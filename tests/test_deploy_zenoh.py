@@ -111,10 +111,17 @@ def local_config(file: str, certs: Path, identity: str, **endpoints) -> zenoh.Co
 
 
 def test_mutual_tls_and_access_control(certs):
-    from common.wire.session import free_port
-    port = free_port()
-    router = zenoh.open(local_config("router-tls-acl.json5", certs, "router",
-                                     listen=[f"tls/127.0.0.1:{port}"]))
+    """Only the run's certificates reach the run's key space. Each negative check (a message
+    that must not arrive) is judged only once a positive control sent the same way has
+    arrived: a denied put first on the same session as an allowed one, or a session that puts
+    and closes, followed by a control message once the router has dropped its link."""
+    import threading
+
+    from common.wire.session import listening_session
+    router, endpoint = listening_session(
+        lambda ep: local_config("router-tls-acl.json5", certs, "router", listen=[ep]),
+        scheme="tls")
+    port = endpoint.rsplit(":", 1)[1]
     sessions = [router]
     try:
         def client(identity: str) -> zenoh.Session:
@@ -123,24 +130,54 @@ def test_mutual_tls_and_access_control(certs):
             sessions.append(s)
             return s
 
-        agent, coordinator, intruder = client("agent"), client("coordinator"), client("intruder")
+        agent, coordinator = client("agent"), client("coordinator")
         got: list[tuple[str, str, bytes]] = []   # (receiver, key, payload)
-        for who, session in (("agent", agent), ("intruder", intruder)):
-            for key in ("mapp/demo/x", "other/x"):
-                session.declare_subscriber(key, lambda s, who=who: got.append(
-                    (who, str(s.key_expr), s.payload.to_bytes())))
-        deadline = time.monotonic() + 10
-        while ("agent", "mapp/demo/x", b"run") not in got and time.monotonic() < deadline:
-            coordinator.put("other/x", b"other")    # outside the run's key space: denied
-            coordinator.put("mapp/demo/x", b"run")  # the run's key space: allowed
-            time.sleep(0.05)
-        intruder.put("mapp/demo/x", b"intruder")    # certificate not in the ACL: denied
-        time.sleep(0.3)
-        remote = [g for g in got if not (g[0] == "intruder" and g[2] == b"intruder")]  # not local
-        assert ("agent", "mapp/demo/x", b"run") in remote, "a run certificate must reach mapp/demo/**"
+        arrived = threading.Condition()
+
+        def receive(who: str):
+            def on_sample(s) -> None:
+                with arrived:
+                    got.append((who, str(s.key_expr), s.payload.to_bytes()))
+                    arrived.notify_all()
+            return on_sample
+
+        def wait_until_got(item, resend=None) -> None:
+            deadline = time.monotonic() + 10
+            with arrived:
+                while item not in got and time.monotonic() < deadline:
+                    if resend:
+                        resend()
+                    arrived.wait(0.05)
+            assert item in got, f"the positive control {item} never arrived"
+
+        for key in ("mapp/demo/x", "other/x"):
+            agent.declare_subscriber(key, receive("agent"))
+        # the coordinator's denied put goes first on the same session as the allowed one
+        wait_until_got(("agent", "mapp/demo/x", b"run"), resend=lambda: (
+            coordinator.put("other/x", b"other"), coordinator.put("mapp/demo/x", b"run")))
+
+        def put_and_leave(identity: str, payload: bytes, control: bytes) -> None:
+            """`identity` puts `payload` and closes; once the router has dropped its link it
+            has routed the put, ahead of the control message it forwards after it."""
+            s = client(identity)
+            zid = str(s.info.zid())
+            s.put("mapp/demo/x", payload)
+            sessions.remove(s)
+            s.close()
+            gone = time.monotonic() + 10
+            while zid in {str(t.zid) for t in router.info.transports()}:
+                assert time.monotonic() < gone, f"the router kept {identity}'s link"
+                time.sleep(0.01)
+            coordinator.put("mapp/demo/x", control)
+            wait_until_got(("agent", "mapp/demo/x", control))
+
+        put_and_leave("agent", b"agent", b"control-1")         # a run certificate: arrives
+        assert ("agent", "mapp/demo/x", b"agent") in got, got
+        put_and_leave("intruder", b"intruder", b"control-2")   # not in the ACL: denied
+        remote = list(got)
         assert all(key == "mapp/demo/x" for _, key, _ in remote), f"ACL leaked: {remote}"
         assert all(who == "agent" for who, _, _ in remote), f"a CN outside the ACL got data: {remote}"
-        assert all(p == b"run" for _, _, p in remote), f"a CN outside the ACL sent data: {remote}"
+        assert b"intruder" not in {p for _, _, p in remote}, f"a CN outside the ACL sent data: {remote}"
 
         anonymous = local_config("client-tls.json5", certs, "agent",
                                  connect=[f"tls/localhost:{port}"])

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import os
 import signal
-import time
 from pathlib import Path
 
 import pytest
@@ -48,42 +47,53 @@ def test_a_nan_pose_stops_every_robot(tmp_path):
 
 
 def tracked_run_with(tmp_path, action, *, env_extra=None):
-    """A real-time run of scenario1-2; once the robots move, `action(pid)` one tracker."""
+    """A real-time run of scenario1-2 on a router of the test's own; once a robot's progress
+    says it has driven 2 s, `action(pid)` one tracker."""
+    import threading
+
+    import msgpack
+
+    from common.wire.session import make_config, open_listening
     env = {**os.environ, **(env_extra or {})}
-    proc = start_mapp("run", "scenario1-2", "--no-figures", "--out", str(tmp_path / "o"),
-                      "--time-scale", "1", *SMALL, env=env)
-    run_tag = f"-{proc.pid}-"
-    try:
-        trackers = wait_for(lambda: sorted(set(processes_with(run_tag))
-                                           & set(processes_with("tracker_service"))), 60)
-        assert trackers
-        lines = []
-        while not any(line.startswith("tracking 2 robots") for line in lines):
-            line = proc.stdout.readline()
-            assert line, "the run ended before tracking: " + "".join(lines)
-            lines.append(line)
-        time.sleep(2.0)                      # the motion is under way (real-time clock)
-        action(trackers[0])
-        acted = time.monotonic()
-        output, _ = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    elapsed = time.monotonic() - acted
+    lease = int(env.get("MAPP_ZENOH_LEASE_MS", "0")) or None
+    under_way = threading.Event()
+
+    def on_progress(sample) -> None:
+        message = msgpack.unpackb(sample.payload.to_bytes())
+        if isinstance(message, dict) and message.get("t", 0.0) >= 2.0:
+            under_way.set()
+
+    with open_listening(lambda ep: make_config("router", listen=[ep], lease_ms=lease)) as (
+            router, endpoint):
+        tap = router.declare_subscriber("mapp/*/clock/*", on_progress)
+        proc = start_mapp("run", "scenario1-2", "--no-figures", "--out", str(tmp_path / "o"),
+                          "--time-scale", "1", "--connect", endpoint, *SMALL, env=env)
+        run_tag = f"-{proc.pid}-"
+        try:
+            assert under_way.wait(120), "the robots never got under way"
+            trackers = sorted(set(processes_with(run_tag)) & set(processes_with("tracker_service")))
+            assert len(trackers) == 2
+            action(trackers[0])
+            output, _ = proc.communicate(timeout=120)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            tap.undeclare()
     assert not [p for p in processes_with(run_tag) if pid_alive(p)]
     ex = read_json(tmp_path / "o" / "report.json")["execution"]
     victim = next(t for t in ex["trackers"] if t.get("pid") == trackers[0])
-    return proc.returncode, output, ex, victim, elapsed
+    return proc.returncode, output, ex, victim
 
 
 def test_a_tracker_killed_mid_motion_stops_every_robot(tmp_path):
-    code, output, ex, victim, elapsed = tracked_run_with(
+    code, output, ex, victim = tracked_run_with(
         tmp_path, lambda pid: os.kill(pid, signal.SIGKILL))
     assert code == 4, output
     assert "lost" in last_line(output) and "execution failed" in last_line(output)
-    assert elapsed < 30                      # the execution's budget alone is over 60 s
     fault = assert_stopped_in_time(ex, victim["robot"])
+    # the execution ended at the stop (simulated time), not at the end of its budget (60 s)
+    assert ex["clock"]["final_time_s"] <= fault["t"] + 1.0
     assert victim["lost"] and fault["lost"] == [victim["robot"]]
     assert 1.0 < fault["last_progress_t"] < 6.0
     lost = next(r for r in ex["robots"] if r["id"] == victim["robot"])
@@ -91,7 +101,7 @@ def test_a_tracker_killed_mid_motion_stops_every_robot(tmp_path):
 
 
 def test_a_frozen_tracker_stops_every_robot(tmp_path):
-    code, output, ex, victim, elapsed = tracked_run_with(
+    code, output, ex, victim = tracked_run_with(
         tmp_path, lambda pid: os.kill(pid, signal.SIGSTOP),
         env_extra={"MAPP_ZENOH_LEASE_MS": "3000"})
     assert code == 4, output
@@ -106,9 +116,8 @@ def test_mapp_coordinator_exits_4_when_its_execution_stopped_on_a_fault(tmp_path
     import subprocess
     import sys
 
-    from common.wire.session import free_port, make_config, open_session
+    from common.wire.session import open_listening
     from helpers import stop_processes
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
     run = "faulty"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS.parent), str(TESTS)]),
            "MAPP_TRACKER_MODEL": "fault_models:from_env", "MAPP_TEST_FAULT": "r2:jump:4"}
@@ -118,7 +127,7 @@ def test_mapp_coordinator_exits_4_when_its_execution_stopped_on_a_fault(tmp_path
                                  "--run-id", run, *args], stdout=subprocess.PIPE,
                                 stderr=subprocess.STDOUT, text=True, start_new_session=True,
                                 env=env)
-    with open_session(make_config("router", listen=[endpoint])):
+    with open_listening() as (_, endpoint):
         workers = [start(m) for m in ("agent_worker.agent_service", "agent_worker.tracker_service") * 2]
         coord = start("coordinator.cluster", "scenario1-2", "--out", str(tmp_path),
                       "--no-figures", "--epochs", "3", "--evaluations", "300")

@@ -19,8 +19,8 @@ from common.ros2 import messages
 from common.ros2.names import RosNameError, check_namespace
 from common.ros2.rmw_zenoh import Ros2Node, attachment, data_key
 from common.world.scenario import ScenarioError, load_scenario
-from common.wire.session import free_port, make_config, open_session
-from helpers import mapp, processes_with, start_mapp, stop_processes, wait_for
+from common.wire.session import make_config, open_listening, open_session
+from helpers import mapp, processes_with, read_json, start_mapp, stop_processes, wait_for
 
 rosbags = pytest.importorskip("rosbags.typesys", reason="rosbags decodes the messages in tests")
 STORE = rosbags.get_typestore(rosbags.Stores.ROS2_JAZZY)
@@ -96,10 +96,8 @@ def test_ros_namespace_is_an_optional_robot_field(tmp_path):
 
 
 def test_node_and_publisher_tokens_follow_rmw_zenoh():
-    port = free_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
     seen = []
-    with open_session(make_config("router", listen=[endpoint])) as router:
+    with open_listening() as (router, endpoint):
         sub = router.liveliness().declare_subscriber(
             "@ros2_lv/**", lambda s: seen.append((str(s.key_expr), s.kind)))
         with open_session(make_config("client", connect=[endpoint])) as client:
@@ -155,12 +153,13 @@ def test_tracked_run_publishes_every_robots_commands_to_a_ros2_subscriber(tmp_pa
     src = tmp_path / "lanes.toml"
     src.write_text(LANES)
     msgtype = messages.TWIST_STAMPED if stamped else messages.TWIST
-    run, samples, tokens = _run_and_record_ros2(src, tmp_path / "out", stamped)
+    run, samples, tokens, window = _run_and_record_ros2(src, tmp_path / "out", stamped)
     assert run.returncode == 0, run.stderr
     scenario = load_scenario(src)
+    speeds = {r["id"]: r["speed"] for r in read_json(tmp_path / "out" / "plan.json")["robots"]}
     for robot, ns in zip(scenario.robots, ("r1", "fleet/tb3")):
         cmd_key = f"0/{ns}/cmd_vel/{msgtype.dds_name}/{msgtype.hash}"
-        _check_commands(samples, cmd_key, robot, msgtype, stamped)
+        _check_commands(samples, cmd_key, robot, speeds[robot.id], msgtype, stamped, window)
         _check_plan(samples, ns, robot)
         _check_command_token(tokens, ns, msgtype)
     nodes = [k for k, kind in tokens if kind == zenoh.SampleKind.PUT and "/NN/" in k]
@@ -171,11 +170,11 @@ def test_tracked_run_publishes_every_robots_commands_to_a_ros2_subscriber(tmp_pa
 
 def _run_and_record_ros2(src, out, stamped: bool):
     """`mapp run SRC --ros2` connected to a router of the test's own: the finished run, every
-    sample under 0/** (key -> [(payload, attachment)]) and every liveliness token event."""
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    sample under 0/** (key -> [(payload, attachment)]), every liveliness token event, and the
+    wall-clock window of the run."""
     samples = collections.defaultdict(list)
     tokens = []
-    with open_session(make_config("router", listen=[endpoint])) as router:
+    with open_listening() as (router, endpoint):
         subs = [
             router.declare_subscriber("0/**", lambda s: samples[str(s.key_expr)].append(
                 (s.payload.to_bytes(), s.attachment.to_bytes() if s.attachment else None))),
@@ -183,17 +182,21 @@ def _run_and_record_ros2(src, out, stamped: bool):
                 "@ros2_lv/0/**", lambda s: tokens.append((str(s.key_expr), s.kind)),
                 history=True),
         ]
+        began = time.time()
         run = mapp("run", str(src), "--epochs", "2", "--evaluations", "200", "--no-figures",
                    "--out", str(out), "--connect", endpoint, "--ros2",
                    "--time-scale", "5", *(["--ros2-stamped"] if stamped else []))
+        window = (began, time.time())     # every command is stamped on this host's clock
         for sub in subs:
             sub.undeclare()
-    return run, samples, tokens
+    return run, samples, tokens, window
 
 
-def _check_commands(samples, cmd_key: str, robot, msgtype, stamped: bool) -> None:
-    """One robot's cmd_vel: rmw_zenoh's attachments, rising sequence numbers, speeds and turn
-    rates within the robot's limits, a zero command last."""
+def _check_commands(samples, cmd_key: str, robot, speed: float, msgtype, stamped: bool,
+                    window: tuple[float, float]) -> None:
+    """One robot's cmd_vel: rmw_zenoh's attachments stamped during the run, rising sequence
+    numbers, speeds within the plan's (the tracker commands the plan's speed projected on its
+    heading, or 0) and turn rates within the robot's limit, a zero command last."""
     received = samples[cmd_key]
     assert len(received) > 100, sorted(samples)   # ~13 s of motion at 20 Hz
     seqs, gids = [], set()
@@ -201,7 +204,7 @@ def _check_commands(samples, cmd_key: str, robot, msgtype, stamped: bool) -> Non
         seq, stamp_ns, gid = z_deserialize(tuple[Int64, Int64, list[UInt8]], zenoh.ZBytes(att))
         seqs.append(seq)
         gids.add(bytes(gid))
-        assert abs(stamp_ns / 1e9 - time.time()) < 600
+        assert window[0] - 1e-3 <= stamp_ns / 1e9 <= window[1] + 1e-3
     # rising sequence numbers from 1; under load the publisher may drop a sample, as
     # rmw_zenoh's own (congestion control DROP) does
     assert seqs[0] >= 1 and all(b > a for a, b in zip(seqs, seqs[1:]))
@@ -209,11 +212,14 @@ def _check_commands(samples, cmd_key: str, robot, msgtype, stamped: bool) -> Non
     decoded = [STORE.deserialize_cdr(p, msgtype.name) for p, _ in received]
     twists = [d.twist if stamped else d for d in decoded]
     speeds = [t.linear.x for t in twists]
-    assert max(speeds) > 0.5 * robot.v_max and max(speeds) <= robot.v_max + 0.2
-    assert all(abs(t.angular.z) <= robot.omega_max + 1e-9 for t in twists)
+    assert speed <= robot.v_max and max(speeds) > 0.9 * speed
+    assert all(abs(v) <= speed * (1 + 1e-12) for v in speeds)
+    assert all(abs(t.angular.z) <= robot.omega_max for t in twists)
     assert (twists[-1].linear.x, twists[-1].angular.z) == (0.0, 0.0)   # stopped at the end
     if stamped:
-        assert decoded[-1].header.stamp.sec > 1.6e9
+        for d in decoded:
+            stamp = d.header.stamp.sec + 1e-9 * d.header.stamp.nanosec
+            assert window[0] - 1e-3 <= stamp <= window[1] + 1e-3
 
 
 def _check_plan(samples, ns: str, robot) -> None:
@@ -238,7 +244,6 @@ def _check_command_token(tokens, ns: str, msgtype) -> None:
 def test_a_tracker_that_is_stopped_mid_drive_sends_a_zero_command(tmp_path):
     src = tmp_path / "lanes.toml"
     src.write_text(LANES)
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
     last = {}
     counts = collections.Counter()
 
@@ -248,7 +253,7 @@ def test_a_tracker_that_is_stopped_mid_drive_sends_a_zero_command(tmp_path):
             last[key] = STORE.deserialize_cdr(s.payload.to_bytes(), messages.TWIST.name)
             counts[key] += 1
 
-    with open_session(make_config("router", listen=[endpoint])) as router:
+    with open_listening() as (router, endpoint):
         sub = router.declare_subscriber("0/**", on_sample)
         run = start_mapp("run", str(src), "--epochs", "2", "--evaluations", "200",
                          "--no-figures", "--out", str(tmp_path / "out"), "--connect", endpoint,
@@ -264,10 +269,11 @@ def test_a_tracker_that_is_stopped_mid_drive_sends_a_zero_command(tmp_path):
             assert run.wait(timeout=60) == 4   # the execution failed: its trackers were lost
         finally:
             stop_processes([run])
-        time.sleep(0.3)
+        # the trackers' last commands may still be on their way
+        stopped = wait_for(lambda: len(last) == 2 and all(
+            (t.linear.x, t.angular.z) == (0.0, 0.0) for t in last.values()), 10)
         sub.undeclare()
-    assert len(last) == 2
-    assert all((t.linear.x, t.angular.z) == (0.0, 0.0) for t in last.values())
+    assert stopped, last
 
 
 @pytest.mark.parametrize("flags, scenario_edit, words", [
@@ -368,8 +374,7 @@ def test_odometry_closes_the_loop_through_a_ros2_robot(tmp_path, odom):
     src = tmp_path / "one.toml"
     src.write_text(LANES.split("[[robots]]")[0] + "[[robots]]" + LANES.split("[[robots]]")[1])
     scenario = load_scenario(src)
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    with open_session(make_config("router", listen=[endpoint])) as router:
+    with open_listening() as (router, endpoint):
         robot = FakeRobot(router, "r1", period=1 / 20)
         try:
             run = mapp("run", str(src), "--epochs", "2", "--evaluations", "200", "--no-figures",

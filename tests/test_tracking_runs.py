@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -110,7 +109,8 @@ def test_degenerate_path_parks_immediately():
     assert ex.arrival_time[0] == 0.0 and np.allclose(ex.poses[0, -1, :2], [0.2, 0.3])
 
 
-def test_eight_robots_forty_seconds_is_fast():
+def test_eight_robots_forty_seconds_all_arrive():
+    """Eight robots crossing the middle, simulated for 40 s (how fast: benchmarks, not here)."""
     starts = [(-1.3, -0.7), (-1.3, 0.7), (1.3, 0.7), (1.3, -0.7), (1.3, 0), (-1.3, 0),
               (0, -0.7), (0, 0.7)]
     trs = []
@@ -118,11 +118,10 @@ def test_eight_robots_forty_seconds_is_fast():
         u = np.linspace(0, 1, 150)[:, None]
         trs.append(PathTracker(np.array([x, y]) + u * np.array([-2 * x, -2 * y]), V,
                                disturbance=RandomDisturbance(DU, i), name=f"r{i}"))
-    t0 = time.perf_counter()
     ex = simulate(trs, 0.01, 40)
-    ex.summary()
-    assert time.perf_counter() - t0 < 3.0
+    summary = ex.summary()
     assert ex.poses.shape == (8, 4001, 3)
+    assert all(r["arrival_time_s"] is not None for r in summary["robots"])
 
 
 def planner_like_paths(n, seed=0, max_curvature=OMEGA / V):

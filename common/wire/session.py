@@ -10,15 +10,46 @@ import os
 import queue
 import socket
 from contextlib import contextmanager
-from typing import Iterator
+from typing import Callable, Iterator
 
 import zenoh
 
 
 def free_port(host: str = "127.0.0.1") -> int:
+    """A port that was free a moment ago: it is released before anyone binds it, so another
+    process may take it first. Listen with `listening_session`, which retries then."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind((host, 0))
         return s.getsockname()[1]
+
+
+def listening_session(configure: Callable[[str], zenoh.Config] | None = None, *,
+                      host: str = "127.0.0.1", scheme: str = "tcp",
+                      attempts: int = 20) -> tuple[zenoh.Session, str]:
+    """An open session listening on a free port of `host`, and its endpoint ("tcp/host:port");
+    the caller closes it. `configure(endpoint)` makes its config (default: a router listening
+    there). A port taken between free_port() and zenoh's bind makes the open fail: then
+    another one is tried."""
+    configure = configure or (lambda endpoint: make_config("router", listen=[endpoint]))
+    for attempt in range(attempts):
+        endpoint = f"{scheme}/{host}:{free_port(host)}"
+        try:
+            return zenoh.open(configure(endpoint)), endpoint
+        except zenoh.ZError as exc:
+            if "in use" not in str(exc) or attempt == attempts - 1:
+                raise
+    raise AssertionError("unreachable")
+
+
+@contextmanager
+def open_listening(configure: Callable[[str], zenoh.Config] | None = None,
+                   **kw) -> Iterator[tuple[zenoh.Session, str]]:
+    """listening_session(), closed on exit."""
+    session, endpoint = listening_session(configure, **kw)
+    try:
+        yield session, endpoint
+    finally:
+        session.close()
 
 
 def make_config(mode: str | None = "client", connect: list[str] | None = None,

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import re
+from contextlib import contextmanager
 from pathlib import Path
 
 HELP = "agent processes over zenoh (default)"
@@ -35,22 +36,18 @@ def run_embedded(scenario, progress, started, out: Path, agent_wait: float, trac
     """The pipeline over an embedded zenoh router on a free loopback port (or the router at
     `connect`), one agent (and tracker, started with `tracker_args`) per robot. The agents are
     told to stop once the plan is made; the outputs are written while they exit."""
-    from common.wire.session import free_port, make_config, open_session
     from coordinator import planning   # looked up at call time: benchmarks/zrun.py wraps it
     from coordinator.pipeline import run_pipeline
     from coordinator.pool import PoolError
     from coordinator.tracker_pool import TrackingError, ZenohTrackerPool
-    endpoint = connect or f"tcp/127.0.0.1:{free_port()}"
     # Run ids are [A-Za-z0-9_-]{1,64} (they are key segments); scenario names may be anything.
     name = re.sub(r"[^A-Za-z0-9_-]", "_", scenario.name)[:48]
     run_id = f"{name}-{os.getpid()}-{os.urandom(3).hex()}"
-    config = (make_config("client", connect=[endpoint]) if connect else
-              make_config("router", listen=[endpoint]))
     n = len(scenario.robots)
-    if tracker_args and "--ros2" in tracker_args and not connect:
-        progress.note(f"ROS 2 topics on the embedded router {endpoint} (--connect joins "
-                      "rmw_zenohd's router instead)")
-    with open_session(config) as session, planning.coordinator_presence(session, run_id):
+    with _router(connect) as (session, endpoint), planning.coordinator_presence(session, run_id):
+        if tracker_args and "--ros2" in tracker_args and not connect:
+            progress.note(f"ROS 2 topics on the embedded router {endpoint} (--connect joins "
+                          "rmw_zenohd's router instead)")
         supervisors = start_workers(endpoint, run_id, n, out / "logs", progress,
                                     tracked=track is not None, tracker_args=tracker_args)
 
@@ -88,6 +85,19 @@ def run_embedded(scenario, progress, started, out: Path, agent_wait: float, trac
             # disturbance, an error) they would wait out the grace period: end them now.
             for sup in supervisors[1:]:
                 sup.stop(grace=5.0 if tracker_pool.told_stop else 0.0)
+
+
+@contextmanager
+def _router(connect: str | None):
+    """(session, endpoint): a client of the router at `connect`, else an embedded router on a
+    free loopback port (bound with retry: common.wire.session.open_listening)."""
+    from common.wire.session import make_config, open_listening, open_session
+    if connect:
+        with open_session(make_config("client", connect=[connect])) as session:
+            yield session, connect
+    else:
+        with open_listening() as (session, endpoint):
+            yield session, endpoint
 
 
 def start_workers(endpoint: str, run_id: str, n: int, logs: Path, progress, *, tracked: bool,
