@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from common.tracking.clock import LockstepClock, lag_bound
+from common.tracking.defaults import DEFAULT_DT, DEFAULT_GOAL_TOL
 from common.planner.coevolution import Coevolution, InProcessPool, run_coevolution
 from common.world.scenario import load_scenario
 from disturbances import PathFrameDisturbance
@@ -101,9 +102,14 @@ def test_tracked_run_over_zenoh(tmp_path):
     assert ex["collisions"] == 0 and ex["min_separation_m"] > 0.11
     assert len(ex["trackers"]) == 2 and len({t["pid"] for t in ex["trackers"]}) == 2
     assert ex["poses_streamed"] > 100
+    plan = read_json(out / "plan.json")
+    speeds = {r["id"]: r["speed"] for r in plan["robots"]}
     for robot in ex["robots"]:
         assert robot["within_tube"]
-        assert abs(robot["arrival_time_s"] - robot["planned_time_s"]) < 3.0
+        # the shared clock lets no robot run ahead of plan time by more than 4 steps, and it
+        # parks within the goal tolerance: no arrival earlier than that (later: disturbances)
+        early = DEFAULT_GOAL_TOL / speeds[robot["id"]] + 4 * DEFAULT_DT
+        assert robot["arrival_time_s"] >= robot["planned_time_s"] - early
     assert (out / "execution.png").stat().st_size > 0 and (out / "execution.gif").exists()
     assert not [t["pid"] for t in ex["trackers"] if pid_alive(t["pid"])]
     # Lockstep trackers are deterministic: the in-process execution is the same.
@@ -111,8 +117,8 @@ def test_tracked_run_over_zenoh(tmp_path):
     options = track_options(read_json(out / "plan.json"), scenario, None)
     summary, _ = track_inprocess(read_json(out / "plan.json"), scenario, options)
     assert summary["min_separation_m"] == ex["min_separation_m"]
-    assert [r["max_tube_deviation_m"] for r in summary["robots"]] == \
-        [r["max_tube_deviation_m"] for r in ex["robots"]]
+    for key in ("max_tube_deviation_m", "arrival_time_s"):
+        assert [r[key] for r in summary["robots"]] == [r[key] for r in ex["robots"]], key
 
 
 def test_unsafe_disturbance_exits_2_and_keeps_the_plan(tmp_path):
