@@ -3,7 +3,9 @@
 It rebuilds every curve from the plan's own fields (degree, knots, control points, weights),
 samples it far more densely than the planner does, and certifies what happens between samples:
 distances are 1-Lipschitz in position, so a sample at distance d certifies d - gap/2 for the
-stretch up to half way to its neighbours. Nothing here reuses the planner's samples.
+stretch up to half way to its neighbours; curvature is bounded between samples by
+common.plans.curvature_bound. Nothing here reuses the planner's samples. What each kind
+guarantees: docs/formats.md, `mapp validate`.
 
 The motion checked is the plan's promise (docs/formats.md): robot i stands at its start until
 its `departure` (absent: 0), drives its curve at its constant speed, and stands at its goal
