@@ -10,8 +10,8 @@ plan.json byte for byte (its sha256), the exit code, and the deterministic part 
 (costs, history, the dense check, the execution's metrics; not wall or CPU times, process ids,
 message counts). `compare` reruns every case and lists the differences; exit 1 if any.
 
-A planner change is meant to change plans: this is a tool to re-check a refactoring, not a test
-with stored hashes.
+A planner change is meant to change plans: this is a tool to re-check a refactoring, over more
+cases than the suite's own stored hashes (tests/test_golden_plans.py, tests/golden_plans.json).
 """
 from __future__ import annotations
 
