@@ -276,6 +276,21 @@ def test_departures():
         assert kinds(plan, world([robot_for(ea), robot_for(eb)])) == expected, d
 
 
+def test_a_curve_with_non_finite_points_is_named_so():
+    """Finite fields can still overflow: w x = 1e300 x 1e10 is inf, and every point NaN. The
+    check names the curve (and judges nothing else of it) instead of reporting NaN distances."""
+    e = line("a", (-1.0, 0.0), (1.0, 0.0))
+    robot = robot_for(e)
+    pts = e["control_points"]
+    pts[2] = [1e300, 0.0]
+    weights = [1.0, 1.0, 1e10, 1.0, 1.0]
+    with np.errstate(over="ignore", invalid="ignore"):
+        report = validate_plan({"robots": [dict(e, control_points=pts, weights=weights)]},
+                               world([robot]))
+    assert [v.kind for v in report.violations] == ["curve"]
+    assert "non-finite" in report.violations[0].message
+
+
 def test_a_robot_missing_or_unknown():
     e = line("a", (-1.0, 0.0), (1.0, 0.0))
     other = Robot("b", (0.0, -1.0, math.pi / 2), (0.0, 1.0, math.pi / 2))
