@@ -17,8 +17,8 @@ from common.ros2 import messages
 from common.ros2.names import RosNameError, check_namespace
 from common.ros2.rmw_zenoh import Ros2Node, attachment, data_key
 from common.world.scenario import ScenarioError, load_scenario
-from common.wire.session import free_port, make_config, open_session
-from helpers import mapp, processes_with, start_mapp, stop_processes, wait_for
+from common.wire.session import make_config, open_listening, open_session
+from helpers import mapp, processes_with, read_json, start_mapp, stop_processes, wait_for
 from rmw_zenoh_reference import (ODOMETRY_HASH, Entity, Ros2Robot, read_attachment,
                                  transient_local_subscriber)
 
@@ -96,10 +96,8 @@ def test_ros_namespace_is_an_optional_robot_field(tmp_path):
 
 
 def test_node_and_publisher_tokens_follow_rmw_zenoh():
-    port = free_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
     seen = []
-    with open_session(make_config("router", listen=[endpoint])) as router:
+    with open_listening() as (router, endpoint):
         sub = router.liveliness().declare_subscriber(
             "@ros2_lv/**", lambda s: seen.append((str(s.key_expr), s.kind)))
         with open_session(make_config("client", connect=[endpoint])) as client:
@@ -161,13 +159,14 @@ def test_tracked_run_publishes_every_robots_commands_to_a_ros2_subscriber(tmp_pa
     assert rec.returncode == 0, rec.output
     scenario = load_scenario(src)
     publishers = _publisher_entities(rec.tokens)
+    speeds = {r["id"]: r["speed"] for r in read_json(tmp_path / "out" / "plan.json")["robots"]}
     for robot, ns in zip(scenario.robots, ("r1", "fleet/tb3")):
         cmd_key = f"0/{ns}/cmd_vel/{msgtype.dds_name}/{msgtype.hash}"
         plan_key = f"0/{ns}/plan/{messages.PATH.dds_name}/{messages.PATH.hash}"
-        _check_commands(rec.samples[cmd_key], robot, msgtype, stamped,
-                        publishers[(f"/{ns}/cmd_vel", msgtype.dds_name)])
-        _check_plans(rec.samples[plan_key], robot, publishers[(f"/{ns}/plan",
-                                                               messages.PATH.dds_name)])
+        _check_commands(rec.samples[cmd_key], robot, speeds[robot.id], msgtype, stamped,
+                        publishers[(f"/{ns}/cmd_vel", msgtype.dds_name)], rec.window)
+        _check_plans(rec.samples[plan_key], robot,
+                     publishers[(f"/{ns}/plan", messages.PATH.dds_name)], rec.window)
         _check_plans(rec.late_latched[plan_key], robot)   # from the cache, or republished
         _check_plans(rec.late_volatile[plan_key], robot)  # republished while driving
     nodes = [k for k, kind in rec.tokens if kind == zenoh.SampleKind.PUT and "/NN/" in k]
@@ -184,6 +183,7 @@ class Ros2Recording:
         self.late_volatile = collections.defaultdict(list)
         self.tokens: list[tuple[str, zenoh.SampleKind]] = []
         self.returncode, self.output = None, ""
+        self.window = (0.0, 0.0)   # the run's wall-clock window: every stamp is on this host's clock
 
     @staticmethod
     def recorder(into):
@@ -196,13 +196,13 @@ def _run_and_record_ros2(src, out, stamped: bool) -> Ros2Recording:
     once both robots drive, a viewer joins with a transient-local subscription to the plans
     (as RViz set to transient local, or `ros2 topic echo --qos-durability transient_local`) and
     a volatile one (RViz's default)."""
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
     rec = Ros2Recording()
-    with open_session(make_config("router", listen=[endpoint])) as router:
+    with open_listening() as (router, endpoint):
         subs = [router.declare_subscriber("0/**", rec.recorder(rec.samples)),
                 router.liveliness().declare_subscriber(
                     "@ros2_lv/0/**", lambda s: rec.tokens.append((str(s.key_expr), s.kind)),
                     history=True)]
+        began = time.time()
         run = start_mapp("run", str(src), "--epochs", "2", "--evaluations", "200",
                          "--no-figures", "--out", str(out), "--connect", endpoint, "--ros2",
                          "--time-scale", "5", *(["--ros2-stamped"] if stamped else []))
@@ -220,7 +220,7 @@ def _run_and_record_ros2(src, out, stamped: bool) -> Ros2Recording:
                     sub.undeclare()
         finally:
             stop_processes([run])
-        rec.returncode = run.returncode
+        rec.returncode, rec.window = run.returncode, (began, time.time())
         for sub in subs:
             sub.undeclare()
     return rec
@@ -238,7 +238,7 @@ def _publisher_entities(tokens) -> dict:
     return found
 
 
-def _check_attachments(received, publisher) -> None:
+def _check_attachments(received, publisher, window) -> None:
     """rmw_zenoh's attachment on every sample: rising sequence numbers, the wall clock, and
     the GID rmw_zenoh derives from the publisher's token (what `ros2 topic info -v` shows)."""
     seqs = []
@@ -246,37 +246,42 @@ def _check_attachments(received, publisher) -> None:
         seq, stamp_ns, gid = read_attachment(att)
         seqs.append(seq)
         assert gid == publisher.gid()
-        assert abs(stamp_ns / 1e9 - time.time()) < 600
+        assert window[0] - 1e-3 <= stamp_ns / 1e9 <= window[1] + 1e-3
     # rising sequence numbers from 1; under load the publisher may drop a sample, as
     # rmw_zenoh's own (congestion control DROP) does
     assert seqs[0] >= 1 and all(b > a for a, b in zip(seqs, seqs[1:]))
     assert len(seqs) >= 0.95 * seqs[-1]
 
 
-def _check_commands(received, robot, msgtype, stamped: bool, publisher) -> None:
-    """One robot's cmd_vel: announced reliable, volatile, keep last 10; speeds and turn rates
-    within the robot's limits; a zero command last."""
+def _check_commands(received, robot, speed: float, msgtype, stamped: bool, publisher,
+                    window) -> None:
+    """One robot's cmd_vel: announced reliable, volatile, keep last 10; attachments stamped
+    during the run; speeds within the plan's (the tracker commands the plan's speed projected
+    on its heading, or 0) and turn rates within the robot's limit; a zero command last."""
     assert len(received) > 100   # ~13 s of motion at 20 Hz
     assert publisher.qos[:4] == (1, 2, 1, 10)
-    _check_attachments(received, publisher)
+    _check_attachments(received, publisher, window)
     decoded = [STORE.deserialize_cdr(p, msgtype.name) for p, _ in received]
     twists = [d.twist if stamped else d for d in decoded]
     speeds = [t.linear.x for t in twists]
-    assert max(speeds) > 0.5 * robot.v_max and max(speeds) <= robot.v_max + 0.2
-    assert all(abs(t.angular.z) <= robot.omega_max + 1e-9 for t in twists)
+    assert speed <= robot.v_max and max(speeds) > 0.9 * speed
+    assert all(abs(v) <= speed * (1 + 1e-12) for v in speeds)
+    assert all(abs(t.angular.z) <= robot.omega_max for t in twists)
     assert (twists[-1].linear.x, twists[-1].angular.z) == (0.0, 0.0)   # stopped at the end
     if stamped:
-        assert decoded[-1].header.stamp.sec > 1.6e9
+        for d in decoded:
+            stamp = d.header.stamp.sec + 1e-9 * d.header.stamp.nanosec
+            assert window[0] - 1e-3 <= stamp <= window[1] + 1e-3
 
 
-def _check_plans(received, robot, publisher=None) -> None:
+def _check_plans(received, robot, publisher=None, window=None) -> None:
     """A robot's plan topic: nav_msgs/Path in the map frame from its start to its goal; the
     publisher announced transient local, keep last 1, and published it every second of the
     drive (~13 s)."""
     assert received, "no plan"
     if publisher is not None:
         assert publisher.qos[:4] == (1, 1, 1, 1)
-        _check_attachments(received, publisher)
+        _check_attachments(received, publisher, window)
         assert len(received) >= 10
     for payload, _ in received:
         path = STORE.deserialize_cdr(payload, messages.PATH.name)
@@ -289,7 +294,6 @@ def _check_plans(received, robot, publisher=None) -> None:
 def test_a_tracker_that_is_stopped_mid_drive_sends_a_zero_command(tmp_path):
     src = tmp_path / "lanes.toml"
     src.write_text(LANES)
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
     last = {}
     counts = collections.Counter()
 
@@ -299,7 +303,7 @@ def test_a_tracker_that_is_stopped_mid_drive_sends_a_zero_command(tmp_path):
             last[key] = STORE.deserialize_cdr(s.payload.to_bytes(), messages.TWIST.name)
             counts[key] += 1
 
-    with open_session(make_config("router", listen=[endpoint])) as router:
+    with open_listening() as (router, endpoint):
         sub = router.declare_subscriber("0/**", on_sample)
         run = start_mapp("run", str(src), "--epochs", "2", "--evaluations", "200",
                          "--no-figures", "--out", str(tmp_path / "out"), "--connect", endpoint,
@@ -315,10 +319,11 @@ def test_a_tracker_that_is_stopped_mid_drive_sends_a_zero_command(tmp_path):
             assert run.wait(timeout=60) == 4   # the execution failed: its trackers were lost
         finally:
             stop_processes([run])
-        time.sleep(0.3)
+        # the trackers' last commands may still be on their way
+        stopped = wait_for(lambda: len(last) == 2 and all(
+            (t.linear.x, t.angular.z) == (0.0, 0.0) for t in last.values()), 10)
         sub.undeclare()
-    assert len(last) == 2
-    assert all((t.linear.x, t.angular.z) == (0.0, 0.0) for t in last.values())
+    assert stopped, last
 
 
 @pytest.mark.parametrize("flags, scenario_edit, words", [
@@ -348,8 +353,7 @@ def test_odometry_closes_the_loop_through_a_ros2_robot(tmp_path, odom):
     src = tmp_path / "one.toml"
     src.write_text(LANES.split("[[robots]]")[0] + "[[robots]]" + LANES.split("[[robots]]")[1])
     scenario = load_scenario(src)
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    with open_session(make_config("router", listen=[endpoint])) as router:
+    with open_listening() as (router, endpoint):
         robot = Ros2Robot(router, "r1", 1 / 20, STORE, little_endian=not odom)
         try:
             run = mapp("run", str(src), "--epochs", "2", "--evaluations", "200", "--no-figures",

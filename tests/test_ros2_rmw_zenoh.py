@@ -16,7 +16,7 @@ from common.ros2 import messages, qos as Q
 from common.ros2.cdr import CdrError
 from common.ros2.rmw_zenoh import Ros2Node, data_key, gid
 from common.ros2.xxh3 import xxh3_128
-from common.wire.session import free_port, make_config, open_session
+from common.wire.session import make_config, open_listening, open_session
 from rmw_zenoh_reference import Entity, read_attachment, read_qos, transient_local_subscriber
 
 rosbags = pytest.importorskip("rosbags.typesys", reason="rosbags decodes the messages in tests")
@@ -153,7 +153,6 @@ def test_a_late_ros2_subscriber_gets_the_plan_from_the_publishers_cache():
     joins afterwards with a transient-local subscription (rmw_zenoh's advanced subscriber)
     receives that very sample, attachment and all, from the publisher's cache."""
     from agent_worker.ros2_output import Ros2Output, Ros2Settings, plan_poses
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
     points = np.column_stack([np.linspace(0.4, 2.0, 50), np.full(50, 0.4)])
     robot = SimpleNamespace(id="r1", ros_namespace=None, start=(0.4, 0.4, 0.0))
     got, arrived = [], threading.Event()
@@ -162,7 +161,7 @@ def test_a_late_ros2_subscriber_gets_the_plan_from_the_publishers_cache():
         got.append((sample.payload.to_bytes(), sample.attachment.to_bytes()))
         arrived.set()
 
-    with open_session(make_config("router", listen=[endpoint])), \
+    with open_listening() as (_router, endpoint), \
             open_session(make_config("client", connect=[endpoint])) as tracker_side:
         output = Ros2Output(tracker_side, Ros2Settings(), "mapp_tracker_test")
         try:
@@ -192,8 +191,7 @@ def test_a_late_ros2_subscriber_gets_the_plan_from_the_publishers_cache():
 def test_tokens_rebuild_to_themselves_as_rmw_zenohs_graph_reads_them():
     """Every token mapp declares reads back (Entity::make) to the same key, so the GID the
     graph derives is the GID in the samples."""
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    with open_session(make_config("router", listen=[endpoint])) as router:
+    with open_listening() as (router, endpoint):
         node = Ros2Node(router, "mapp_tracker_7", domain=5)
         try:
             entities = [node.publisher("/fleet/tb3/cmd_vel", messages.TWIST_STAMPED),
