@@ -3,9 +3,20 @@ from __future__ import annotations
 
 import argparse
 
+import math
+
+from common.planner.sizes import check_run
 from common.world.feasibility import Unplannable, check_plannable
 from common.world.model import Scenario
 from common.world.scenario import ScenarioError, load_scenario
+
+
+def finite(text: str) -> float:
+    """An argparse type: a finite number (nan and infinity are refused, exit 2)."""
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(text)
+    return value
 
 
 def add_planner_arguments(p: argparse.ArgumentParser) -> None:
@@ -30,7 +41,7 @@ def add_planner_arguments(p: argparse.ArgumentParser) -> None:
 def add_tracking_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-track", action="store_true",
                    help="plan only, do not dispatch the plan to trackers")
-    p.add_argument("--disturbance", type=float, default=None, metavar="DU",
+    p.add_argument("--disturbance", type=finite, default=None, metavar="DU",
                    help="bound of the trackers' velocity disturbance, m/s "
                         "(default: the largest the safety margin allows)")
     from common.tracking.disturbances import MODES
@@ -39,7 +50,7 @@ def add_tracking_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--schedule-keeping", action="store_true",
                    help="trackers adjust speed within [v_min, v_max] to stay on schedule")
     p.add_argument("--gif", action="store_true", help="also write execution.gif")
-    p.add_argument("--time-scale", type=float, default=0.0,
+    p.add_argument("--time-scale", type=finite, default=0.0,
                    help="trackers' clock: 0 lockstep as fast as possible (deterministic, "
                         "default), 1 real time, 10 ten times faster than real time")
 
@@ -59,5 +70,9 @@ def load_planned_scenario(args: argparse.Namespace) -> Scenario:
         raise ScenarioError("<command line>", "--extra-epochs", "must be >= 0")
     if args.seed is not None and args.seed < 0:
         raise ScenarioError("<command line>", "--seed", "must be >= 0")
-    return scenario.with_planner(seed=args.seed, schedule=args.schedule, epochs=args.epochs,
-                                 evaluations=args.evaluations, extra_epochs=args.extra_epochs)
+    if getattr(args, "agent_wait", 1.0) <= 0:   # `mapp run` and `mapp-coordinator`
+        raise ScenarioError("<command line>", "--agent-wait", "must be > 0 (seconds)")
+    scenario = scenario.with_planner(seed=args.seed, schedule=args.schedule, epochs=args.epochs,
+                                     evaluations=args.evaluations, extra_epochs=args.extra_epochs)
+    check_run(scenario, str(args.scenario))   # what the run would allocate, before it starts
+    return scenario

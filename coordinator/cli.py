@@ -11,6 +11,7 @@ from common.world.scenario import ScenarioError, builtin_names, load_scenario, s
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INFEASIBLE = 0, 1, 2, 3
 EXIT_EXECUTION = 4   # tracked, and the execution failed: body overlap, outside a tube, fault stop
+EXIT_VALIDATE_INTERNAL = 5   # `mapp validate` failed itself (a bug): not a verdict on the plan
 
 
 class Parser(argparse.ArgumentParser):
@@ -29,7 +30,9 @@ def build_parser() -> argparse.ArgumentParser:
     from . import transports
     run.add_argument("--transport", choices=transports.names(), default="zenoh",
                      help="; ".join(transports.help_lines()))
-    run.add_argument("--agent-wait", type=float, default=60.0)
+    from .arguments import finite
+    run.add_argument("--agent-wait", type=finite, default=60.0,
+                     help="seconds to wait for the agents and trackers to be ready (> 0)")
     from .ros2 import add_run_arguments
     add_run_arguments(run)
     val = sub.add_parser("validate", help="check a plan densely against its scenario")
@@ -66,7 +69,7 @@ def cmd_scenarios() -> int:
 
 
 def cmd_validate(args) -> int:
-    from common.plans.validate import validate_plan
+    from common.plans.validate import PlanTooLarge, validate_plan
     try:
         plan = read_plan(args.plan)
         if args.scenario:
@@ -75,10 +78,17 @@ def cmd_validate(args) -> int:
             raise PlanError(f"{args.plan}: scenario: missing (give the scenario with --scenario)")
         else:
             scenario = scenario_from_dict(plan["scenario"], file=f"{args.plan} (scenario)")
+        try:
+            report = validate_plan(plan, scenario)
+        except PlanTooLarge as exc:   # raised before the time grid is allocated
+            raise PlanError(f"{args.plan}: {exc}") from None
     except (PlanError, ScenarioError) as exc:
         print(f"mapp validate: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    report = validate_plan(plan, scenario)
+    except Exception as exc:   # noqa: BLE001 - a crash must not read as a verdict (exit 1)
+        print(f"mapp validate: internal error, no verdict: {type(exc).__name__}: "
+              f"{str(exc)[:300]}", file=sys.stderr)
+        return EXIT_VALIDATE_INTERNAL
     for v in report.violations:
         print(f"violation [{v.kind}] {v.message}")
     clearance = min(report.min_clearance.values(), default=float("nan"))
@@ -114,8 +124,10 @@ def cmd_run(args) -> int:
                   f"{scenario.planner.seed}, schedule {scenario.planner.schedule}, "
                   f"{budget(scenario.planner)}, transport {args.transport}")
     from common.planner.seeding.pose_ends import tight_poses
-    for line in tight_poses(scenario):
-        progress.note(f"mapp run: note: {line}")
+    from common.planner.sizes import seed_plan_skipped
+    for line in [*tight_poses(scenario), seed_plan_skipped(scenario)]:
+        if line:
+            progress.note(f"mapp run: note: {line}")
     from common import compiled
     problem = compiled.unavailable()   # before any process starts
     if problem:

@@ -22,7 +22,8 @@ from common.world.scenario import ScenarioError
 from common.wire import protocol as P
 from common.wire.session import config_from_env_and_args, open_session
 
-from .arguments import add_planner_arguments, add_tracking_arguments, load_planned_scenario
+from .arguments import (add_planner_arguments, add_tracking_arguments, finite,
+                        load_planned_scenario)
 from .execution_report import tracking_line
 from .outputs import default_output_folder, failure_lines, output_folder_problem
 from .pipeline import RunResult, TrackSettings, execution_exit, run_pipeline, track_settings
@@ -64,7 +65,7 @@ def parse_args(argv):
     p.add_argument("--config", help="zenoh config file (json5)")
     p.add_argument("--mode", default=None, choices=["client", "peer", "router"],
                    help="zenoh mode (default: the config file's, else client)")
-    p.add_argument("--agent-wait", type=float, default=120.0,
+    p.add_argument("--agent-wait", type=finite, default=120.0,
                    help="seconds to wait for an agent per robot")
     p.add_argument("--checkpoint", help="checkpoint file (default OUT/checkpoint.json)")
     p.add_argument("--resume", action="store_true",

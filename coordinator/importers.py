@@ -10,6 +10,8 @@ from common.importers.toml_out import toml_text
 from common.plans.plan import atomic_write_text
 from common.world.scenario import ScenarioError, scenario_from_dict
 
+from .arguments import finite
+
 EXIT_OK, EXIT_USAGE = 0, 2
 
 
@@ -18,7 +20,7 @@ def add_import_parser(sub) -> None:
     kinds = imp.add_subparsers(dest="source", required=True, parser_class=type(imp))
     db = kinds.add_parser("dbcbs", help="a db-CBS instance (environment + robots YAML)")
     db.add_argument("file", help="the instance's YAML file")
-    db.add_argument("--margin", type=float, default=None, metavar="M",
+    db.add_argument("--margin", type=finite, default=None, metavar="M",
                     help="safety radius = body radius + M metres (default 0.05)")
     ros = kinds.add_parser("rosmap", help="a nav2 map_server map (YAML + PGM) and a team")
     ros.add_argument("file", help="the map's YAML file")
@@ -69,7 +71,7 @@ def cmd_import(args) -> int:
         atomic_write_text(out, text)
     except OSError as exc:
         print(f"mapp import: cannot write {out}: {exc.strerror or exc}", file=sys.stderr)
-        return 1
+        return EXIT_USAGE
     print(f"wrote {out}: {len(scenario.robots)} robots, {len(scenario.obstacles)} obstacles, "
           f"workspace {scenario.workspace.width:g} x {scenario.workspace.height:g} m")
     return EXIT_OK

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from common.planner.coevolution import Coevolution
 from common.plans.plan import REPORT_FORMAT, write_json
-from common.plans.validate import validate_plan
+from common.plans.validate import run_violations
 
 
 def build_plan(coevo: Coevolution) -> dict:
@@ -104,7 +104,7 @@ def _sequential_plan(scenario, plan: dict, keep: dict[int, dict], keep_first: bo
             "coevolution": {"cost": plan["cost"], "violation": plan["violation"],
                             "dense_check": plan["dense_check"]},
         }
-        violations = validate_plan(fallback, scenario).violations
+        violations = run_violations(fallback, scenario)
         if not violations:
             fallback["dense_check"] = {"passed": True, "violations": []}
             fallback["sequential"] = {
@@ -188,7 +188,7 @@ def plan_failures(plan: dict, scenario, violations: list | None = None) -> list[
 
     failures = []
     if violations is None:
-        violations = validate_plan(plan, scenario).violations
+        violations = run_violations(plan, scenario)
     for v in violations:
         entry = {"robot": v.robots[0], "robots": list(v.robots), "constraint": v.kind,
                  "against": v.robots[1] if len(v.robots) > 1 else None,

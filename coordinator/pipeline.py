@@ -84,7 +84,7 @@ class TrackSettings:
 def track_settings(args) -> TrackSettings | None:
     """The tracking flags (add_tracking_arguments), checked; None with --no-track."""
     if args.disturbance is not None and not args.disturbance >= 0:
-        raise ScenarioError("<command line>", "--disturbance", "must be >= 0")
+        raise ScenarioError("<command line>", "--disturbance", "must be >= 0 (m/s)")
     if not args.time_scale >= 0:
         raise ScenarioError("<command line>", "--time-scale", "must be >= 0")
     if args.no_track:
@@ -94,7 +94,20 @@ def track_settings(args) -> TrackSettings | None:
 
 
 class MarginError(ValueError):
-    """The plan's safety radius does not cover the requested disturbance."""
+    """The plan cannot be tracked as asked: its safety radii do not cover the requested
+    disturbance, or its execution would be beyond common.world.limits."""
+
+
+def tracking_size_problem(n: int, t_max: float) -> str | None:
+    """Why tracking n robots for t_max seconds is beyond the limits (its record, n x steps,
+    and its separation check, pairs x steps), or None."""
+    from common.tracking.defaults import DEFAULT_DT
+    from common.world import limits
+    steps = t_max / DEFAULT_DT
+    cause = f"{n} robots x {limits.size_text(round(steps))} steps of {DEFAULT_DT:g} s"
+    reason = (limits.exceeded("tracked_robot_steps", n * steps, cause)
+              or limits.exceeded("tracked_pair_steps", n * (n - 1) / 2 * steps, cause))
+    return reason and f"{reason} (--no-track plans without tracking)"
 
 
 def track_options(plan: dict, scenario: Scenario, disturbance: float | None, *,
@@ -112,6 +125,9 @@ def track_options(plan: dict, scenario: Scenario, disturbance: float | None, *,
     horizon = max(r["travel_time"] + departure(r) for r in plan["robots"])
     # trackers run a few per cent late under a disturbance: room for that on long plans
     t_max = horizon + max(10.0, 0.1 * horizon)
+    problem = tracking_size_problem(len(scenario.robots), t_max)
+    if problem:
+        raise MarginError(problem)
     return TrackOptions(disturbance=du, mode=mode, t_max=t_max, seed=plan["seed"],
                         schedule_keeping=schedule_keeping, time_scale=time_scale,
                         shared_clock=shared_clock)

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from common.importers import ImportFormatError
-from common.importers.yaml_in import items, numbers, read_yaml, require
+from common.importers.yaml_in import _kind, items, numbers, read_yaml, require
+from common.world.document import shown
 
 
 @dataclass(frozen=True)
@@ -103,6 +104,9 @@ def _robots(file: str, data) -> tuple[list[dict], dict[str, list[int]]]:
     for i, entry in enumerate(entries):
         where = f"robots[{i}]"
         kind = require(file, where, entry, "type")
+        if not isinstance(kind, str):
+            raise ImportFormatError(file, f"{where}.type", f"must be a robot type's name, got "
+                                                           f"{_kind(kind)}")
         if kind not in TYPES:
             raise ImportFormatError(
                 file, f"{where}.type",
@@ -118,8 +122,8 @@ def _robots(file: str, data) -> tuple[list[dict], dict[str, list[int]]]:
 def _box(file: str, field: str, ob) -> dict:
     kind = require(file, field, ob, "type")
     if kind != "box":
-        raise ImportFormatError(file, f"{field}.type", f"obstacle type {kind!r} is not supported "
-                                                       "(only 'box')")
+        raise ImportFormatError(file, f"{field}.type", f"obstacle type {shown(kind)} is not "
+                                                       "supported (only 'box')")
     cx, cy = numbers(file, f"{field}.center", require(file, field, ob, "center"), (2,))
     w, h = numbers(file, f"{field}.size", require(file, field, ob, "size"), (2,))
     if not (w > 0 and h > 0):

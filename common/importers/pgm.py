@@ -6,13 +6,17 @@ from pathlib import Path
 import numpy as np
 
 from common.importers import ImportFormatError
+from common.world import limits
+from common.world.document import shown
 
 
 def read_pgm(path: Path) -> tuple[np.ndarray, int]:
     """The image as an (height, width) integer array, row 0 at the top, and its maxval."""
     file = str(path)
     try:
-        raw = path.read_bytes()
+        raw = limits.read_file(path, "image_file_bytes")
+    except limits.LimitError as exc:
+        raise ImportFormatError(file, exc.field, exc.reason) from None
     except FileNotFoundError:
         raise ImportFormatError(file, "<file>", "no such image file") from None
     except OSError as exc:
@@ -42,7 +46,13 @@ def read_pgm(path: Path) -> tuple[np.ndarray, int]:
         raise ImportFormatError(file, "<header>", f"width, height, maxval must be integers, "
                                                   f"got {b' '.join(tokens).decode(errors='replace')}") from None
     if width < 1 or height < 1 or not 1 <= maxval <= 65535:
-        raise ImportFormatError(file, "<header>", f"invalid size {width} x {height} or maxval {maxval}")
+        raise ImportFormatError(file, "<header>", f"invalid size {shown(width)} x {shown(height)} "
+                                                  f"or maxval {shown(maxval)}")
+    reason = limits.exceeded("map_cells", width * height, f"{width} x {height} pixels")
+    if magic == b"P2" and not reason:   # text: every pixel a token while it is read
+        reason = limits.exceeded("plain_pgm_pixels", width * height, f"{width} x {height} pixels")
+    if reason:
+        raise ImportFormatError(file, "<header>", reason)
     if magic == b"P5":
         pos += 1   # exactly one whitespace byte before the raster
         depth = 1 if maxval < 256 else 2
@@ -54,10 +64,12 @@ def read_pgm(path: Path) -> tuple[np.ndarray, int]:
         pixels = np.frombuffer(data, dtype=np.uint8 if depth == 1 else ">u2").astype(np.int64)
     else:
         text = b"\n".join(line.split(b"#")[0] for line in raw[pos:].splitlines())
-        try:
-            values = [int(t) for t in text.split()]
-        except ValueError:
-            raise ImportFormatError(file, "<raster>", "plain PGM pixels must be integers") from None
+        tokens = text.split()
+        if not all(t.isdigit() for t in tokens):
+            raise ImportFormatError(file, "<raster>", "plain PGM pixels must be integers >= 0")
+        if any(len(t) > 5 for t in tokens):   # beyond 65535, the largest maxval
+            raise ImportFormatError(file, "<raster>", f"a pixel exceeds maxval {maxval}")
+        values = [int(t) for t in tokens]
         if len(values) < width * height:
             raise ImportFormatError(file, "<raster>", f"{len(values)} pixels, "
                                                       f"{width * height} needed")

@@ -33,10 +33,12 @@ from shapely.ops import split
 from common.importers import ImportFormatError
 from common.importers.pgm import read_pgm
 from common.importers.yaml_in import number, numbers, read_yaml, require
+from common.world import limits
 
 MODES = ("trinary", "scale", "raw")
 SAVER_UNKNOWN = 205   # the shade map_saver gives unknown cells
 FREE, OCCUPIED, UNKNOWN = 0, 1, 2
+_FINEST = 1e-6   # m, the smallest cell
 _ROBOTS_KEYS = ("name", "robot_defaults", "robots", "planner")
 
 
@@ -48,8 +50,9 @@ def read_map(path: Path, *, exact_thresholds: bool = False):
     if not isinstance(image, str) or not image:
         raise ImportFormatError(file, "image", "must be a file name")
     resolution = number(file, "resolution", require(file, "", meta, "resolution"))
-    if not resolution > 0:
-        raise ImportFormatError(file, "resolution", f"must be > 0, got {resolution!r}")
+    if not resolution >= _FINEST:   # the scenario keeps 1e-9 m: cells stay apart in it
+        raise ImportFormatError(file, "resolution", f"must be at least {_FINEST:g} m (a "
+                                                    f"micrometre), got {resolution!r}")
     ox, oy, yaw = numbers(file, "origin", require(file, "", meta, "origin"), (3,))
     if yaw != 0:
         raise ImportFormatError(file, "origin[2]", f"yaw {yaw!r} is not 0: a rotated map has no "
@@ -67,6 +70,11 @@ def read_map(path: Path, *, exact_thresholds: bool = False):
         raise ImportFormatError(file, "mode", f"must be one of {', '.join(MODES)}, got {mode!r}")
     image_path = Path(image) if Path(image).is_absolute() else path.parent / image
     pixels, maxval = read_pgm(image_path)
+    extent = resolution * max(pixels.shape)
+    if extent > limits.limit("workspace_m"):
+        raise ImportFormatError(file, "resolution", f"{resolution:g} m cells make the map "
+                                f"{extent:.6g} m across; the limit is "
+                                f"{limits.size_text(limits.limit('workspace_m'))} m")
 
     shade = pixels / maxval
     if mode == "raw":
@@ -86,6 +94,19 @@ def read_map(path: Path, *, exact_thresholds: bool = False):
             "mode": mode, "negate": bool(negate), "occupied_thresh": occ_th,
             "free_thresh": free_th}
     return cells, info
+
+
+def check_outline(file: str, blocked: np.ndarray) -> None:
+    """Refuse a map whose blocked cells' outline has more unit cell edges than the limit,
+    before the union of its cells (whose time grows faster than the edges: a 200 x 200
+    checkerboard's 80,000 took 25 s, 2026-12-22 on a loaded machine)."""
+    padded = np.pad(blocked, 1)
+    edges = (np.count_nonzero(padded[:, 1:] != padded[:, :-1])
+             + np.count_nonzero(padded[1:, :] != padded[:-1, :]))
+    reason = limits.exceeded("map_outline_edges", edges)
+    if reason:
+        raise ImportFormatError(file, "image", f"{reason}: a map this intricate (speckles, "
+                                "noise) is refused; clean or coarsen it (fewer, larger cells)")
 
 
 def blocked_polygons(blocked: np.ndarray) -> list[Polygon]:
@@ -141,6 +162,7 @@ def import_rosmap(map_path: str | Path, robots_path: str | Path, *, unknown: str
     res = info["resolution"]
     ox, oy = info["origin"]
     height, width = cells.shape
+    check_outline(str(map_path), blocked)
 
     def world(x: float, y: float) -> list[float]:
         return [round(ox + res * x, 9), round(oy + res * y, 9)]
@@ -182,12 +204,17 @@ def import_rosmap(map_path: str | Path, robots_path: str | Path, *, unknown: str
 def _read_robots(path: Path) -> dict:
     file = str(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8-sig"))
+        data = tomllib.loads(limits.read_file(path, "scenario_file_bytes").decode("utf-8-sig"))
+        limits.check_document(data)
+    except limits.LimitError as exc:
+        raise ImportFormatError(file, exc.field, exc.reason) from None
     except FileNotFoundError:
         raise ImportFormatError(file, "<file>", "no such file") from None
     except OSError as exc:
         raise ImportFormatError(file, "<file>", f"cannot read file: {exc.strerror or exc}") from None
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+    except RecursionError:
+        raise ImportFormatError(file, "<file>", "invalid TOML: nested too deeply") from None
+    except (UnicodeDecodeError, ValueError) as exc:   # TOMLDecodeError is a ValueError
         raise ImportFormatError(file, "<file>", f"invalid TOML: {exc}") from None
     for key in data:
         if key not in _ROBOTS_KEYS:

@@ -2,31 +2,51 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from common.importers import ImportFormatError
+from common.world import limits
+
+
+# libyaml's parser where PyYAML has it (ten times faster; the same types: PyYAML resolves them)
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+# A number as yaml-cpp reads one for nav2 and db-CBS (`as<double>()`): YAML 1.1, which PyYAML
+# follows, reads 1e-300 and 1.0e308 (no dot, or no sign after the e) as strings.
+_NUMBER = re.compile(r"[-+]?(\d+(\.\d*)?|\.\d+)([eE][-+]?\d+)?")
 
 
 def read_yaml(path: Path) -> dict[str, Any]:
     file = str(path)
     try:
-        text = path.read_text(encoding="utf-8-sig")
+        text = limits.read_file(path, "yaml_file_bytes").decode("utf-8-sig")
+    except limits.LimitError as exc:
+        raise ImportFormatError(file, exc.field, exc.reason) from None
     except FileNotFoundError:
         raise ImportFormatError(file, "<file>", "no such file") from None
     except OSError as exc:
         raise ImportFormatError(file, "<file>", f"cannot read file: {exc.strerror or exc}") from None
     except UnicodeDecodeError as exc:
         raise ImportFormatError(file, "<file>", f"not UTF-8 text ({exc.reason})") from None
+    depth = _nesting(text)
+    if depth > limits.limit("nesting_depth"):
+        raise ImportFormatError(file, "<file>", f"nested {depth} levels deep; the limit is "
+                                                f"{int(limits.limit('nesting_depth'))}")
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_LOADER)
+        limits.check_document(data)
+    except limits.LimitError as exc:
+        raise ImportFormatError(file, exc.field, exc.reason) from None
     except yaml.YAMLError as exc:
         where = getattr(exc, "problem_mark", None)
         at = f" at line {where.line + 1}, column {where.column + 1}" if where else ""
         reason = getattr(exc, "problem", None) or str(exc)
         raise ImportFormatError(file, "<file>", f"invalid YAML{at}: {reason}") from None
+    except (ValueError, OverflowError, RecursionError) as exc:   # e.g. an integer's digits
+        raise ImportFormatError(file, "<file>", f"invalid YAML: {str(exc)[:200]}") from None
     if not isinstance(data, dict):
         raise ImportFormatError(file, "<root>", f"must be a mapping, got {_kind(data)}")
     return data
@@ -47,7 +67,33 @@ def require(file: str, field: str, table: dict, key: str) -> Any:
     return table[key]
 
 
+def _nesting(text: str) -> int:
+    """An upper estimate of how deep a YAML text nests (block indentation, `- ` items and
+    flow brackets), taken before parsing: PyYAML recurses once per level."""
+    deepest, indents = 0, []
+    for line in text.splitlines():
+        body = line.lstrip(" ")
+        if not body or body.startswith("#"):
+            continue
+        indent = len(line) - len(body)
+        while indents and indents[-1] >= indent:
+            indents.pop()
+        indents.append(indent)
+        dashes = len(body) - len(body.lstrip("- "))   # "- - x": nested sequences on one line
+        flow = depth = 0
+        for ch in body:
+            if ch in "[{":
+                depth += 1
+                flow = max(flow, depth)
+            elif ch in "]}":
+                depth -= 1
+        deepest = max(deepest, len(indents) + dashes // 2 + flow)
+    return deepest
+
+
 def number(file: str, field: str, v: Any) -> float:
+    if isinstance(v, str) and _NUMBER.fullmatch(v.strip()):
+        v = float(v)   # 1e-300: a number to yaml-cpp
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ImportFormatError(file, field, f"must be a number, got {_kind(v)}")
     if not math.isfinite(float(v)):

@@ -19,7 +19,7 @@ from common.planner.scenario_geometry import ScenarioGeometry, geometry_of
 from common.planner.seeding.seed_plan import initial_seed
 from common.planner.solution import SolutionEvaluator, SolutionTerms
 from common.plans.plan import make_plan
-from common.plans.validate import validate_plan
+from common.plans.validate import run_violations
 from common.world.model import Scenario
 
 _ORDER_STREAM = 0x0DE5  # keeps the coordinator's random stream apart from the agents'
@@ -185,7 +185,7 @@ class Coevolution:
         key = tuple(s.version for s in self.shared)
         if self._dense is None or self._dense[0] != key:
             plan = plan or self.plan()
-            self._dense = (key, validate_plan(plan, self.scenario).violations)
+            self._dense = (key, run_violations(plan, self.scenario))
         return self._dense[1]
 
     def dense_violations(self, plan: dict | None = None) -> list[str]:

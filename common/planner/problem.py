@@ -151,13 +151,17 @@ class RobotProblem:
         if not self.others:
             return np.zeros((len(s.speed), 0))
         dt = cfg.time_step
-        steps = int(np.ceil(max(s.arrival.max(), self.others_horizon) / dt)) + 1
+        # a candidate that arrives after the cap (common.planner.sizes) is compared up to it
+        cap = self.geometry.time_cap
+        arrival = np.minimum(s.arrival, cap)
+        horizon = min(self.others_horizon, cap)
+        steps = int(np.ceil(max(arrival.max(), horizon) / dt)) + 1
         self.extend_others(steps)
         needed = separation_needed(self.others_radius, self.robot.safety_radius,
                                    s.speed[:, None], self.others_speed, cfg)       # (P, J)
         return temporal_kernels.temporal_pairs(
-            s.xs, s.ys, s.arc, s.speed, s.departure, s.arrival, self.others_x, self.others_y,
-            needed, self.others_reach, dt, self.others_horizon, _COARSE, _COARSE * _TOP)
+            s.xs, s.ys, s.arc, s.speed, s.departure, arrival, self.others_x, self.others_y,
+            needed, self.others_reach, dt, horizon, _COARSE, _COARSE * _TOP)
 
     def extend_others(self, steps: int) -> None:
         """self.others_x / others_y (J, >= steps): the other robots' positions at

@@ -22,6 +22,8 @@ REFINE = 8           # curvature refinement: sub-samples per sample interval
 _GRID = 0.02         # route seeds: finest grid step (m)
 _GRID_CELLS = 18000  # route seeds: the step grows so that the grid has at most about this many
 #                      cells (the paper's arena at 0.02 m); never beyond a quarter of the smallest rho
+_GRID_MOST_CELLS = 2_000_000    # route seeds: however small rho, at most about this many cells,
+_GRID_MOST_WORK = 2_000_000_000  # and cells x obstacle edges (their exact clearance)
 
 
 class ScenarioGeometry:
@@ -99,8 +101,19 @@ class ScenarioGeometry:
         10 x 10 m arena at 0.02 m took seconds per robot), never coarser than rho / 4."""
         ws = self.scenario.workspace
         rho = min(r.safety_radius for r in self.scenario.robots)
-        return float(min(max(_GRID, np.sqrt(ws.width * ws.height / _GRID_CELLS)),
-                         max(_GRID, 0.25 * rho)))
+        step = min(max(_GRID, np.sqrt(ws.width * ws.height / _GRID_CELLS)), max(_GRID, 0.25 * rho))
+        # a large arena with small robots: coarser, so that the grid stays within memory and
+        # its clearance within minutes (a coarse seed is a worse start, never an unsafe plan)
+        edges = max(1, sum(len(p) for p in self.scenario.obstacles))
+        area = ws.width * ws.height
+        return float(max(step, np.sqrt(area / _GRID_MOST_CELLS),
+                         np.sqrt(area * edges / _GRID_MOST_WORK)))
+
+    @cached_property
+    def time_cap(self) -> float:
+        """The latest instant (s) the temporal checks compare (common.planner.sizes)."""
+        from common.planner.sizes import time_grid_cap
+        return time_grid_cap(self.scenario)
 
     def guide(self, index: int) -> list[tuple[np.ndarray, np.ndarray]] | None:
         """Seed curves of robot `index` through free space: a list of (free points (n, 2),

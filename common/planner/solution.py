@@ -34,6 +34,7 @@ from common.planner.problem import RobotProblem
 from common.planner.scenario_geometry import ScenarioGeometry
 
 _CACHE = 4096  # entries per table; a run touches a few per robot and epoch
+_OWN_BYTES = 256 << 20   # and the own terms' positions at most this much (long time grids)
 
 
 def _key(curve: Curve) -> tuple:
@@ -79,6 +80,8 @@ class SolutionEvaluator:
         self.geometry = geometry
         self.dt = geometry.config.time_step
         self._own: dict[tuple, _Own] = {}
+        self._own_bytes = 0
+        self._time_cap = geometry.time_cap   # s: the last instant compared (sizes.time_grid_cap)
         self._pairs: dict[tuple, tuple[float, float, int]] = {}
         self._others: dict[tuple, tuple[float, float]] = {}   # other pairwise terms: a's, b's
         self._last_keys: list[tuple] = []
@@ -116,7 +119,7 @@ class SolutionEvaluator:
                 if others:
                     self._extra[a, b], self._extra[b, a] = self._other_pairs(
                         a, keys[a], b, keys[b], curves, others)
-        steps = math.ceil(max(o.arrival for o in own) / self.dt) + 1
+        steps = math.ceil(min(max(o.arrival for o in own), self._time_cap) / self.dt) + 1
         # each robot's pair terms summed in robot order (a cumulative sum runs in order; the
         # zero diagonal adds nothing), as the same sum over the pairs one at a time would
         pair_total = np.cumsum(head + (steps - k_both) * rest, axis=1)[:, -1] if n else []
@@ -135,13 +138,16 @@ class SolutionEvaluator:
             problem = RobotProblem(self.geometry, index, curve, {})
             e = problem.evaluate(problem.encoding.encode_at_reference(curve)[None, :])
             trajectory = self.geometry.trajectory(index, curve)
-            k_rest = math.ceil(trajectory.arrival / self.dt) + 1
+            k_rest = math.ceil(min(trajectory.arrival, self._time_cap) / self.dt) + 1
             positions = trajectory.position_at(self.dt * np.arange(k_rest))
             low, high = positions.min(axis=0), positions.max(axis=0)
             found = _Own(float(e.cost[0]), float(e.violation[0]), float(e.arrival[0]),
                          float(e.length[0]), positions,
                          (float(low[0]), float(low[1]), float(high[0]), float(high[1])))
-            _remember(self._own, (index, key), found)
+            self._own_bytes += found.positions.nbytes
+            while self._own and (len(self._own) >= _CACHE or self._own_bytes > _OWN_BYTES):
+                self._own_bytes -= self._own.pop(next(iter(self._own))).positions.nbytes
+            self._own[index, key] = found   # oldest first out, by count and by size
         return found
 
     def _pair(self, i: int, key_i: tuple, own_i: _Own, j: int, key_j: tuple, own_j: _Own

@@ -11,6 +11,8 @@ from typing import Any
 import numpy as np
 
 from common.curves.encoding import Curve
+from common.world import limits
+from common.world.document import shown
 from common.world.model import Scenario
 from common.curves.nurbs import knot_vector
 
@@ -103,14 +105,51 @@ def make_plan(scenario: Scenario, curves: list[Curve], lengths: list[float], *, 
 
 
 def _floats(value) -> np.ndarray:
-    return np.asarray(value, dtype=float)
+    array = np.asarray(value)
+    if array.dtype.kind not in "iuf":   # strings, booleans, ragged or mixed lists
+        raise ValueError("must be numbers (a list of them, or of [x, y] pairs)")
+    return array.astype(float)
+
+
+def _points(value) -> np.ndarray:
+    """Control points, at most `control_points` of them (the dense check's bases grow with
+    them)."""
+    if isinstance(value, list):
+        limits.check("control_points", len(value), "")
+    return _floats(value)
+
+
+def _number(value) -> float:
+    """A finite JSON number (not a string that reads as one)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"must be a number, got {shown(value)}")
+    result = float(value)
+    if not math.isfinite(result):
+        raise ValueError(f"must be finite, got {shown(value)}")
+    return result
+
+
+def _non_negative(value) -> float:
+    result = _number(value)
+    if result < 0:
+        raise ValueError(f"must be >= 0, got {shown(value)}")
+    return result
+
+
+def _speed(value) -> float:
+    result = _number(value)
+    cap = limits.limit("speed_m_s")
+    if not 0 < result <= cap:
+        raise ValueError(f"must be in (0, {limits.size_text(cap)}] m/s, got {shown(value)}")
+    return result
 
 
 def _degree(value) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value):
-        raise ValueError(f"must be an integer, got {value!r}")
+        raise ValueError(f"must be an integer, got {shown(value)}")
     if value < 2:
         raise ValueError("must be >= 2 (a degree-1 curve has corners, with no curvature bound)")
+    limits.check("degree", value, "")
     return int(value)
 
 
@@ -125,20 +164,41 @@ def _field(where: str, entry: dict, name: str, convert):
         raise PlanError(f"{where}.{name}: missing")
     try:
         return convert(entry[name])
-    except (TypeError, ValueError) as exc:
-        raise PlanError(f"{where}.{name}: {exc}") from exc
+    except limits.LimitError as exc:
+        raise PlanError(f"{where}.{name}: {exc.reason}") from None
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise PlanError(f"{where}.{name}: {exc}") from None
 
 
 def read_plan(path: str | os.PathLike) -> dict:
+    """A plan file, refused (PlanError) unless it is a mapp-plan/1 document every reader can
+    take: every field of the right type and range, its sizes within common.world.limits."""
     try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise PlanError(f"{path}: cannot read plan: {exc}") from exc
+        data = json.loads(limits.read_file(path, "plan_file_bytes"))
+    except limits.LimitError as exc:
+        raise PlanError(f"{path}: {exc}") from None
+    except RecursionError:
+        raise PlanError(f"{path}: cannot read plan: nested too deeply") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:   # ValueError: JSON, digits
+        raise PlanError(f"{path}: cannot read plan: {getattr(exc, 'strerror', None) or exc}") \
+            from None
+    try:
+        limits.check_document(data)
+    except limits.LimitError as exc:
+        raise PlanError(f"{path}: {exc}") from None
+    return check_plan(data, str(path))
+
+
+def check_plan(data: Any, path: str = "<plan>") -> dict:
+    """The checks of `read_plan` on a parsed document (a service's submission)."""
     if not isinstance(data, dict) or data.get("format") != PLAN_FORMAT:
         raise PlanError(f"{path}: format: expected {PLAN_FORMAT!r}")
     robots = data.get("robots")
     if not isinstance(robots, list) or not robots:
         raise PlanError(f"{path}: robots: expected a non-empty list")
+    reason = limits.exceeded("robots", len(robots))
+    if reason:
+        raise PlanError(f"{path}: robots: {reason}")
     if "scenario" in data and not isinstance(data["scenario"], dict):
         raise PlanError(f"{path}: scenario: expected the scenario as planned (a table)")
     ids = []
@@ -147,18 +207,20 @@ def read_plan(path: str | os.PathLike) -> dict:
         if not isinstance(r, dict):
             raise PlanError(f"{where}: expected an object")
         degree = _field(where, r, "degree", _degree)
+        points = _field(where, r, "control_points", _points)
         knots = _field(where, r, "knots", _floats)
-        points = _field(where, r, "control_points", _floats)
         weights = _field(where, r, "weights", _floats)
-        speed = _field(where, r, "speed", float)
+        speed = _field(where, r, "speed", _speed)
         ids.append(_field(where, r, "id", _identifier))
-        for optional in ("length", "travel_time"):
-            if r.get(optional) is not None and not np.isfinite(_field(where, r, optional, float)):
-                raise PlanError(f"{where}.{optional}: must be finite")
+        for optional in ("length", "travel_time"):   # metres, seconds
+            if r.get(optional) is not None:
+                _field(where, r, optional, _non_negative)
         if r.get("departure") is not None:
-            departure = _field(where, r, "departure", float)
-            if not (np.isfinite(departure) and departure >= 0.0):
-                raise PlanError(f"{where}.departure: must be a finite number >= 0 (seconds)")
+            try:
+                _non_negative(r["departure"])
+            except ValueError as exc:
+                raise PlanError(f"{where}.departure: must be a finite number >= 0 (seconds): "
+                                f"{exc}") from None
         n = len(weights)
         if (weights.ndim != 1 or points.shape != (n, 2) or knots.shape != (n + degree + 1,)
                 or degree >= n or not np.all(np.isfinite(points))

@@ -11,9 +11,13 @@ once it arrives; the separation check covers every instant until the last robot 
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from common.plans.plan import PlanError
+from common.world import limits
 
 from common.world.obstacle_field import ObstacleField
 from common.world.model import Robot, Scenario
@@ -24,6 +28,10 @@ POSITION_TOL = 1e-6      # m, start/goal position
 HEADING_TOL = 1e-3       # rad
 DISTANCE_TOL = 1e-9      # m, below the required clearance / separation
 TIME_STEP_MOTION = 1e-3  # m: the relative motion of two robots between checked instants
+
+
+class PlanTooLarge(PlanError):
+    """A plan whose dense check would allocate beyond common.world.limits."""
 
 
 @dataclass(frozen=True)
@@ -188,37 +196,99 @@ def _check_clearance_and_curvature(rep: ValidationReport, dc: DenseCurve,
              float((ratio[k] - 1.0) * r.omega_max / dc.speed))
 
 
+_CHUNK_POSITIONS = 4_000_000   # robots x instants held at once by the pair check
+_WINDOW = 256                  # instants per window of the pair check's boxes
+
+
+def _pair_grid(curves: list[DenseCurve]) -> tuple[float, int]:
+    """The pair check's time step (the fastest robot moves TIME_STEP_MOTION / 2 in it) and its
+    number of instants, until the last robot arrives; PlanTooLarge beyond the limits."""
+    horizon = max(c.arrival for c in curves)
+    vmax = max(c.speed for c in curves)
+    dt = TIME_STEP_MOTION / (2.0 * vmax)
+    steps = math.ceil(min((horizon + dt) / dt, 1e18))   # len(np.arange(0, horizon + dt, dt))
+    cause = f"a plan of {horizon:.6g} s at {vmax:.4g} m/s"
+    reason = (limits.exceeded("dense_instants", steps, cause)
+              or limits.exceeded("dense_robot_instants", len(curves) * steps,
+                                 f"{len(curves)} robots x {limits.size_text(steps)} instants ("
+                                 f"{cause})"))
+    if reason:
+        raise PlanTooLarge(f"robots: {reason}")
+    return dt, steps
+
+
 def _check_pairs(rep: ValidationReport, curves: list[DenseCurve]):
     # A speed outside the robot's bounds is already a violation; a tiny one would also make the
     # time grid below (spacing set by the fastest robot, length by the slowest) huge.
     curves = [c for c in curves if _speed_in_bounds(c)]
     if len(curves) < 2:
         return
-    horizon = max(c.arrival for c in curves)
-    vmax = max(c.speed for c in curves)
-    dt = TIME_STEP_MOTION / (2.0 * vmax)
-    t = np.arange(0.0, horizon + dt, dt)
-    pos = [c.position_at(t) for c in curves]
-    for i in range(len(curves)):
-        for j in range(i + 1, len(curves)):
-            a, b = curves[i], curves[j]
-            gap = pos[i] - pos[j]
-            certified = np.hypot(gap[:, 0], gap[:, 1]) - 0.5 * (a.speed + b.speed) * dt
-            k = int(np.argmin(certified))
-            rep.min_separation = min(rep.min_separation, float(certified[k]))
-            need = a.robot.safety_radius + b.robot.safety_radius
-            if certified[k] < need - DISTANCE_TOL:
-                ids = (a.robot.id, b.robot.id)
-                rep.violations.append(Violation(
-                    "separation", ids, f"{ids[0]}-{ids[1]}: separation {certified[k]:.4f} m < "
-                    f"{need:.4f} m at t = {t[k]:.2f} s near ({pos[i][k, 0]:.3f}, "
-                    f"{pos[i][k, 1]:.3f})",
-                    (float(0.5 * (pos[i][k, 0] + pos[j][k, 0])),
-                     float(0.5 * (pos[i][k, 1] + pos[j][k, 1]))),
-                    float(t[k]), float(need - certified[k])))
+    dt, steps = _pair_grid(curves)
+    n = len(curves)
+    ii, jj = np.triu_indices(n, 1)
+    need = np.array([a.robot.safety_radius + b.robot.safety_radius
+                     for a, b in ((curves[i], curves[j]) for i, j in zip(ii, jj))])
+    slack = np.array([0.5 * (curves[i].speed + curves[j].speed) * dt for i, j in zip(ii, jj)])
+    best = np.full(len(ii), np.inf)        # each pair's smallest certified distance so far
+    at = np.zeros(len(ii), dtype=np.int64)  # and its instant
+    chunk = max(_WINDOW, _CHUNK_POSITIONS // n // _WINDOW * _WINDOW)
+    for k0 in range(0, steps, chunk):
+        t = dt * np.arange(k0, min(steps, k0 + chunk))
+        pos = np.stack([c.position_at(t) for c in curves])                       # (N, W, 2)
+        _chunk_pairs(pos, k0, ii, jj, need, slack, best, at, rep)
+    rep.min_separation = min(rep.min_separation, float(best.min()))
+    for p in np.flatnonzero(best < need - DISTANCE_TOL):
+        a, b = curves[ii[p]], curves[jj[p]]
+        k = int(at[p])
+        pa, pb = a.position_at(np.array([dt * k]))[0], b.position_at(np.array([dt * k]))[0]
+        ids = (a.robot.id, b.robot.id)
+        rep.violations.append(Violation(
+            "separation", ids, f"{ids[0]}-{ids[1]}: separation {best[p]:.4f} m < "
+            f"{need[p]:.4f} m at t = {dt * k:.2f} s near ({pa[0]:.3f}, {pa[1]:.3f})",
+            (float(0.5 * (pa[0] + pb[0])), float(0.5 * (pa[1] + pb[1]))),
+            float(dt * k), float(need[p] - best[p])))
+
+
+def _chunk_pairs(pos, k0, ii, jj, need, slack, best, at, rep) -> None:
+    """One chunk of instants of the pair check. A window of instants where two robots' boxes
+    are farther apart than both the pair's required distance and the smallest distance found
+    so far can neither hold a violation nor lower the minimum: it is not compared instant by
+    instant. So each pair's minimum, where it is below its required distance, and the overall
+    minimum are those of the full comparison."""
+    n, w = pos.shape[:2]
+    windows = -(-w // _WINDOW)
+    padded = np.concatenate([pos, np.repeat(pos[:, -1:], windows * _WINDOW - w, axis=1)], axis=1)
+    blocks = padded.reshape(n, windows, _WINDOW, 2)
+    low, high = blocks.min(axis=2), blocks.max(axis=2)                         # (N, S, 2)
+    gap = np.maximum(0.0, np.maximum(low[ii] - high[jj], low[jj] - high[ii]))  # (P, S, 2)
+    bound = np.hypot(gap[..., 0], gap[..., 1]) - slack[:, None]                # (P, S)
+    floor = min(rep.min_separation, float(best.min()))
+    near = bound < np.maximum(need, floor)[:, None]
+    for p in np.flatnonzero(near.any(axis=1)):
+        rows = np.repeat(near[p], _WINDOW)[:w]
+        idx = np.flatnonzero(rows)
+        d = pos[ii[p], idx] - pos[jj[p], idx]
+        certified = np.hypot(d[:, 0], d[:, 1]) - slack[p]
+        k = int(np.argmin(certified))
+        if certified[k] < best[p]:
+            best[p], at[p] = certified[k], k0 + idx[k]
+
+
+def clearance_work(scenario: Scenario) -> str | None:
+    """Why the dense clearance check of `scenario`'s plans is beyond its limit (every dense
+    sample of every robot against every obstacle edge), or None."""
+    edges = sum(len(p) for p in scenario.obstacles)
+    n = len(scenario.robots)
+    return limits.exceeded("dense_clearance_work", n * DENSE_SAMPLES * edges,
+                           f"{n} robots x {DENSE_SAMPLES} samples x {edges:,} obstacle edges")
 
 
 def validate_plan(plan: dict, scenario: Scenario) -> ValidationReport:
+    """The dense check of `plan` against `scenario`; PlanTooLarge, before anything is
+    allocated, for a check beyond common.world.limits."""
+    reason = clearance_work(scenario)
+    if reason:
+        raise PlanTooLarge(f"obstacles: {reason}")
     rep = ValidationReport()
     entries = {r["id"]: r for r in plan["robots"]}
     missing = [r.id for r in scenario.robots if r.id not in entries]
@@ -236,3 +306,12 @@ def validate_plan(plan: dict, scenario: Scenario) -> ValidationReport:
                 curves.append(dc)
     _check_pairs(rep, curves)
     return rep
+
+
+def run_violations(plan: dict, scenario: Scenario) -> list[Violation]:
+    """The violations of `validate_plan`, for a run's verdict: a plan too large to check
+    (PlanTooLarge) cannot be called feasible, and gets one violation of kind `limit`."""
+    try:
+        return validate_plan(plan, scenario).violations
+    except PlanTooLarge as exc:
+        return [Violation("limit", scenario.robot_ids, f"the dense check cannot run: {exc}")]

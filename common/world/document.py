@@ -70,13 +70,13 @@ def number(file: str, field: str, value: Any) -> float:
     except OverflowError:
         raise ScenarioError(file, field, "number too large") from None
     if not math.isfinite(result):
-        raise ScenarioError(file, field, f"must be finite, got {value!r}")
+        raise ScenarioError(file, field, f"must be finite, got {shown(value)}")
     return result
 
 
 def integer(file: str, field: str, value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
-        raise ScenarioError(file, field, f"must be an integer, got {type_name(value)} {value!r}")
+        raise ScenarioError(file, field, f"must be an integer, got {type_name(value)} {shown(value)}")
     return value
 
 
@@ -136,5 +136,14 @@ def boolean(file: str, field: str, value: Any) -> bool:
 def read(file: str, field: str, value: Any, spec: Spec) -> Any:
     result = spec.kind(file, field, value)
     if not spec.ok(result):
-        raise ScenarioError(file, field, f"{spec.rule}, got {value!r}")
+        raise ScenarioError(file, field, f"{spec.rule}, got {shown(value)}")
     return result
+
+
+def shown(value: Any, width: int = 60) -> str:
+    """repr(value) cut to `width` characters, for messages about hostile values."""
+    try:
+        text = repr(value)
+    except (ValueError, RecursionError):   # an integer too long to print, a deep list
+        return f"<{type_name(value)}>"
+    return text if len(text) <= width else text[: width - 3] + "..."

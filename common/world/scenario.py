@@ -22,6 +22,7 @@ from shapely.geometry import LinearRing, Point, Polygon
 
 from common.ros2.names import RosNameError, check_namespace
 from common.world import document as doc
+from common.world import limits
 from common.world.document import ScenarioError
 from common.world.model import (
     PLANNER_FIELDS,
@@ -90,7 +91,9 @@ def _read_document(path: Path, file: str) -> dict[str, Any]:
             )
         raise ScenarioError(file, "<file>", "unknown file type (expected .toml or .json)")
     try:
-        raw = path.read_bytes()
+        raw = limits.read_file(path, "scenario_file_bytes")
+    except limits.LimitError as exc:
+        raise ScenarioError(file, exc.field, exc.reason) from None
     except OSError as exc:
         raise ScenarioError(file, "<file>", f"cannot read file: {exc.strerror or exc}") from None
     try:
@@ -105,6 +108,8 @@ def _read_document(path: Path, file: str) -> dict[str, Any]:
         raise ScenarioError(file, "<file>", f"invalid JSON: {exc}") from None
     except RecursionError:
         raise ScenarioError(file, "<file>", "document nested too deeply") from None
+    except ValueError as exc:   # an integer of more digits than Python converts
+        raise ScenarioError(file, "<file>", f"invalid {suffix[1:].upper()}: {exc}") from None
     if not isinstance(data, dict):
         raise ScenarioError(file, "<root>", f"must be a table/object, got {doc.type_name(data)}")
     return data
@@ -175,7 +180,12 @@ def scenario_from_dict(
 
     `default_name` is used when the document has no ``name`` (load_scenario passes the stem).
     """
+    try:   # depth, list lengths, integer sizes: before anything reads the document
+        limits.check_document(data)
+    except limits.LimitError as exc:
+        raise ScenarioError(file, exc.field, exc.reason) from None
     top = doc.table(file, "", data, _TOP_KEYS)
+    limits.check_scenario_sizes(file, top)
     if "name" in top:
         name = doc.string(file, "name", top["name"])
         if not name.strip():
@@ -184,10 +194,14 @@ def scenario_from_dict(
         name = default_name if default_name is not None else _name_from_file(file)
 
     workspace = _workspace(file, doc.require(file, "", top, "workspace"))
+    limits.check_workspace(file, workspace)
     defaults = _robot_defaults(file, top.get("robot_defaults", {}))
     obstacles = _obstacles(file, top.get("obstacles", []))
+    limits.check_obstacle_extent(file, obstacles, workspace)
     robots = _robots(file, doc.require(file, "", top, "robots"), defaults)
+    limits.check_robots(file, robots, workspace)
     planner = _planner(file, top.get("planner", {}))
+    limits.check_planner(file, planner, workspace)
 
     polygons = [Polygon(poly) for poly in obstacles]
     for i, robot in enumerate(robots):

@@ -12,7 +12,9 @@ from common.planner.constraints import boxes_apart, separation_needed
 from common.compiled import njit
 from common.planner.problem import RobotProblem
 from common.planner.messages import InitialSeed
+from common.planner import sizes as run_sizes
 from common.planner.scenario_geometry import ScenarioGeometry
+from common.world import limits
 
 _PLAN_SPEEDS = 6           # speeds per route seed, v_max down to v_min
 _PLAN_WAITS = (0.0, 0.5, 1.0)  # departures, in units of the team's typical travel time
@@ -134,7 +136,7 @@ def pair_conflicts(xi, yi, xj, yj, need, boxes_i, boxes_j, width):
 def _make_seed_plan(geometry: ScenarioGeometry) -> SeedPlan | None:
     scenario = geometry.scenario
     n = len(scenario.robots)
-    if n < 2:
+    if n < 2 or run_sizes.seed_plan_skipped(scenario):
         return None
     if scenario.obstacles:
         routes = [geometry.guide(i) for i in range(n)]
@@ -144,6 +146,8 @@ def _make_seed_plan(geometry: ScenarioGeometry) -> SeedPlan | None:
         return None
     options, costs, bad = _options(geometry, routes)
     conflict = _conflicts(geometry, options)
+    if conflict is None:
+        return None
     sizes = [len(o) for o in options]
     if int(np.prod(sizes, dtype=float)) <= _PLAN_EXHAUSTIVE:
         choice = _choose_exhaustively(sizes, costs, bad, conflict)
@@ -181,14 +185,17 @@ def _options(geometry: ScenarioGeometry, routes):
     return options, costs, bad
 
 
-def _conflicts(geometry: ScenarioGeometry, options) -> dict:
+def _conflicts(geometry: ScenarioGeometry, options) -> dict | None:
     """(i, j) -> (O_i, O_j) booleans: whether option k of i and option l of j come closer
-    than their separation at some instant."""
+    than their separation at some instant; None if the table is beyond its limit."""
     robots, cfg = geometry.scenario.robots, geometry.config
     trajectories = [[geometry.trajectory(i, c) for c in opts] for i, opts in enumerate(options)]
     dt = cfg.time_step
     horizon = max(t.arrival for ts in trajectories for t in ts)
-    times = dt * np.arange(int(np.ceil(horizon / dt)) + 1)
+    steps = int(np.ceil(horizon / dt)) + 1
+    if limits.exceeded("seed_plan_positions", sum(map(len, options)) * steps):
+        return None   # routes longer than sizes.seed_plan_positions estimated: no seed plan
+    times = dt * np.arange(steps)
     where = [np.stack([t.position_at(times) for t in ts]) for ts in trajectories]  # (O, K, 2)
     wx = [np.ascontiguousarray(w[..., 0]) for w in where]                          # (O, K)
     wy = [np.ascontiguousarray(w[..., 1]) for w in where]
