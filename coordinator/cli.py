@@ -69,7 +69,7 @@ def cmd_scenarios() -> int:
 
 
 def cmd_validate(args) -> int:
-    from common.plans.validate import PlanTooLarge, validate_plan
+    from common.plans.validate import PlanUncheckable, validate_plan
     try:
         plan = read_plan(args.plan)
         if args.scenario:
@@ -80,7 +80,7 @@ def cmd_validate(args) -> int:
             scenario = scenario_from_dict(plan["scenario"], file=f"{args.plan} (scenario)")
         try:
             report = validate_plan(plan, scenario)
-        except PlanTooLarge as exc:   # raised before the time grid is allocated
+        except PlanUncheckable as exc:   # raised before the time grid is allocated
             raise PlanError(f"{args.plan}: {exc}") from None
     except (PlanError, ScenarioError) as exc:
         print(f"mapp validate: {exc}", file=sys.stderr)

@@ -56,8 +56,10 @@ def cmd_import(args) -> int:
             doc, header = import_rosmap(source, Path(args.robots), unknown=args.unknown,
                                         exact_thresholds=args.exact_thresholds)
             blame = f"{source} with {args.robots}"
-        text = toml_text(doc, header)
-        try:   # what the planner will read: the written text, loaded as a scenario
+        try:   # what the planner will read: the document (junk from the robots file is
+            # refused by field here), then the written text, loaded as a scenario
+            scenario_from_dict(doc, file=blame)
+            text = toml_text(doc, header)
             scenario = scenario_from_dict(tomllib.loads(text), file=blame)
         except ScenarioError as exc:
             print(f"mapp import: the imported scenario is not plannable: {exc}", file=sys.stderr)

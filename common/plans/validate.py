@@ -30,8 +30,10 @@ DISTANCE_TOL = 1e-9      # m, below the required clearance / separation
 TIME_STEP_MOTION = 1e-3  # m: the relative motion of two robots between checked instants
 
 
-class PlanTooLarge(PlanError):
-    """A plan whose dense check would allocate beyond common.world.limits."""
+class PlanUncheckable(PlanError):
+    """A plan the dense check does not take: its check would be beyond common.world.limits
+    (time grid, clearance work), or its control points lie farther from the workspace than
+    the workspace may be wide (what would overflow)."""
 
 
 @dataclass(frozen=True)
@@ -202,7 +204,7 @@ _WINDOW = 256                  # instants per window of the pair check's boxes
 
 def _pair_grid(curves: list[DenseCurve]) -> tuple[float, int]:
     """The pair check's time step (the fastest robot moves TIME_STEP_MOTION / 2 in it) and its
-    number of instants, until the last robot arrives; PlanTooLarge beyond the limits."""
+    number of instants, until the last robot arrives; PlanUncheckable beyond the limits."""
     horizon = max(c.arrival for c in curves)
     vmax = max(c.speed for c in curves)
     dt = TIME_STEP_MOTION / (2.0 * vmax)
@@ -213,7 +215,7 @@ def _pair_grid(curves: list[DenseCurve]) -> tuple[float, int]:
                                  f"{len(curves)} robots x {limits.size_text(steps)} instants ("
                                  f"{cause})"))
     if reason:
-        raise PlanTooLarge(f"robots: {reason}")
+        raise PlanUncheckable(f"robots: {reason}")
     return dt, steps
 
 
@@ -283,12 +285,32 @@ def clearance_work(scenario: Scenario) -> str | None:
                            f"{n} robots x {DENSE_SAMPLES} samples x {edges:,} obstacle edges")
 
 
+def _check_reach(plan: dict, scenario: Scenario) -> None:
+    ws, reach = scenario.workspace, limits.limit("workspace_m")
+    for i, entry in enumerate(plan["robots"]):
+        points = np.asarray(entry["control_points"], dtype=float)
+        if not points.size:
+            continue
+        out = float(np.max([ws.xmin - points[:, 0], points[:, 0] - ws.xmax,
+                            ws.ymin - points[:, 1], points[:, 1] - ws.ymax]))
+        if out > reach:
+            raise PlanUncheckable(f"robots[{i}].control_points: a control point lies "
+                                  f"{limits.size_text(out)} m outside the workspace; the limit "
+                                  f"is {limits.size_text(reach)} m")
+
+
 def validate_plan(plan: dict, scenario: Scenario) -> ValidationReport:
-    """The dense check of `plan` against `scenario`; PlanTooLarge, before anything is
+    """The dense check of `plan` against `scenario`; PlanUncheckable, before anything is
     allocated, for a check beyond common.world.limits."""
     reason = clearance_work(scenario)
     if reason:
-        raise PlanTooLarge(f"obstacles: {reason}")
+        raise PlanUncheckable(f"obstacles: {reason}")
+    _check_reach(plan, scenario)
+    with np.errstate(all="ignore"):   # a non-finite sample is a violation ("curve") itself
+        return _validate(plan, scenario)
+
+
+def _validate(plan: dict, scenario: Scenario) -> ValidationReport:
     rep = ValidationReport()
     entries = {r["id"]: r for r in plan["robots"]}
     missing = [r.id for r in scenario.robots if r.id not in entries]
@@ -310,8 +332,8 @@ def validate_plan(plan: dict, scenario: Scenario) -> ValidationReport:
 
 def run_violations(plan: dict, scenario: Scenario) -> list[Violation]:
     """The violations of `validate_plan`, for a run's verdict: a plan too large to check
-    (PlanTooLarge) cannot be called feasible, and gets one violation of kind `limit`."""
+    (PlanUncheckable) cannot be called feasible, and gets one violation of kind `limit`."""
     try:
         return validate_plan(plan, scenario).violations
-    except PlanTooLarge as exc:
+    except PlanUncheckable as exc:
         return [Violation("limit", scenario.robot_ids, f"the dense check cannot run: {exc}")]
