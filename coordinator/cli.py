@@ -109,6 +109,11 @@ def cmd_run(args) -> int:
         from .ros2 import run_settings
         ros2 = run_settings(args, scenario)
         track = track_settings(args)
+        from .transports import transport
+        refusal = getattr(transport(args.transport), "refusal", None)
+        problem = refusal(scenario, args, track) if refusal else None
+        if problem:   # e.g. more worker processes than this machine holds
+            raise ScenarioError(str(args.scenario), "robots", problem)
     except ScenarioError as exc:
         print(f"mapp run: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -91,3 +91,24 @@ class AgentSupervisor:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait(timeout=5.0)
+
+
+def workers_problem(count: int) -> str | None:
+    """Why `count` local worker processes are more than this machine's memory holds (each
+    about the limit `local_worker_bytes`: an agent took 182 MB on 2026-12-22; three quarters
+    of the memory at most), or None."""
+    from common.world import limits
+    each = limits.limit("local_worker_bytes")
+    try:
+        with open("/proc/meminfo") as info:
+            total = next(int(line.split()[1]) * 1024 for line in info
+                         if line.startswith("MemTotal:"))
+    except (OSError, StopIteration, ValueError):
+        return None
+    room = int(0.75 * total // each) if each > 0 else count
+    if count <= room:
+        return None
+    return (f"{count} local worker processes (an agent per robot, and a tracker per robot when "
+            f"tracked) of about {each / 2 ** 20:.0f} MB each are more than this machine's "
+            f"{total / 2 ** 30:.1f} GB hold ({room}); plan with --transport inprocess (and "
+            "--no-track), or start the cluster roles on several machines")

@@ -105,8 +105,8 @@ def tracking_size_problem(n: int, t_max: float) -> str | None:
     from common.world import limits
     steps = t_max / DEFAULT_DT
     cause = f"{n} robots x {limits.size_text(round(steps))} steps of {DEFAULT_DT:g} s"
-    reason = (limits.exceeded("tracked_robot_steps", n * steps, cause)
-              or limits.exceeded("tracked_pair_steps", n * (n - 1) / 2 * steps, cause))
+    reason = (limits.exceeded("tracked_robot_steps", n * steps, cause, "make")
+              or limits.exceeded("tracked_pair_steps", n * (n - 1) / 2 * steps, cause, "make"))
     return reason and f"{reason} (--no-track plans without tracking)"
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from benchmarks.fuzz import Faces
@@ -94,6 +94,40 @@ def mutate(data, doc, rounds: int = 3):
     return doc
 
 
+def rescale(data, doc):
+    """A scenario that stays plannable but grows: the world scaled (a 1 km arena), the robots
+    slowed, or more robots on a grid (ids unique)."""
+    op = data.draw(st.sampled_from(["world", "slow", "team", "none"]), label="rescale")
+    if op == "world":
+        k = data.draw(st.sampled_from([10.0, 300.0, 3000.0]), label="factor")
+        ws = doc["workspace"]
+        for key in ws:
+            ws[key] *= k
+        for ob in doc.get("obstacles", []):
+            ob["polygon"] = [[k * x, k * y] for x, y in ob["polygon"]]
+        for r in doc["robots"]:
+            r["start"] = [k * r["start"][0], k * r["start"][1], r["start"][2]]
+            r["goal"] = [k * r["goal"][0], k * r["goal"][1], r["goal"][2]]
+    elif op == "slow":
+        k = data.draw(st.sampled_from([0.1, 0.01]), label="factor")
+        defaults = doc.setdefault("robot_defaults", {})
+        for key, value in (("v_min", 0.05), ("v_pref", 0.1), ("v_max", 0.1)):
+            defaults[key] = k * defaults.get(key, value)
+        for r in doc["robots"]:
+            for key in ("v_min", "v_pref", "v_max"):
+                r.pop(key, None)
+    elif op == "team":
+        count = data.draw(st.sampled_from([10, 40, 150]), label="robots")
+        ws = doc["workspace"]
+        side = int(np.ceil(np.sqrt(count)))
+        xs = np.linspace(ws["xmin"], ws["xmax"], side + 2)[1:-1]
+        ys = np.linspace(ws["ymin"], ws["ymax"], side + 2)[1:-1]
+        doc["robots"] = [{"id": f"t{k}", "start": [float(xs[k % side]), float(ys[k // side]), 0.0],
+                          "goal": [float(xs[-1 - k % side]), float(ys[-1 - k // side]), 0.0]}
+                         for k in range(count)]
+    return doc
+
+
 def _json(doc) -> str:
     return json.dumps(doc)   # NaN and infinity written as JSON's non-standard tokens
 
@@ -112,6 +146,7 @@ def refusal_line(stderr: str) -> str:
 def check(outcome, allowed) -> None:
     """The case ended as a user may see a command end (module docstring)."""
     problem = outcome.problem()
+    event(f"{outcome.argv[0]}: {problem.split(':')[0] if problem else f'exit {outcome.code}'}")
     assert problem is None, f"{outcome.argv}: {problem}"
     assert outcome.code in allowed, f"{outcome.argv}: exit {outcome.code}\n{outcome.stderr}"
     assert "Traceback" not in outcome.stderr, outcome.stderr
@@ -140,7 +175,9 @@ SCENARIOS = [tomllib.loads(builtin_path(n).read_text()) for n in builtin_names()
 @FUZZ
 @given(data=st.data())
 def test_run_ends_in_a_plan_or_a_refusal(faces, room, data):
-    doc = mutate(data, copy.deepcopy(data.draw(st.sampled_from(SCENARIOS), label="base")))
+    doc = rescale(data, copy.deepcopy(data.draw(st.sampled_from(SCENARIOS), label="base")))
+    if data.draw(st.booleans(), label="mutate"):
+        doc = mutate(data, doc)
     path = room / "scenario.json"
     path.write_text(_json(doc))
     flags = data.draw(st.sampled_from([[], ["--seed", str(10 ** 30)], ["--epochs", "0"],

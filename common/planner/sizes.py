@@ -81,7 +81,7 @@ def check_run(scenario: Scenario, file: str) -> None:
         k = time_samples(scenario)
         reason = (limits.exceeded("time_samples", k, cause)
                   or limits.exceeded("robot_instants", n * k, f"{n} robots x {limits.size_text(k)}"
-                                                          f" instants ({cause})"))
+                                                          f" instants ({cause})", "make"))
         if reason:
             raise ScenarioError(file, field, reason + "; a larger time_step or v_min shortens "
                                                       "it")
@@ -110,5 +110,5 @@ def seed_plan_skipped(scenario: Scenario) -> str | None:
     """Why the seed plan is left out of this scenario's run, or None: its conflict table would
     be beyond `seed_plan_positions` (the run then starts as with seed_plan = false)."""
     reason = limits.exceeded("seed_plan_positions", seed_plan_positions(scenario),
-                             f"{len(scenario.robots)} robots' options")
+                             f"the options of {len(scenario.robots)} robots", "make")
     return reason and f"the seed plan (planner setting seed_plan) is left out: {reason}"

@@ -213,7 +213,7 @@ def _pair_grid(curves: list[DenseCurve]) -> tuple[float, int]:
     reason = (limits.exceeded("dense_instants", steps, cause)
               or limits.exceeded("dense_robot_instants", len(curves) * steps,
                                  f"{len(curves)} robots x {limits.size_text(steps)} instants ("
-                                 f"{cause})"))
+                                 f"{cause})", "make"))
     if reason:
         raise PlanUncheckable(f"robots: {reason}")
     return dt, steps
@@ -282,7 +282,7 @@ def clearance_work(scenario: Scenario) -> str | None:
     edges = sum(len(p) for p in scenario.obstacles)
     n = len(scenario.robots)
     return limits.exceeded("dense_clearance_work", n * DENSE_SAMPLES * edges,
-                           f"{n} robots x {DENSE_SAMPLES} samples x {edges:,} obstacle edges")
+                           f"{n} robots x {DENSE_SAMPLES} samples x {edges:,} obstacle edges", "make")
 
 
 def _check_reach(plan: dict, scenario: Scenario) -> None:

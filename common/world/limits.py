@@ -49,6 +49,8 @@ LIMITS: dict[str, Limit] = {
     "map_cells": Limit(25_000_000, "the map", "cells"),
     "plain_pgm_pixels": Limit(4_000_000, "a plain (P2, text) PGM image", "pixels"),
     "map_outline_edges": Limit(100_000, "the outline of the map's blocked cells", "cell edges"),
+    # `mapp run`'s worker processes on this machine (coordinator.local.workers_problem)
+    "local_worker_bytes": Limit(200 << 20, "a local worker process", "bytes"),
     # what a run or a check allocates (common.planner.sizes, common.plans.validate)
     "time_samples": Limit(10_000_000, "the planner's time grid", "instants"),
     "robot_instants": Limit(30_000_000, "the planner's positions of all robots",
@@ -105,14 +107,15 @@ def size_text(x: float) -> str:
     return f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}"
 
 
-def exceeded(name: str, size: float, cause: str = "") -> str | None:
-    """The reason why `size` of quantity `name` is refused, or None within the limit."""
+def exceeded(name: str, size: float, cause: str = "", verb: str = "makes") -> str | None:
+    """The reason why `size` of quantity `name` is refused, or None within the limit:
+    "{cause} {verb} {quantity} {size}; the limit is {limit}"."""
     cap = limit(name)
     if size <= cap:
         return None
     spec = LIMITS[name]
     unit = f" {spec.unit}" if spec.unit else ""
-    lead = f"{cause} makes {spec.what}" if cause else f"{spec.what}:"
+    lead = f"{cause} {verb} {spec.what}" if cause else f"{spec.what}:"
     return f"{lead} {size_text(size)}{unit}; the limit is {size_text(cap)}"
 
 

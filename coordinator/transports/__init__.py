@@ -3,6 +3,8 @@
 A transport module has `HELP` (a line for --help) and `run(scenario, args, progress, started,
 out, track, ros2) -> RunResult`: it plans and tracks one run through
 `coordinator.pipeline.run_pipeline` with pools of its own (an `AgentPool` and a `TrackerPool`).
+It may have `refusal(scenario, args, track) -> str | None`: why it cannot run this scenario on
+this machine (asked before anything starts; `mapp run` exits 2 with it).
 A new transport is a new module here; nothing else names it. Every `mapp` command lists the
 transports, so a module imports only the standard library at its top (the rest inside `run`);
 a module whose name starts with `_` is not a transport.

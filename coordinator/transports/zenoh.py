@@ -10,6 +10,12 @@ from pathlib import Path
 HELP = "agent processes over zenoh (default)"
 
 
+def refusal(scenario, args, track) -> str | None:
+    """More agent and tracker processes than this machine's memory holds."""
+    from coordinator.local import workers_problem
+    return workers_problem(len(scenario.robots) * (1 if track is None else 2))
+
+
 def run(scenario, args, progress, started: float, out: Path, track, ros2):
     """Agent (and tracker) processes on a local zenoh router, or the one at --connect."""
     return run_embedded(scenario, progress, started, out, args.agent_wait, track,

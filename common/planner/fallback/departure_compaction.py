@@ -18,6 +18,7 @@ import dataclasses
 import numpy as np
 
 from common.plans.validate import dense_curve
+from common.world import limits
 from common.world.model import Scenario
 
 COMPACT_STEP = 0.5      # s between the departures tried
@@ -31,6 +32,9 @@ def compact_departures(scenario: Scenario, entries: list[dict], fixed: set[int])
     robots = scenario.robots
     curves = [dense_curve(r, e) for r, e in zip(robots, entries)]
     horizon = max(c.arrival for c in curves)
+    steps = np.ceil((horizon + 2 * TIME_STEP) / TIME_STEP)
+    if limits.exceeded("robot_instants", len(curves) * steps):
+        return entries   # one robot after another, many of them: too long to compact
     t = np.arange(0.0, horizon + 2 * TIME_STEP, TIME_STEP)
     pos = [c.position_at(t) for c in curves]
     order = sorted((i for i in range(len(robots)) if i not in fixed),
