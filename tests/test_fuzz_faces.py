@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import HealthCheck, currently_in_test_context, event, given, settings
 from hypothesis import strategies as st
 
 from benchmarks.fuzz import Faces
@@ -146,7 +146,8 @@ def refusal_line(stderr: str) -> str:
 def check(outcome, allowed) -> None:
     """The case ended as a user may see a command end (module docstring)."""
     problem = outcome.problem()
-    event(f"{outcome.argv[0]}: {problem.split(':')[0] if problem else f'exit {outcome.code}'}")
+    if currently_in_test_context():   # statistics: --hypothesis-show-statistics
+        event(f"{outcome.argv[0]}: {problem.split(':')[0] if problem else f'exit {outcome.code}'}")
     assert problem is None, f"{outcome.argv}: {problem}"
     assert outcome.code in allowed, f"{outcome.argv}: exit {outcome.code}\n{outcome.stderr}"
     assert "Traceback" not in outcome.stderr, outcome.stderr

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from common.world import limits
 from common.planner.coevolution import Coevolution, EpochRecord
 from common.planner.messages import SharedCurve
 from common.curves.encoding import Curve
@@ -39,9 +40,11 @@ def to_dict(coevo: Coevolution) -> dict:
 def load(path: Path, scenario: Scenario) -> Coevolution:
     """The coordinator's state from `path`; the scenario must be the one that was planned."""
     try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise CheckpointError(f"{path}: cannot read checkpoint: {exc}") from exc
+        data = json.loads(limits.read_file(path, "plan_file_bytes"))
+    except limits.LimitError as exc:
+        raise CheckpointError(f"{path}: {exc}") from None
+    except (OSError, ValueError, RecursionError) as exc:   # ValueError: JSON, UTF-8, digits
+        raise CheckpointError(f"{path}: cannot read checkpoint: {str(exc)[:200]}") from None
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path}: not a {CHECKPOINT_FORMAT} file")
     if data.get("scenario") != scenario.to_dict():

@@ -282,7 +282,8 @@ def clearance_work(scenario: Scenario) -> str | None:
     edges = sum(len(p) for p in scenario.obstacles)
     n = len(scenario.robots)
     return limits.exceeded("dense_clearance_work", n * DENSE_SAMPLES * edges,
-                           f"{n} robots x {DENSE_SAMPLES} samples x {edges:,} obstacle edges", "make")
+                           f"{n} robots x {DENSE_SAMPLES} samples x {edges:,} obstacle edges",
+                           "make")
 
 
 def _check_reach(plan: dict, scenario: Scenario) -> None:

@@ -76,7 +76,8 @@ def number(file: str, field: str, value: Any) -> float:
 
 def integer(file: str, field: str, value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
-        raise ScenarioError(file, field, f"must be an integer, got {type_name(value)} {shown(value)}")
+        raise ScenarioError(file, field,
+                            f"must be an integer, got {type_name(value)} {shown(value)}")
     return value
 
 

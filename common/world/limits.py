@@ -60,7 +60,7 @@ LIMITS: dict[str, Limit] = {
     "dense_instants": Limit(200_000_000, "the dense check's time grid", "instants"),
     "dense_robot_instants": Limit(1_000_000_000, "the dense check's positions",
                                   "robots x instants"),
-    "dense_clearance_work": Limit(5_000_000_000, "the dense check's clearance",
+    "dense_clearance_work": Limit(2_000_000_000, "the dense check's clearance",
                                   "samples x obstacle edges"),
     "tracked_robot_steps": Limit(10_000_000, "the tracked execution's record",
                                  "robots x steps"),
@@ -167,34 +167,45 @@ def check_document(data: Any) -> None:
     """Refuse a parsed document (JSON, TOML, YAML) nested deeper than `nesting_depth`, with a
     list longer than `list_items` or an integer longer than `integer_digits`: what the
     readers after it would otherwise meet as a RecursionError, a MemoryError or an
-    OverflowError. Iterative, so any depth the parser accepted can be walked."""
+    OverflowError. Iterative, so any depth the parser accepted can be walked; a field's path
+    is only spelt out for the one refused."""
     depth_cap, items_cap = limit("nesting_depth"), limit("list_items")
     int_cap = 10 ** int(limit("integer_digits"))
-    stack: list[tuple[Any, str, int]] = [(data, "", 0)]
+    # (node, key, parent record, depth): floats and strings, most of a document, are skipped
+    stack: list[tuple] = [(data, None, None, 0)]
     while stack:
-        node, where, depth = stack.pop()
-        if isinstance(node, bool):
-            continue
-        if isinstance(node, int):
+        record = stack.pop()
+        node, depth = record[0], record[3]
+        if isinstance(node, int) and not isinstance(node, bool):
             if abs(node) >= int_cap:
-                digits = _digits(node)
-                raise LimitError(where or "<root>",
-                                 f"an integer of {size_text(digits)} digits; the limit is "
-                                 f"{int(limit('integer_digits'))} digits")
+                raise LimitError(_path(record), f"an integer of {size_text(_digits(node))} "
+                                 f"digits; the limit is {int(limit('integer_digits'))} digits")
             continue
         if not isinstance(node, (dict, list, tuple)):
-            continue
+            continue   # the root itself may be a scalar
         if depth >= depth_cap:
-            raise LimitError(where or "<root>",
-                             f"the document is nested deeper than {int(depth_cap)} levels (the "
-                             "limit)")
+            raise LimitError(_path(record), f"the document is nested deeper than "
+                                            f"{int(depth_cap)} levels (the limit)")
         if isinstance(node, dict):
-            children: Iterable = ((v, f"{where}.{k}" if where else str(k)) for k, v in node.items())
+            pairs: Iterable = node.items()
         else:
             if len(node) > items_cap:
-                raise LimitError(where or "<root>", exceeded("list_items", len(node)))
-            children = ((v, f"{where}[{i}]") for i, v in enumerate(node))
-        stack.extend((v, w, depth + 1) for v, w in children)
+                raise LimitError(_path(record), exceeded("list_items", len(node)))
+            pairs = enumerate(node)
+        stack.extend((value, key, record, depth + 1) for key, value in pairs
+                     if isinstance(value, (dict, list, tuple, int)))
+
+
+def _path(record: tuple) -> str:
+    """The dotted path (robots[2].start) of a record of check_document."""
+    keys = []
+    while record[2] is not None:
+        keys.append((record[1], isinstance(record[2][0], dict)))
+        record = record[2]
+    text = ""
+    for key, named in reversed(keys):
+        text = (f"{text}.{key}" if text else str(key)) if named else f"{text}[{key}]"
+    return text or "<root>"
 
 
 def _digits(n: int) -> int:
