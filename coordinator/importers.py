@@ -10,6 +10,8 @@ from common.importers.toml_out import toml_text
 from common.plans.plan import atomic_write_text
 from common.world.scenario import ScenarioError, scenario_from_dict
 
+from .arguments import finite
+
 EXIT_OK, EXIT_USAGE = 0, 2
 
 
@@ -18,7 +20,7 @@ def add_import_parser(sub) -> None:
     kinds = imp.add_subparsers(dest="source", required=True, parser_class=type(imp))
     db = kinds.add_parser("dbcbs", help="a db-CBS instance (environment + robots YAML)")
     db.add_argument("file", help="the instance's YAML file")
-    db.add_argument("--margin", type=float, default=None, metavar="M",
+    db.add_argument("--margin", type=finite, default=None, metavar="M",
                     help="safety radius = body radius + M metres (default 0.05)")
     ros = kinds.add_parser("rosmap", help="a nav2 map_server map (YAML + PGM) and a team")
     ros.add_argument("file", help="the map's YAML file")
@@ -58,8 +60,10 @@ def cmd_import(args) -> int:
                                         exact_thresholds=args.exact_thresholds,
                                         cells=args.cells, out_dir=out.parent)
             blame = f"{source} with {args.robots}"
-        text = toml_text(doc, header)
-        try:   # what the planner will read: the written text, loaded as a scenario
+        try:   # what the planner will read: the document (junk from the robots file is
+            # refused by field here), then the written text, loaded as a scenario
+            scenario_from_dict(doc, file=blame, base=out.parent)
+            text = toml_text(doc, header)
             scenario = scenario_from_dict(tomllib.loads(text), file=blame, base=out.parent)
         except ScenarioError as exc:
             print(f"mapp import: the imported scenario is not plannable: {exc}", file=sys.stderr)
@@ -73,7 +77,7 @@ def cmd_import(args) -> int:
         atomic_write_text(out, text)
     except OSError as exc:
         print(f"mapp import: cannot write {out}: {exc.strerror or exc}", file=sys.stderr)
-        return 1
+        return EXIT_USAGE
     grid = (f", a map of {scenario.grid.shape[1]} x {scenario.grid.shape[0]} cells"
             if scenario.grid is not None else "")
     print(f"wrote {out}: {len(scenario.robots)} robots, {len(scenario.obstacles)} obstacles"

@@ -8,14 +8,14 @@ as a fourth channel and scale mode reads as unknown unless fully opaque.
 """
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
 
 from common.importers import ImportFormatError
 from common.importers.pgm import read_pgm
-
-MAX_PIXELS = 25_000_000   # a map of more cells is refused (5000 x 5000)
+from common.world import limits
 
 
 def read_image(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
@@ -40,12 +40,20 @@ def _read_with_pillow(path: Path, file: str) -> tuple[np.ndarray, np.ndarray | N
     except ImportError:   # pragma: no cover - Pillow comes with matplotlib
         raise ImportFormatError(file, "<file>", "not a PGM image, and Pillow is not installed "
                                                 "to read other formats") from None
-    Image.MAX_IMAGE_PIXELS = MAX_PIXELS
+    cells = int(limits.limit("map_cells"))
+    Image.MAX_IMAGE_PIXELS = cells
     try:
-        with Image.open(path) as img:
-            if img.width * img.height > MAX_PIXELS:
-                raise ImportFormatError(file, "<file>", f"{img.width} x {img.height} pixels; "
-                                                        f"the limit is {MAX_PIXELS}")
+        raw = limits.read_file(path, "image_file_bytes")   # no FIFO, no device, bounded
+    except limits.LimitError as exc:
+        raise ImportFormatError(file, exc.field, exc.reason) from None
+    except OSError as exc:
+        raise ImportFormatError(file, "<file>", f"cannot read image: {exc.strerror or exc}") from None
+    try:
+        with Image.open(io.BytesIO(raw)) as img:
+            reason = limits.exceeded("map_cells", img.width * img.height,
+                                     f"{img.width} x {img.height} pixels")
+            if reason:
+                raise ImportFormatError(file, "<header>", reason)
             mode = img.mode
             if mode == "P":
                 img = img.convert("RGBA" if "transparency" in img.info else "RGB")

@@ -197,6 +197,12 @@ class ScenarioGeometry:
         clearance = f.clearance(np.stack([gx, gy], -1).reshape(1, -1, 2))[0]
         return xs, ys, clearance.reshape(gx.shape)
 
+    @cached_property
+    def time_cap(self) -> float:
+        """The latest instant (s) the temporal checks compare (common.planner.sizes)."""
+        from common.planner.sizes import time_grid_cap
+        return time_grid_cap(self.scenario)
+
     def guide(self, index: int) -> list[tuple[np.ndarray, np.ndarray]] | None:
         """Seed curves of robot `index` through free space: a list of (free points (n, 2),
         free weights (n,)) in absolute coordinates, or None without obstacles.

@@ -19,12 +19,12 @@ import numpy as np
 
 from common.importers import ImportFormatError
 from common.world import document as doc
+from common.world import limits
 from common.world.document import ScenarioError
 from common.world.occupancy import ENCODING, ROW_CODES, UNKNOWN_RULES, OccupancyGrid, decode_cells
 
 MAP_KEYS = ("map", "unknown", "exact_thresholds")
 GRID_KEYS = ("origin", "resolution", "rows", "width", "height", "encoding", "data", "unknown")
-MAX_CELLS = 25_000_000    # 5000 x 5000 cells: the planner's lattice and trees stay < 1 GB
 
 
 def is_grid_entry(table: dict) -> bool:
@@ -132,6 +132,7 @@ def _encoded(file: str, where: str, table: dict) -> np.ndarray:
 
 
 def _check_size(file: str, field: str, width: int, height: int) -> None:
-    if width * height > MAX_CELLS:
-        raise ScenarioError(file, field, f"{width} x {height} = {width * height} cells; the "
-                                         f"limit is {MAX_CELLS}")
+    # limit map_cells (5000 x 5000): the planner's lattice and trees stay < 1 GB
+    reason = limits.exceeded("map_cells", width * height, f"{width} x {height} cells")
+    if reason:
+        raise ScenarioError(file, field, reason)
