@@ -3,7 +3,9 @@
 It announces itself with a liveliness token, waits for the coordinator to assign it a robot,
 then runs LSHADE-COP whenever asked, against exactly the shared-curve versions the request
 names. It keeps the latest shared curves of the others from its subscription; when its copy
-lags it waits, then asks the coordinator, and never evaluates against stale data.
+lags it waits, then asks the coordinator (`fetch`), and never evaluates against stale data.
+A warm agent of `mapp serve` does this once per job it joins (agent_worker.lobby), keeping its
+robot's core when the next job plans the same scenario for the same robot.
 """
 from __future__ import annotations
 
@@ -13,14 +15,13 @@ import sys
 import time
 from dataclasses import replace
 
-import zenoh
-
 from common import compiled
 from common.planner.agent import AgentCore
 from common.planner.warmup import CompiledUnavailable, warm
 from common.curves.encoding import Curve
 from common.world.scenario import ScenarioError, scenario_from_dict
 from common.wire import protocol as P
+from common.wire.bus import Bus
 
 from .worker import Worker, run_worker, worker_arguments
 
@@ -35,11 +36,12 @@ class MissingVersion(RuntimeError):
 class AgentService(Worker):
     role = "agent"
 
-    def __init__(self, session: zenoh.Session, run: str, agent_id: str, *,
-                 idle_timeout: float = 300.0, version_timeout: float = 10.0):
-        super().__init__(session, run, agent_id, idle_timeout=idle_timeout)
+    def __init__(self, bus: Bus, run: str, agent_id: str, *,
+                 idle_timeout: float = 300.0, version_timeout: float = 10.0,
+                 core: AgentCore | None = None):
+        super().__init__(bus, run, agent_id, idle_timeout=idle_timeout)
         self.version_timeout = version_timeout
-        self.core: AgentCore | None = None
+        self.core = core   # a previous job's, reused if this one plans the same robot
         self.robot_ids: tuple[str, ...] = ()
         self.cache: dict[int, dict[int, Curve]] = {}   # robot -> version -> curve
         self.candidates: dict[int, Curve] = {}          # request id -> candidate curve
@@ -55,7 +57,8 @@ class AgentService(Worker):
 
     def handlers(self) -> dict:
         return {"assign": self._on_assign, "evolve": self._on_evolve,
-                "decision": self._on_decision, "epoch": self._on_epoch, "stop": self.on_stop}
+                "decision": self._on_decision, "epoch": self._on_epoch, "stop": self.on_stop,
+                "shared": self._store_shared}   # the coordinator's answer to a fetch
 
     def on_tagged(self, tag: str, msg: dict) -> None:
         if tag == "shared" and msg["type"] == "shared":
@@ -196,24 +199,15 @@ class AgentService(Worker):
             # wait (or for a newcomer's empty cache) ask the coordinator directly.
             if not asked and remaining < self.version_timeout - ASK_AFTER_S:
                 asked = True
-                self._fetch(robot, version, timeout=min(remaining, 2.0))
+                self.to_coordinator("fetch", robot=robot, version=version)
                 continue
             _arrived, item = self.next_item(min(remaining, 0.05))
             if item is None:
                 continue
-            if item.tag == "shared":
+            if item.tag == "shared" or (item.tag == "inbox" and item.msg["type"] == "shared"):
                 self.handle(item)
             else:
                 self.deferred.append(item)  # handled after this request
-
-    def _fetch(self, robot: int, version: int, timeout: float) -> None:
-        selector = f"{P.accepted(self.run, self.robot_ids[robot])}?version={version}"
-        for reply in self.session.get(selector, timeout=timeout):
-            if reply.ok is None:
-                continue
-            msg = self.endpoint.decode_reply(reply.ok.payload.to_bytes())
-            if msg is not None and msg["robot"] == robot:
-                self._store_shared(msg)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -222,8 +216,15 @@ def main(argv: list[str] | None = None) -> int:
     if problem:
         print(f"mapp-agent: {problem}", file=sys.stderr)
         return 1
-    return run_worker("mapp-agent", args, lambda session, worker_id: AgentService(
-        session, args.run_id, worker_id, idle_timeout=args.idle_timeout))
+    if args.service is not None:
+        try:   # a warm agent of a service: its kernels are loaded before it offers itself
+            warm(route_seeds=False)
+        except CompiledUnavailable as exc:
+            print(f"mapp-agent: {exc}", file=sys.stderr)
+            return 1
+    return run_worker("mapp-agent", args, lambda bus, run, worker_id, previous: AgentService(
+        bus, run, worker_id, idle_timeout=args.idle_timeout,
+        core=previous.core if previous is not None else None))
 
 
 if __name__ == "__main__":

@@ -14,8 +14,6 @@ import socket
 import sys
 import time
 
-import zenoh
-
 from common.world.scenario import ScenarioError, scenario_from_dict
 from common.tracking.clock import PROGRESS_EVERY, ProgressMonitor, SharedClock, monitored_progress
 from common.tracking.execution import ExecutionStop
@@ -24,6 +22,7 @@ from common.tracking.records import record_to_wire
 from common.tracking.simulation import simulate
 from common.tracking.tracker import PathTracker
 from common.wire import protocol as P
+from common.wire.bus import Bus
 
 from .ros2_output import Ros2Output, Ros2Settings, add_ros2_arguments, ros2_settings
 from .worker import Worker, log, run_worker, worker_arguments
@@ -147,11 +146,12 @@ class ZenohClock:
 class TrackerService(Worker):
     role = "tracker"
 
-    def __init__(self, session: zenoh.Session, run: str, tracker_id: str, *,
+    def __init__(self, bus: Bus, run: str, tracker_id: str, *,
                  model_factory=None, ros2: Ros2Settings | None = None, **kw):
-        super().__init__(session, run, tracker_id, **kw)
+        super().__init__(bus, run, tracker_id, **kw)
         self.model_factory = model_factory  # None: the built-in unicycle
-        self.ros2 = (Ros2Output(session, ros2, f"mapp_tracker_{os.getpid()}")
+        # ROS 2 topics are zenoh's own (rmw_zenoh): only on a zenoh bus
+        self.ros2 = (Ros2Output(bus.session, ros2, f"mapp_tracker_{os.getpid()}")
                      if ros2 is not None else None)
         self.tracker: PathTracker | None = None
         self.robot_id: str | None = None
@@ -325,9 +325,8 @@ def main(argv: list[str] | None = None) -> int:
     except CompiledUnavailable as exc:
         log(f"mapp-tracker: {exc}")
         return 1
-    return run_worker("mapp-tracker", args, lambda session, worker_id: TrackerService(
-        session, args.run_id, worker_id, model_factory=factory, ros2=ros2,
-        idle_timeout=args.idle_timeout))
+    return run_worker("mapp-tracker", args, lambda bus, run, worker_id, _previous: TrackerService(
+        bus, run, worker_id, model_factory=factory, ros2=ros2, idle_timeout=args.idle_timeout))
 
 
 if __name__ == "__main__":

@@ -9,12 +9,10 @@ import sys
 import time
 from collections import deque
 
-import zenoh
-
 from common.process import exit_now, peak_rss_mb
 from common.wire import protocol as P
+from common.wire.bus import Bus
 from common.wire.endpoint import Endpoint, Received
-from common.wire.session import config_from_env_and_args, open_session
 
 
 def log(text: str) -> None:
@@ -39,13 +37,12 @@ class Worker:
 
     role = "worker"
 
-    def __init__(self, session: zenoh.Session, run: str, worker_id: str, *,
-                 idle_timeout: float = 300.0):
-        self.session = session
+    def __init__(self, bus: Bus, run: str, worker_id: str, *, idle_timeout: float = 300.0):
+        self.bus = bus
         self.run = run
         self.id = worker_id
         self.idle_timeout = idle_timeout
-        self.endpoint = Endpoint(session, run, worker_id)
+        self.endpoint = Endpoint(bus, run, worker_id)
         self.deferred: deque[Received] = deque()   # read while waiting for something else
         self.coordinator_seen = False
         self.coordinator_gone = False
@@ -163,25 +160,45 @@ def worker_arguments(prog: str, description: str) -> argparse.ArgumentParser:
     p.add_argument("--id", dest="worker_id", default=None, help="worker id (default host-pid-random)")
     p.add_argument("--idle-timeout", type=float, default=float(os.environ.get(
         "MAPP_AGENT_IDLE_TIMEOUT", "300")),
-                   help="seconds to wait for the run's coordinator before exiting (default 300)")
+                   help="seconds to wait for the run's coordinator (with --service: for the "
+                        "service) before exiting (default 300)")
+    p.add_argument("--service", default=os.environ.get("MAPP_SERVICE") or None, metavar="ID",
+                   help="join the warm pool of `mapp serve` ID (e.g. `service`, its default) "
+                        "and serve its jobs one after the other, instead of one run")
+    p.add_argument("--parent-pid", type=int, default=None, help=argparse.SUPPRESS)
     return p
 
 
 def run_worker(prog: str, args: argparse.Namespace, make_service) -> int:
-    """Validate the shared arguments, open the session, serve, end the process (`exit_now`);
-    exit codes as in docs/formats.md."""
+    """Validate the shared arguments, open the session, serve one run (or, with --service, the
+    service's jobs), end the process (`exit_now`); exit codes as in docs/formats.md.
+    `make_service(bus, run, worker_id, previous)` makes the worker of one run (`previous`: the
+    one of this process's previous job, or None)."""
     if not P.RUN_ID.match(args.run_id):
         log(f"{prog}: --run-id: {args.run_id!r} must match [A-Za-z0-9_-]{{1,64}}")
         return 2
+    from common.wire.service_protocol import SERVICE_ID
+    if args.service is not None and not SERVICE_ID.match(args.service):
+        log(f"{prog}: --service: {args.service!r} must match [A-Za-z0-9_-]{{1,64}}")
+        return 2
     stop_on_sigterm()
+    import zenoh
+    from common.wire.session import config_from_env_and_args
+    from common.wire.zenoh_bus import open_bus
     try:
         config = config_from_env_and_args(args.connect, args.listen, args.config)
     except Exception as exc:  # zenoh raises ZError on a bad config file
         log(f"{prog}: bad zenoh configuration: {exc}")
         return 2
+    worker_id = args.worker_id or default_worker_id()
     try:
-        with open_session(config) as session:
-            code = make_service(session, args.worker_id or default_worker_id()).serve()
+        with open_bus(config) as bus:
+            if args.service is None:
+                code = make_service(bus, args.run_id, worker_id, None).serve()
+            else:
+                from .lobby import Lobby
+                code = Lobby(bus, args.service, prog.split("-")[-1], worker_id, make_service,
+                             idle_timeout=args.idle_timeout, parent_pid=args.parent_pid).serve()
     except KeyboardInterrupt:
         code = 0
     except zenoh.ZError as exc:

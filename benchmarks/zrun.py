@@ -2,14 +2,14 @@
 
 `coordinator.transports.zenoh.run_embedded` opens the embedded router's session and plans through
 `coordinator.planning.plan_over_zenoh` with the run's agent pool; this wrapper replaces that
-function by one that first declares a subscriber on `mapp/<run>/**` in the pool's session, then
+function by one that first declares a subscriber on `mapp/<run>/**` on the pool's bus, then
 calls the original. Every put of the run (coordinator to agents, agents to coordinator, shared curves,
 progress) is routed through this router and so reaches the subscriber once; the counts go
 into report.json under "bench_traffic". A snapshot is taken at every `progress` message (one
 per closed epoch), which gives the traffic per epoch.
 
-What is counted: puts and their payload bytes (msgpack), by key class. Not counted: queries
-and their replies (an agent asking for a missing version), liveliness tokens, and zenoh's own
+What is counted: puts and their payload bytes (msgpack), by key class, an agent's `fetch` of a
+missing version and its answer included. Not counted: liveliness tokens, and zenoh's own
 framing and keep-alives, so bytes are payload bytes, not bytes on the socket.
 """
 from __future__ import annotations
@@ -34,9 +34,8 @@ class TrafficCounter:
         self.by_class: dict[str, list[int]] = {}
         self.epochs: list[dict] = []   # cumulative counts at each progress message
 
-    def on_sample(self, sample) -> None:
-        key = str(sample.key_expr)
-        size = len(sample.payload)
+    def on_sample(self, key: str, payload: bytes) -> None:
+        size = len(payload)
         cls = next((name for marker, name in _CLASSES if marker in key), "other")
         with self.lock:
             self.messages += 1
@@ -69,7 +68,7 @@ def install() -> None:
 
     def counted(pool, scenario, **kwargs):
         counter = TrafficCounter(pool.run)
-        sub = pool.session.declare_subscriber(f"mapp/{pool.run}/**", counter.on_sample)
+        sub = pool.endpoint.bus.subscribe(f"mapp/{pool.run}/**", counter.on_sample)
         try:
             result = original(pool, scenario, **kwargs)
         finally:

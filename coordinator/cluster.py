@@ -13,14 +13,14 @@ import sys
 import time
 from pathlib import Path
 
-import zenoh
 
 from common.plans import checkpoint
 from common.planner.coevolution import Coevolution
 from common.world.model import Scenario
 from common.world.scenario import ScenarioError
 from common.wire import protocol as P
-from common.wire.session import config_from_env_and_args, open_session
+from common.wire.session import config_from_env_and_args
+from common.wire.zenoh_bus import ZenohBus, open_bus
 
 from .arguments import add_planner_arguments, add_tracking_arguments, load_planned_scenario
 from .execution_report import tracking_line
@@ -29,10 +29,10 @@ from .pipeline import RunResult, TrackSettings, execution_exit, run_pipeline, tr
 from .planning import agent_pool, coordinator_presence
 from .pool import PoolError
 from .progress import Progress, budget
-from .tracker_pool import TrackingError, ZenohTrackerPool
+from .tracker_pool import BusTrackerPool, TrackingError
 
 
-def run_cluster(session: zenoh.Session, run_id: str, scenario: Scenario,
+def run_cluster(bus: ZenohBus, run_id: str, scenario: Scenario,
                 track: TrackSettings | None, out: Path, *, progress: Progress, started: float,
                 agent_wait: float, coevo: Coevolution | None, checkpoint_path: Path,
                 figures: bool) -> RunResult:
@@ -46,12 +46,12 @@ def run_cluster(session: zenoh.Session, run_id: str, scenario: Scenario,
         events.append(text)
         progress.note(text)
 
-    with agent_pool(session, run_id, scenario, agent_wait=agent_wait, on_event=event) as pool:
+    with agent_pool(bus, run_id, scenario, agent_wait=agent_wait, on_event=event) as pool:
         return run_pipeline(
             lambda: planning.plan_over_zenoh(pool, scenario, progress=progress, events=events,
                                              coevo=coevo, checkpoint_path=checkpoint_path),
             scenario, out, settings=track, started=started, progress=progress,
-            trackers=ZenohTrackerPool(session, run_id, wait=agent_wait), figures=figures)
+            trackers=BusTrackerPool(bus, run_id, wait=agent_wait), figures=figures)
 
 
 def parse_args(argv):
@@ -112,8 +112,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mapp-coordinator: --resume: {exc}", file=sys.stderr)
         return 2
     try:
-        with open_session(config) as session, coordinator_presence(session, args.run_id):
-            result = run_cluster(session, args.run_id, scenario, track, out, progress=progress,
+        with open_bus(config) as bus, coordinator_presence(bus, args.run_id):
+            result = run_cluster(bus, args.run_id, scenario, track, out, progress=progress,
                                  started=started, agent_wait=args.agent_wait, coevo=coevo,
                                  checkpoint_path=checkpoint_path, figures=not args.no_figures)
     except (PoolError, TrackingError) as exc:

@@ -7,15 +7,14 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Callable, Iterator
 
-import zenoh
-
 from common.planner.coevolution import Coevolution, InProcessPool, run_coevolution
 from common.world.model import Scenario
 from common.wire import protocol as P
+from common.wire.bus import Bus
 
 from .checkpoint_writer import CheckpointWriter
 from .pipeline import RunResult, planned
-from .pool import ZenohPool
+from .pool import BusPool
 from .progress import Progress
 
 
@@ -45,9 +44,9 @@ def plan_inprocess(scenario: Scenario, progress: Progress) -> RunResult:
 
 
 @contextmanager
-def coordinator_presence(session: zenoh.Session, run_id: str):
+def coordinator_presence(bus: Bus, run_id: str):
     """The coordinator's liveliness token: workers exit when it disappears."""
-    token = session.liveliness().declare_token(P.coordinator_alive(run_id))
+    token = bus.announce(P.coordinator_alive(run_id))
     try:
         yield
     finally:
@@ -55,12 +54,12 @@ def coordinator_presence(session: zenoh.Session, run_id: str):
 
 
 @contextmanager
-def agent_pool(session: zenoh.Session, run_id: str, scenario: Scenario, *,
+def agent_pool(bus: Bus, run_id: str, scenario: Scenario, *,
                agent_wait: float = 60.0, request_timeout: float = 600.0,
                on_tick: Callable[[], None] | None = None, on_lost: Callable | None = None,
-               on_event: Callable[[str], None] | None = None) -> Iterator[ZenohPool]:
-    """The run's agents over zenoh; on leaving, every agent is told to stop."""
-    pool = ZenohPool(session, run_id, scenario, agent_wait=agent_wait,
+               on_event: Callable[[str], None] | None = None) -> Iterator[BusPool]:
+    """The run's agents over the bus; on leaving, every agent is told to stop."""
+    pool = BusPool(bus, run_id, scenario, agent_wait=agent_wait,
                      request_timeout=request_timeout, on_event=on_event, on_tick=on_tick,
                      on_lost=on_lost).open()
     try:
@@ -69,18 +68,21 @@ def agent_pool(session: zenoh.Session, run_id: str, scenario: Scenario, *,
         pool.close()
 
 
-def plan_over_zenoh(pool: ZenohPool, scenario: Scenario, *, progress: Progress,
+def plan_over_zenoh(pool: BusPool, scenario: Scenario, *, progress: Progress,
                     events: list[str], coevo: Coevolution | None = None,
-                    checkpoint_path: Path | None = None,
+                    checkpoint_path: Path | None = None, checkpoints=None,
                     on_ready: Callable[[], None] | None = None) -> RunResult:
-    """Give every robot an agent, run Algorithm 1 over the pool, return the planned result.
+    """Give every robot an agent, run Algorithm 1 over the pool (over zenoh or any other
+    bus), return the planned result.
 
     `coevo` resumes a checkpointed run; `checkpoint_path` is written (atomically, by a
-    background thread) after every epoch. `on_ready()` runs once every robot has a ready
-    agent, as planning starts. `events`: the pool's events so far (it appends to it).
+    background thread) after every epoch, or `checkpoints` is told (an object with the
+    CheckpointWriter's save, close and abandon). `on_ready()` runs once every robot has a
+    ready agent, as planning starts. `events`: the pool's events so far (it appends to it).
     """
     coevo = coevo or Coevolution(scenario)
-    writer = CheckpointWriter(checkpoint_path) if checkpoint_path is not None else None
+    writer = checkpoints or (CheckpointWriter(checkpoint_path) if checkpoint_path is not None
+                             else None)
 
     def on_epoch(record) -> None:
         progress.epoch(record)

@@ -1,4 +1,5 @@
-"""`ZenohPool`: the coordinator's side of the wire, an `AgentPool` over zenoh.
+"""`BusPool`: the coordinator's side of the wire, an `AgentPool` over a bus
+(common.wire.bus: zenoh, or the in-process reference).
 
 Agents are discovered by their liveliness tokens and are interchangeable: robots go to agents
 in the order the agents are known; an agent that is lost (token gone: process died, or frozen
@@ -12,13 +13,12 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-import zenoh
-
 from common.planner.coevolution import EpochRecord
 from common.planner.messages import EvolveRequest, EvolveResult
 from common.curves.encoding import Curve
 from common.world.model import Scenario
 from common.wire import protocol as P
+from common.wire.bus import Bus
 from common.wire.endpoint import Endpoint
 
 
@@ -50,13 +50,12 @@ class Pending:
     sent: float
 
 
-class ZenohPool:
-    def __init__(self, session: zenoh.Session, run: str, scenario: Scenario, *,
+class BusPool:
+    def __init__(self, bus: Bus, run: str, scenario: Scenario, *,
                  request_timeout: float = 600.0, agent_wait: float = 60.0,
                  on_event: Callable[[str], None] | None = None,
                  on_tick: Callable[[], None] | None = None,
                  on_lost: Callable[["AgentInfo"], None] | None = None):
-        self.session = session
         self.run = run
         self.scenario = scenario
         self.scenario_dict = scenario.to_dict()   # every assignment carries it (64 robots: 0.2 s each)
@@ -66,7 +65,7 @@ class ZenohPool:
         self.on_event = on_event or (lambda text: None)
         self.on_tick = on_tick or (lambda: None)  # e.g. the local supervisor restarting agents
         self.on_lost = on_lost or (lambda agent: None)  # e.g. kill a frozen local process
-        self.endpoint = Endpoint(session, run, "coordinator")
+        self.endpoint = Endpoint(bus, run, "coordinator")
         self.agents: dict[str, AgentInfo] = {}
         self.robot_agent: dict[int, str] = {}
         self.accepted: dict[tuple[int, int], Curve] = {}
@@ -82,24 +81,23 @@ class ZenohPool:
         self.next_request = 0
         self.dropped = self.endpoint.drops   # reason -> count, for the report
         self.lost_agents: list[str] = []
-        self.queryable = None   # declared by open()
+        self.listening = False   # from open() to close()
 
     # --- lifecycle ----------------------------------------------------------------------------
-    def open(self) -> "ZenohPool":
+    def open(self) -> "BusPool":
         self.endpoint.listen(P.coordinator_inbox(self.run), "inbox")
         self.endpoint.watch(P.agent_alive(self.run), "alive")
-        self.queryable = self.session.declare_queryable(P.accepted(self.run))
+        self.listening = True
         return self
 
     def close(self, reason: str = "run finished") -> None:
         """Tell every agent to stop and stop listening (once: later calls do nothing)."""
-        if self.queryable is None:
+        if not self.listening:
             return
         for agent in self.agents.values():
             if agent.alive:
                 self._send(P.agent_inbox(self.run, agent.id), "stop", reason=reason)
-        self.queryable.undeclare()
-        self.queryable = None
+        self.listening = False
         self.endpoint.close()
 
     # --- messaging ----------------------------------------------------------------------------
@@ -110,32 +108,27 @@ class ZenohPool:
         self.endpoint.drop(why)
 
     def pump(self, timeout: float) -> list[dict]:
-        """Serve queries, track agents' liveliness; return the valid inbox messages received."""
+        """Answer fetches, track agents' liveliness; return the other valid inbox messages."""
         self.on_tick()
-        self._serve_queries()
         messages = []
         for received in self.endpoint.drain(timeout):
             if received.alive is not None:
                 self._on_liveliness(P.last_segment(received.key, 2), received.alive)
+            elif received.msg["type"] == "fetch":
+                self._answer_fetch(received.msg)
             else:
                 messages.append(received.msg)
-        self._serve_queries()
         return messages
 
-    def _serve_queries(self) -> None:
-        while (query := self.queryable.try_recv()) is not None:
-            with query:
-                robot_id = P.last_segment(query.key_expr)
-                try:
-                    robot = self.scenario.robot_index(robot_id)
-                    version = int(query.parameters.get("version", "-1"))
-                except ValueError:
-                    continue
-                curve = self.accepted.get((robot, version))
-                if curve is not None:
-                    query.reply(P.accepted(self.run, robot_id),
-                                self.endpoint.numbered("shared", robot=robot, version=version,
-                                                       curve=curve.to_wire()))
+    def _answer_fetch(self, msg: dict) -> None:
+        """An agent whose copy of a shared curve lags asks for it: the accepted curve, if known,
+        goes to its inbox as a `shared` message."""
+        curve = self.accepted.get((msg["robot"], msg["version"]))
+        if curve is None:
+            self._drop("fetch of an unknown version")
+            return
+        self._send(P.agent_inbox(self.run, msg["sender"]), "shared", robot=msg["robot"],
+                   version=msg["version"], curve=curve.to_wire())
 
     def _on_liveliness(self, agent_id: str, alive: bool) -> None:
         if alive:

@@ -1,14 +1,12 @@
 """Tracker pools: the trackers a plan is executed by, behind one interface (as `AgentPool` is
 for the agents): `InProcessTrackers` simulates every robot here, in lockstep, with the clock the
-tracker processes share; `ZenohTrackerPool` hands each robot's plan to a `mapp-tracker` process
-and merges their records. Either returns the report's execution block and the `Execution`.
+tracker processes share; `BusTrackerPool` hands each robot's plan to a `mapp-tracker` process
+over a bus (common.wire.bus) and merges their records. Either returns the report's execution block and the `Execution`.
 """
 from __future__ import annotations
 
 import time
 from typing import Callable, Protocol
-
-import zenoh
 
 from common.world.model import Scenario
 from common.tracking.clock import LockstepClock
@@ -17,6 +15,7 @@ from common.tracking.from_plan import TrackOptions, make_tracker
 from common.tracking.records import merge_records, record_from_progress
 from common.tracking.simulation import simulate
 from common.wire import protocol as P
+from common.wire.bus import Bus
 from common.wire.endpoint import Endpoint
 
 from .execution_report import execution_summary
@@ -62,15 +61,15 @@ class InProcessTrackers:
         return {}
 
 
-class ZenohTrackerPool:
+class BusTrackerPool:
     """Finds one `mapp-tracker` per robot by liveliness, hands out plans, starts them together."""
 
-    def __init__(self, session: zenoh.Session, run: str, *, wait: float = 60.0,
+    def __init__(self, bus: Bus, run: str, *, wait: float = 60.0,
                  on_tick: Callable[[], None] | None = None):
         self.run = run
         self.wait = wait
         self.on_tick = on_tick or (lambda: None)
-        self.endpoint = Endpoint(session, run, "coordinator")
+        self.endpoint = Endpoint(bus, run, "coordinator")
         self.told_stop = False   # every tracker was sent "stop" (after an execution)
         self.alive: list[str] = []
         self.poses_received = 0

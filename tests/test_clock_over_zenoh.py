@@ -12,10 +12,11 @@ import pytest
 
 from common.wire import protocol as P
 from common.wire.session import free_port, make_config, open_session
+from common.wire.zenoh_bus import ZenohBus
 from coordinator.local import AgentSupervisor
 from coordinator.planning import coordinator_presence
 from coordinator.pipeline import track_options
-from coordinator.tracker_pool import ZenohTrackerPool, track_inprocess
+from coordinator.tracker_pool import BusTrackerPool, track_inprocess
 from test_tracked_runs import planned
 
 pytestmark = pytest.mark.timeout(600)
@@ -29,7 +30,7 @@ def test_worst_case_on_scenario1_4_through_tracker_processes_keeps_bodies_apart(
     run_id = f"clock-{os.getpid()}"
     n = len(scenario.robots)
     with open_session(make_config("router", listen=[endpoint])) as session, \
-            coordinator_presence(session, run_id):
+            coordinator_presence(ZenohBus(session), run_id):
         captured: list[bytes] = []
         tap = session.declare_subscriber(P.clock(run_id),
                                          lambda sample: captured.append(sample.payload.to_bytes()))
@@ -56,7 +57,7 @@ def test_worst_case_on_scenario1_4_through_tracker_processes_keeps_bodies_apart(
                                    module="agent_worker.tracker_service")
         attacker.start()
         try:
-            pool = ZenohTrackerPool(session, run_id, wait=60.0, on_tick=trackers.check)
+            pool = BusTrackerPool(ZenohBus(session), run_id, wait=60.0, on_tick=trackers.check)
             summary, execution = pool.execute(plan, scenario, options)
         finally:
             done.set()

@@ -15,7 +15,9 @@ import msgpack
 import pytest
 
 from common.wire import protocol as P
-from common.wire.session import Inbox, free_port, make_config, open_session
+from common.wire.bus import Inbox
+from common.wire.session import free_port, make_config, open_session
+from common.wire.zenoh_bus import ZenohBus
 from helpers import pid_alive, read_json, reference_plan, stop_processes, wait_for
 
 pytestmark = pytest.mark.timeout(240)
@@ -41,8 +43,7 @@ def test_bad_messages_are_dropped_and_counted_and_plan_unchanged(router, tmp_pat
     seen_agents = Inbox()
     tap = session.declare_subscriber(P.coordinator_inbox(run),
                                      lambda s: captured.append(s.payload.to_bytes()))
-    alive = session.liveliness().declare_subscriber(P.agent_alive(run),
-                                                    seen_agents.callback("alive"), history=True)
+    alive = ZenohBus(session).watch(P.agent_alive(run), seen_agents.liveliness("alive"))
     procs = [start("agent_worker.agent_service", "--connect", endpoint, "--run-id", run)
              for _ in range(2)]
     coord = start("coordinator.cluster", "scenario1-2", "--connect", endpoint, "--run-id", run,

@@ -1,44 +1,40 @@
-"""The coordinator's pool against scripted agents (a fake session, no zenoh): what it does with
+"""The coordinator's pool against scripted agents (a fake bus, no zenoh): what it does with
 messages that arrive while it reassigns the robot of a lost agent."""
 from __future__ import annotations
 
 import msgpack
-import zenoh
 
 from common.wire import protocol as P
 from common.planner.coevolution import Coevolution
 from common.world.scenario import load_scenario
-from coordinator.pool import ZenohPool
+from coordinator.pool import BusPool
 
 RUN = "pooltest"
 
 
-class NoQueries:
-    def try_recv(self):
-        return None
-
+class Nothing:
     def undeclare(self):
         pass
 
 
 class ScriptedAgents:
-    """A session whose put() plays the agents: `on(type, to)` says what arrives in reply."""
+    """A bus whose publish() plays the agents: `on(type, to)` says what arrives in reply."""
 
     def __init__(self):
-        self.pool: ZenohPool | None = None
+        self.pool: BusPool | None = None
         self.seq: dict[str, int] = {}
         self.script = {}
         self.sent = []
         self.messages = []
 
     # subscriptions: the test delivers into the pool's inbox itself
-    def declare_subscriber(self, key, callback, **_kw):
-        return NoQueries()
+    def subscribe(self, key, callback):
+        return Nothing()
 
-    def declare_queryable(self, key):
-        return NoQueries()
+    def watch(self, key, callback):
+        return Nothing()
 
-    def put(self, key, payload, **_kw):
+    def publish(self, key, payload, **_kw):
         msg = msgpack.unpackb(payload, raw=False)
         to = P.last_segment(key, 2)
         self.sent.append((msg["type"], to))
@@ -52,13 +48,10 @@ class ScriptedAgents:
     def deliver(self, sender, mtype, **body):
         self.seq[sender] = self.seq.get(sender, 0) + 1
         payload = P.encode(mtype, RUN, sender, self.seq[sender], **body)
-        self.pool.endpoint.inbox.queue.put(("inbox", P.coordinator_inbox(RUN), zenoh.SampleKind.PUT,
-                                   payload))
+        self.pool.endpoint.inbox.queue.put(("inbox", P.coordinator_inbox(RUN), None, payload))
 
-    def liveliness(self, agent=None, kind=None):
-        if agent is None:   # session.liveliness(): the test plays the tokens
-            return self
-        self.pool.endpoint.inbox.queue.put(("alive", P.agent_alive(RUN, agent), kind, b""))
+    def liveliness(self, agent, alive):   # the test plays the tokens
+        self.pool.endpoint.inbox.queue.put(("alive", P.agent_alive(RUN, agent), alive, b""))
 
     def ready(self, agent, robot):
         return lambda msg: self.deliver(agent, "ready", agent=agent, pid=1, host="h", robot=robot)
@@ -77,10 +70,10 @@ def scripted_pool(schedule: str):
     scenario = load_scenario("scenario1-2")
     coevo = Coevolution(scenario, schedule)
     agents = ScriptedAgents()
-    pool = ZenohPool(agents, RUN, scenario, request_timeout=5.0, agent_wait=5.0).open()
+    pool = BusPool(agents, RUN, scenario, request_timeout=5.0, agent_wait=5.0).open()
     agents.pool = pool
     for name, robot in (("a", 0), ("b", 1)):
-        agents.liveliness(name, zenoh.SampleKind.PUT)
+        agents.liveliness(name, True)
         agents.on("assign", name, agents.ready(name, robot))
     pool.assign_all()
     assert pool.robot_agent == {0: "a", 1: "b"}
@@ -93,8 +86,8 @@ def test_a_result_that_arrives_during_a_reassignment_is_kept():
     # a dies as soon as it is asked and a spare c appears; b's result arrives while c is being
     # assigned a's robot, before c is ready
     asked_b = []
-    agents.on("evolve", "a", lambda msg: agents.liveliness("a", zenoh.SampleKind.DELETE),
-              lambda msg: agents.liveliness("c", zenoh.SampleKind.PUT))
+    agents.on("evolve", "a", lambda msg: agents.liveliness("a", False),
+              lambda msg: agents.liveliness("c", True))
     agents.on("evolve", "b", asked_b.append)
     agents.on("assign", "c", lambda msg: agents.result("b", coevo, 1)(asked_b[0]),
               agents.ready("c", 0))
@@ -124,18 +117,17 @@ def test_the_curve_accepted_last_goes_along_with_the_next_request():
 
 
 class RecordingSession:
-    """What an agent sends; it never answers a query (a fetch would time out)."""
+    """A bus that records what an agent sends; nobody answers its fetches."""
 
     def __init__(self):
         self.sent = []
-        self.queries = 0
 
-    def put(self, key, payload, **_kw):
+    def publish(self, key, payload, **_kw):
         self.sent.append(msgpack.unpackb(payload, raw=False))
 
-    def get(self, selector, timeout):
-        self.queries += 1
-        return []
+    @property
+    def queries(self) -> int:
+        return sum(m["type"] == "fetch" for m in self.sent)
 
 
 def assigned_agent(session):
@@ -193,10 +185,10 @@ def test_a_late_ready_of_an_earlier_assignment_does_not_make_an_agent_ready():
     and the wait for all of them starts again whenever one turns ready."""
     scenario = load_scenario("scenario1-2")
     agents = ScriptedAgents()
-    pool = ZenohPool(agents, RUN, scenario, request_timeout=5.0, agent_wait=5.0).open()
+    pool = BusPool(agents, RUN, scenario, request_timeout=5.0, agent_wait=5.0).open()
     agents.pool = pool
-    agents.liveliness("a", zenoh.SampleKind.PUT)
-    agents.liveliness("b", zenoh.SampleKind.PUT)
+    agents.liveliness("a", True)
+    agents.liveliness("b", True)
 
     def stale_then_lost(msg):   # a ready for robot 1 (an earlier assignment); this one lost
         agents.ready("a", 1)(msg)

@@ -9,10 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import zenoh
-
 from common.wire import protocol as P
-from common.wire.session import Inbox
+from common.wire.bus import Bus, Inbox
 
 
 @dataclass(frozen=True)
@@ -26,8 +24,8 @@ class Received:
 
 
 class Endpoint:
-    def __init__(self, session: zenoh.Session, run: str, sender: str):
-        self.session = session
+    def __init__(self, bus: Bus, run: str, sender: str):
+        self.bus = bus
         self.run = run
         self.sender = sender
         self.inbox = Inbox()
@@ -46,17 +44,16 @@ class Endpoint:
         """Messages on `key` come tagged `tag`, checked by `guard` (default: the endpoint's;
         a stream whose order another subscription cannot tell needs its own)."""
         self._guards[tag] = (guard or self.guard) if decode else None
-        self._entities.append(self.session.declare_subscriber(key, self.inbox.callback(tag)))
+        self._entities.append(self.bus.subscribe(key, self.inbox.callback(tag)))
 
     def watch(self, key: str, tag: str) -> None:
         """Liveliness tokens on `key` (those already there first) come tagged `tag`."""
         self._liveliness.add(tag)
-        self._entities.append(self.session.liveliness().declare_subscriber(
-            key, self.inbox.callback(tag), history=True))
+        self._entities.append(self.bus.watch(key, self.inbox.liveliness(tag)))
 
     def announce(self, key: str):
         """This process's liveliness token (the caller undeclares it to disappear)."""
-        return self.session.liveliness().declare_token(key)
+        return self.bus.announce(key)
 
     def close(self) -> None:
         for entity in reversed(self._entities):
@@ -65,7 +62,7 @@ class Endpoint:
 
     # --- sending ------------------------------------------------------------------------------
     def numbered(self, mtype: str, **body: Any) -> bytes:
-        """The next message of this sender, encoded (a query reply; a put goes through send)."""
+        """The next message of this sender, encoded (send puts it)."""
         self.seq += 1
         return P.encode(mtype, self.run, self.sender, self.seq, **body)
 
@@ -75,11 +72,7 @@ class Endpoint:
         payload = self.numbered(mtype, **body)
         self.sent_messages += 1
         self.sent_bytes += len(payload)
-        if lossy:
-            self.session.put(key, payload, congestion_control=zenoh.CongestionControl.DROP,
-                             express=True)
-        else:
-            self.session.put(key, payload, congestion_control=P.RELIABLE)
+        self.bus.publish(key, payload, lossy=lossy)
 
     # --- receiving ----------------------------------------------------------------------------
     def drop(self, why: str) -> None:
@@ -88,14 +81,6 @@ class Endpoint:
     @property
     def dropped(self) -> int:
         return sum(self.drops.values())
-
-    def decode_reply(self, payload: bytes) -> dict | None:
-        """A query reply (fresh by construction: no replay guard), else None (counted)."""
-        try:
-            return P.decode(payload, self.run)
-        except P.BadMessage as exc:
-            self.drop(str(exc).split(" (")[0])
-            return None
 
     def receive(self, timeout: float) -> Received | None:
         """The next valid item, waiting up to `timeout`; invalid messages are counted and
@@ -118,10 +103,10 @@ class Endpoint:
         return out
 
     def read(self, item) -> Received | None:
-        """An inbox item (tag, key, kind, payload) read: None for an invalid message (counted)."""
-        tag, key, kind, payload = item
+        """An inbox item (tag, key, alive, payload) read: None for an invalid message (counted)."""
+        tag, key, alive, payload = item
         if tag in self._liveliness:
-            return Received(tag, key, alive=kind == zenoh.SampleKind.PUT)
+            return Received(tag, key, alive=bool(alive))
         guard = self._guards.get(tag, self.guard)
         if guard is None:
             return Received(tag, key)

@@ -12,7 +12,6 @@ from typing import Any, Callable
 
 import msgpack
 import numpy as np
-import zenoh
 
 from common.curves.encoding import Curve
 # (the messages alone: trackers load this module, and the rest of the planner loads numba)
@@ -23,9 +22,6 @@ SCHEMA = 1
 MAX_MESSAGE_BYTES = 4 * 1024 * 1024
 RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 PREFIX = "mapp"
-# Control messages must not be dropped under load (zenoh's default for put is DROP); only the
-# pose stream, where the next sample supersedes the last, may be.
-RELIABLE = zenoh.CongestionControl.BLOCK
 
 
 class BadMessage(ValueError):
@@ -55,10 +51,6 @@ def coordinator_inbox(run: str) -> str:
 
 def shared(run: str, robot: str = "*") -> str:
     return key(run, "shared", robot)
-
-
-def accepted(run: str, robot: str = "*") -> str:
-    return key(run, "accepted", robot)
 
 
 def progress(run: str) -> str:
@@ -101,6 +93,7 @@ _FIELDS: dict[str, dict[str, Any]] = {
                "violation": _NUM, "evaluations": int, "cpu_s": _NUM},
     "decision": {"request": int, "robot": int, "accepted": bool, "version": int},
     "shared": {"robot": int, "version": int, "curve": dict},
+    "fetch": {"robot": int, "version": int},
     "epoch": {"epoch": int, "cost": _NUM, "violation": _NUM},
     "stop": {"reason": str},
     "error": {"reason": str},

@@ -1,4 +1,4 @@
-"""Opening zenoh sessions the same way in every process, and the queue their callbacks fill.
+"""Opening zenoh sessions the same way in every process.
 
 Sessions never scout by multicast: endpoints are always explicit, so tests bind only
 loopback and two runs never find each other by accident.
@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import os
-import queue
 import socket
 from contextlib import contextmanager
 from typing import Iterator
@@ -68,27 +67,3 @@ def open_session(config: zenoh.Config) -> Iterator[zenoh.Session]:
         yield session
     finally:
         session.close()
-
-
-class Inbox:
-    """Subscriber callbacks only enqueue; the owning thread does all the work with timeouts."""
-
-    def __init__(self, maxsize: int = 10000):
-        self.queue: queue.Queue = queue.Queue(maxsize=maxsize)
-        self.dropped = 0
-
-    def callback(self, tag: str):
-        def on_sample(sample) -> None:
-            try:
-                self.queue.put_nowait((tag, str(sample.key_expr), sample.kind,
-                                       sample.payload.to_bytes()))
-            except queue.Full:
-                self.dropped += 1
-        return on_sample
-
-    def get(self, timeout: float):
-        """(tag, key, kind, payload) or None after `timeout` seconds."""
-        try:
-            return self.queue.get(timeout=timeout)
-        except queue.Empty:
-            return None

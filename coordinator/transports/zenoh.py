@@ -35,11 +35,12 @@ def run_embedded(scenario, progress, started, out: Path, agent_wait: float, trac
     """The pipeline over an embedded zenoh router on a free loopback port (or the router at
     `connect`), one agent (and tracker, started with `tracker_args`) per robot. The agents are
     told to stop once the plan is made; the outputs are written while they exit."""
-    from common.wire.session import free_port, make_config, open_session
+    from common.wire.session import free_port, make_config
+    from common.wire.zenoh_bus import open_bus
     from coordinator import planning   # looked up at call time: benchmarks/zrun.py wraps it
     from coordinator.pipeline import run_pipeline
     from coordinator.pool import PoolError
-    from coordinator.tracker_pool import TrackingError, ZenohTrackerPool
+    from coordinator.tracker_pool import BusTrackerPool, TrackingError
     endpoint = connect or f"tcp/127.0.0.1:{free_port()}"
     # Run ids are [A-Za-z0-9_-]{1,64} (they are key segments); scenario names may be anything.
     name = re.sub(r"[^A-Za-z0-9_-]", "_", scenario.name)[:48]
@@ -50,7 +51,7 @@ def run_embedded(scenario, progress, started, out: Path, agent_wait: float, trac
     if tracker_args and "--ros2" in tracker_args and not connect:
         progress.note(f"ROS 2 topics on the embedded router {endpoint} (--connect joins "
                       "rmw_zenohd's router instead)")
-    with open_session(config) as session, planning.coordinator_presence(session, run_id):
+    with open_bus(config) as bus, planning.coordinator_presence(bus, run_id):
         supervisors = start_workers(endpoint, run_id, n, out / "logs", progress,
                                     tracked=track is not None, tracker_args=tracker_args)
 
@@ -64,9 +65,9 @@ def run_embedded(scenario, progress, started, out: Path, agent_wait: float, trac
             events.append(text)
             progress.note(text)
 
-        tracker_pool = ZenohTrackerPool(session, run_id, wait=agent_wait, on_tick=tick)
+        tracker_pool = BusTrackerPool(bus, run_id, wait=agent_wait, on_tick=tick)
         try:
-            with planning.agent_pool(session, run_id, scenario, agent_wait=agent_wait,
+            with planning.agent_pool(bus, run_id, scenario, agent_wait=agent_wait,
                                      on_tick=tick, on_event=event,
                                      on_lost=lambda agent: supervisors[0].kill(agent.pid)) as pool:
 
