@@ -78,7 +78,10 @@ class AgentService(Worker):
             self.to_coordinator("error", reason=f"robot index {robot} out of range")
             return
         if self.core is not None and (self.core.robot, self.core.scenario) == (robot, scenario):
-            self._ready(robot)   # the coordinator re-sent it while this agent was loading
+            # the coordinator re-sent it while this agent was loading, or a service's next
+            # job plans the same robot of the same scenario
+            self.robot_ids = scenario.robot_ids
+            self._ready(robot)
             return
         try:
             # Loaded here, not at start: `mapp run` starts its agents while it compiles (or

@@ -77,7 +77,7 @@ class Lobby:
                 self.endpoint.drop(f"unexpected {item.msg['type']}")
 
     def _join(self, msg: dict) -> None:
-        run = msg["run"]
+        run = msg["job_run"]
         if not run.startswith(f"{self.service}/job/"):
             self.endpoint.drop("join of a run outside the service")
             return

@@ -38,6 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("scenarios", help="list the built-in scenarios")
     from .importers import add_import_parser
     add_import_parser(sub)
+    from .service.commands import add_service_parsers
+    add_service_parsers(sub)
     return p
 
 
@@ -51,6 +53,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "import":
             from .importers import cmd_import
             return cmd_import(args)
+        if args.command != "run":   # serve, submit, jobs, result, cancel
+            from .service.commands import run_command
+            return run_command(args)
         return cmd_run(args)
     except KeyboardInterrupt:
         print("mapp: interrupted; all processes stopped", file=sys.stderr)
@@ -134,24 +139,26 @@ def cmd_run(args) -> int:
     return run_outcome(result, out, progress, started, figures=not args.no_figures)
 
 
-def run_outcome(result, out: Path, progress, started: float, *, figures: bool) -> int:
-    """What `mapp run` says about a finished run on stderr, and its exit code."""
+def run_outcome(result, out: Path, progress, started: float, *, figures: bool,
+                prog: str = "mapp run") -> int:
+    """What `mapp run` (or `prog`: a job of `mapp serve`) says about a finished run on stderr,
+    and its exit code."""
     from .execution_report import tracking_line
     from .pipeline import execution_exit
     feasible = result.feasible
     # the co-evolution's own plan's verdict (kept under `coevolution` when the fallback won)
     check = (result.plan.get("coevolution") or result.plan).get("dense_check") or {}
     if result.coevo.feasible and check.get("violations"):
-        progress.note(f"mapp run: the planner's solution fails the dense check: "
+        progress.note(f"{prog}: the planner's solution fails the dense check: "
                       f"{check['violations'][0]}")
     elif feasible and not result.coevo.feasible and "sequential" not in result.plan:
-        progress.note("mapp run: the dense check passes the plan although the planner's own "
+        progress.note(f"{prog}: the dense check passes the plan although the planner's own "
                       "check, with its margins, still counts a violation")
     if "sequential" in result.plan:
         seq = result.plan["sequential"]
         replanned = seq["replanned"]
         kept = len(result.plan["robots"]) - len(replanned)
-        progress.note(f"mapp run: the co-evolution ended without a feasible plan (violation "
+        progress.note(f"{prog}: the co-evolution ended without a feasible plan (violation "
                       f"{result.coevo.violation:.4g}, {len(result.report['coevolution']['failures'])}"
                       f" failures in report.json: coevolution); fallback: "
                       f"{', '.join(replanned)} follow{'s' if len(replanned) == 1 else ''} "
@@ -163,7 +170,7 @@ def run_outcome(result, out: Path, progress, started: float, *, figures: bool) -
                       + (", each leaving as early as it stays clear"
                          if seq.get("departures_compacted") else ""))
     elif result.plan.get("fallback"):
-        progress.note(f"mapp run: {result.plan['fallback']}")
+        progress.note(f"{prog}: {result.plan['fallback']}")
     progress.note(f"{'feasible' if feasible else 'NO feasible plan'}: cost {result.plan['cost']:.3f}, "
                   f"violation {result.plan['violation']:.4g}, first feasible epoch "
                   f"{result.coevo.epochs_to_feasible}; wrote {out}/plan.json, report.json"
@@ -176,7 +183,7 @@ def run_outcome(result, out: Path, progress, started: float, *, figures: bool) -
             progress.note(line)
     if result.execution is not None:
         progress.note(tracking_line(result.execution_summary))
-    code = execution_exit(result, "mapp run", progress.note)   # EXIT_USAGE or EXIT_EXECUTION
+    code = execution_exit(result, prog, progress.note)   # EXIT_USAGE or EXIT_EXECUTION
     if code is not None:
         return code
     return EXIT_OK if feasible else EXIT_INFEASIBLE

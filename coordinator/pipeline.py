@@ -154,19 +154,22 @@ def finish_run(result: RunResult, scenario: Scenario, out: Path, *, started: flo
         execution=result.execution_summary, extra=result.extra)
     write_outputs(out, result.plan, result.report)
     if figures:
-        from .figures import plot_convergence, plot_paths
-        plot_paths(result.plan, scenario, out / "paths.png",
-                   failures=result.report.get("failures"))
-        plot_convergence(result.report["history"], out / "convergence.png",
-                         title=f"{scenario.name}: convergence (seed {scenario.planner.seed}, "
-                               f"{result.coevo.schedule})")
-        if result.execution is not None:
-            from .execution_figures import write_execution_figure, write_execution_gif
-            write_execution_figure(result.execution, result.plan, scenario, out / "execution.png")
-            if gif:
-                write_execution_gif(result.execution, result.plan, scenario,
-                                    out / "execution.gif")
+        write_figures(result, scenario, out, gif=gif)
     return result
+
+
+def write_figures(result: RunResult, scenario: Scenario, out: Path, *, gif: bool = False) -> None:
+    """paths.png, convergence.png and, when tracked, execution.png (and execution.gif)."""
+    from .figures import plot_convergence, plot_paths
+    plot_paths(result.plan, scenario, out / "paths.png", failures=result.report.get("failures"))
+    plot_convergence(result.report["history"], out / "convergence.png",
+                     title=f"{scenario.name}: convergence (seed {scenario.planner.seed}, "
+                           f"{result.coevo.schedule})")
+    if result.execution is not None:
+        from .execution_figures import write_execution_figure, write_execution_gif
+        write_execution_figure(result.execution, result.plan, scenario, out / "execution.png")
+        if gif:
+            write_execution_gif(result.execution, result.plan, scenario, out / "execution.gif")
 
 
 def run_pipeline(plan: Callable[[], RunResult], scenario: Scenario, out: Path, *,

@@ -42,6 +42,13 @@ def load(path: Path, scenario: Scenario) -> Coevolution:
         data = json.loads(Path(path).read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise CheckpointError(f"{path}: cannot read checkpoint: {exc}") from exc
+    return from_dict(data, scenario, source=str(path))
+
+
+def from_dict(data, scenario: Scenario, *, source: str = "checkpoint") -> Coevolution:
+    """The coordinator's state from a checkpoint document (`to_dict`'s; `source` names it in
+    errors), of `scenario`."""
+    path = source
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path}: not a {CHECKPOINT_FORMAT} file")
     if data.get("scenario") != scenario.to_dict():

@@ -51,7 +51,7 @@ def job_run(service: str, job: str, attempt: int) -> str:
 _REQUEST = {"request": str, "reply_to": str}
 P._FIELDS.update({
     # the warm pool
-    "join": {"run": str, "job": str},
+    "join": {"job_run": str, "job": str},
     "idle": {"kind": str, "pid": int, "host": str},
     # clients -> service
     "submit": {**_REQUEST, "scenario": dict, "options": dict},
