@@ -37,6 +37,7 @@ class Service:
         self.watching: dict[str, set[str]] = {}
         self.watch_lock = threading.Lock()
         self.kills: list[int] = []
+        self.noted: set[str] = set()        # jobs whose wait for a larger pool was noted
         self.max_jobs_listed = max_jobs_listed
         self.dirty = True                   # something changed that may let a job start
         self.stopping = False
@@ -52,7 +53,7 @@ class Service:
         ep.watch(S.client_alive(self.service), "client")
         resumed = self.store.recover()
         if resumed:
-            log(f"jobs {', '.join(resumed)} were running: they resume from their checkpoints")
+            log(f"job(s) {', '.join(resumed)} were running: they resume from their checkpoints")
         token = ep.announce(S.service_alive(self.service))
         try:
             if self.local is not None:
@@ -197,6 +198,7 @@ class Service:
                 self.store.finish(job.id, "cancelled", exit_code=1, error="cancelled")
                 continue
             if job.robots > agents or (job.tracked and job.robots > trackers):
+                self._note_waiting(job, agents, trackers)
                 continue
             attempt = job.attempt + 1
             if not self.warm.lend(job.id, S.job_run(self.service, job.id, attempt), "agent",
@@ -205,6 +207,17 @@ class Service:
             self.store.start(job.id)
             self.runners[job.id] = JobRunner(self.ctx, job, attempt).start()
             log(f"job {job.id} started ({job.robots} agents{', resumed' if attempt > 1 else ''})")
+
+    def _note_waiting(self, job, agents: int, trackers: int) -> None:
+        """Say once (in the job's lines) why a job waits although the pool is free."""
+        if job.id in self.noted:
+            return
+        self.noted.add(job.id)
+        need = f"{job.robots} agents" + (f" and {job.robots} trackers" if job.tracked else "")
+        have = f"{agents} agents" + (f" and {trackers} trackers" if job.tracked else "")
+        self.store.add_line(job.id, f"{PROG}: job {job.id} waits for the pool to have {need} "
+                                    f"(it has {have}; more join with mapp-agent/mapp-tracker "
+                                    f"--service {self.service})")
 
     def _reap(self) -> None:
         for job, runner in list(self.runners.items()):
