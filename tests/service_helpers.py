@@ -76,14 +76,19 @@ def client_of(endpoint: str, service: str = "service"):
 
 def wait_for_pool(endpoint: str, agents: int, trackers: int = 0, timeout: float = 120) -> dict:
     """Wait until the service reports that many idle workers; its `jobs` answer."""
+    import zenoh
     deadline = time.monotonic() + timeout
-    with client_of(endpoint) as client:
-        while time.monotonic() < deadline:
-            if client.wait_service(1.0):
-                answer, _ = client.ask("list", timeout=10)
-                pool = answer["pool"]
-                if pool["agent"][0] >= agents and pool["tracker"][0] >= trackers:
-                    return answer
+    while time.monotonic() < deadline:
+        try:   # the service opens its router once its evaluator is loaded
+            with client_of(endpoint) as client:
+                while time.monotonic() < deadline:
+                    if client.wait_service(1.0):
+                        answer, _ = client.ask("list", timeout=10)
+                        pool = answer["pool"]
+                        if pool["agent"][0] >= agents and pool["tracker"][0] >= trackers:
+                            return answer
+                    time.sleep(0.5)
+        except zenoh.ZError:
             time.sleep(0.5)
     raise AssertionError(f"the pool did not get {agents} idle agents in {timeout} s")
 

@@ -106,6 +106,7 @@ def test_a_killed_service_resumes_every_job_with_the_uninterrupted_plan(tmp_path
         assert wait_for(lambda: not [p for p in workers if pid_alive(p)], 30), \
             "workers of a killed service must end by themselves"
         svc = ServiceProcess(state, agents=2, trackers=0, port=svc.port).start()
+        wait_for_pool(svc.endpoint, 2)
         out1, out2 = tmp_path / "first", tmp_path / "queued"
         got1 = svc.mapp("result", first, "--wait", "-o", str(out1))
         got2 = svc.mapp("result", queued, "--wait", "-o", str(out2))

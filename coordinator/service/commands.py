@@ -101,7 +101,7 @@ def connected(args, prog: str):
         raise ServiceError(f"bad zenoh configuration: {exc}", EXIT_USAGE) from None
     try:
         with open_bus(config) as bus, Client(bus, args.service) as client:
-            if not client.wait_service(5.0):
+            if not client.wait_service(15.0):   # a service that just started may be loading
                 raise ServiceError(f"no service {args.service!r} at {args.connect} (start one "
                                    "with `mapp serve`)")
             yield client
@@ -225,11 +225,11 @@ def cmd_result(args, prog: str) -> int:
 def cmd_cancel(args, prog: str) -> int:
     with connected(args, prog) as client:
         answer, _ = client.ask("cancel", job=args.job)
-    job = answer["jobs"][0]
-    if job["state"] == "cancelled":
+    job, was = answer["jobs"][0], answer.get("was")
+    if was == "queued":
         print(f"{prog}: job {job['id']} cancelled", file=sys.stderr)
         return EXIT_OK
-    if job["state"] == "running":
+    if was == "running":
         print(f"{prog}: job {job['id']} is being stopped", file=sys.stderr)
         return EXIT_OK
     print(f"{prog}: job {job['id']} is {job['state']} already"

@@ -59,12 +59,6 @@ def cmd_serve(args) -> int:
     if lock is None:
         _say(f"--state {state}: in use by another mapp serve")
         return 2
-    from coordinator.planning import compile_evaluator
-    from coordinator.progress import Progress
-    problem = compile_evaluator(Progress(0, 0))   # before any agent loads the kernels
-    if problem:
-        _say(problem)
-        return 1
     return _serve(args, state)
 
 
@@ -85,8 +79,14 @@ def _serve(args, state: Path) -> int:
     agents = args.agents
     trackers = agents if args.trackers is None else args.trackers
     signal.signal(signal.SIGTERM, _interrupt)
+    from coordinator.planning import compile_evaluator
+    from coordinator.progress import Progress
     try:
-        with open_bus(config) as bus:
+        with open_bus(config) as bus:   # the router first: clients may connect and wait
+            problem = compile_evaluator(Progress(0, 0))   # before any agent loads the kernels
+            if problem:
+                _say(problem)
+                return 1
             local = LocalWorkers(args.service, endpoint, {"agent": agents, "tracker": trackers},
                                  state / "logs", config=args.config, on_event=_say)
             service = Service(bus, args.service, state, local_workers=local,

@@ -176,16 +176,16 @@ class Service:
                     summary=job.summary())
 
     def _cancel(self, msg: dict) -> None:
-        state = self.store.cancel(msg["job"])
-        if state is None:
+        was = self.store.cancel(msg["job"])
+        if was is None:
             self._reply(msg, "refused", reason=f"no job {msg['job']!r}", code=2)
             return
         runner = self.runners.get(msg["job"])
-        if state == "running" and runner is not None:
+        if was == "running" and runner is not None:
             runner.cancel.set()
-        if state == "cancelled" and runner is None:
+        if was == "queued":
             log(f"job {msg['job']} cancelled before it started")
-        self._reply(msg, "jobs", jobs=[self.store.get(msg["job"]).summary()], pool={})
+        self._reply(msg, "jobs", jobs=[self.store.get(msg["job"]).summary()], pool={}, was=was)
 
     # --- jobs ---------------------------------------------------------------------------------
     def _dispatch(self) -> None:

@@ -174,7 +174,7 @@ class Store:
 
     def cancel(self, job: str) -> str | None:
         """Ask a job to stop: a queued one is cancelled at once, a running one is marked (its
-        runner stops it). Its state afterwards, None for an unknown job."""
+        runner stops it). Its state before, None for an unknown job."""
         with self.lock, self._transaction():
             row = self.db.execute("SELECT state FROM jobs WHERE id = ?", (job,)).fetchone()
             if row is None:
@@ -183,8 +183,7 @@ class Store:
                 self.db.execute("UPDATE jobs SET state = 'cancelled', cancel = 1, exit_code = 1,"
                                 " error = 'cancelled', finished = ? WHERE id = ?",
                                 (time.time(), job))
-                return "cancelled"
-            if row[0] == "running":
+            elif row[0] == "running":
                 self.db.execute("UPDATE jobs SET cancel = 1 WHERE id = ?", (job,))
             return row[0]
 
