@@ -126,8 +126,9 @@ def test_a_killed_service_resumes_every_job_with_the_uninterrupted_plan(tmp_path
 
 
 def test_an_agent_killed_mid_job_is_replaced_and_the_plan_is_unchanged(service, tmp_path):
-    job = service.mapp("submit", "scenario1-2", "--seed", "6", "--epochs", "24",
-                       "--evaluations", "1000", "--no-track", "--no-figures").stdout.strip()
+    # four robots on the four agents: whichever is killed was planning one of them
+    job = service.mapp("submit", "scenario1-4", "--seed", "6", "--epochs", "16",
+                       "--evaluations", "800", "--no-track", "--no-figures").stdout.strip()
     assert wait_for(lambda: job_state(service.endpoint, job)["epoch"] >= 2, 120)
     busy = [a for a in service.worker_pids() if _is_agent(a)]
     victim = busy[0]
@@ -135,11 +136,11 @@ def test_an_agent_killed_mid_job_is_replaced_and_the_plan_is_unchanged(service, 
     out = tmp_path / "out"
     got = service.mapp("result", job, "--wait", "-o", str(out))
     assert got.returncode == 0, got.stderr
-    ref = reference_plan("scenario1-2", 6, "ring", epochs=24, evaluations=1000)
+    ref = reference_plan("scenario1-4", 6, "ring", epochs=16, evaluations=800)
     assert (out / "plan.json").read_text() == json_text(ref)
     report = read_json(out / "report.json")
-    if victim in {a["pid"] for a in report["agents"]}:   # it had a robot of this job
-        assert any("lost" in e for e in report["events"])
+    assert any("lost" in e for e in report["events"]), report["events"]
+    assert len(report["agents"]) == 5 and victim in {a["pid"] for a in report["agents"]}
     assert wait_for_pool(service.endpoint, 4, 4)          # the pool is whole again
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from .acceptance import WHERE_THE_TIME_GOES, targets
 from .markdown import num, table
 from .planning_sections import generality_section, paper_section, spread_section
+from .service_section import service_section
 from .speed_sections import (e2e_section, profile_section, quality_section, scaling_section,
                              throughput_section)
 
@@ -65,7 +66,8 @@ def _head(results: dict) -> list[str]:
         "Profile findings between the profile markers; the rest is rewritten on every run. -->",
         "",
         "One command reproduces every number and figure here: `python -m benchmarks` "
-        "(options: `--repeats K`, `--only throughput|e2e|quality|scaling|profile|paper|spread`, "
+        "(options: `--repeats K`, `--only throughput|e2e|quality|scaling|profile|paper|spread|"
+        "generality|service`, "
         "`--quick`). "
         "It measures on the machine it runs on; the machine is shared, so every figure is the "
         "median (min–max) of several runs where it says so. The full run takes about 15 "
@@ -124,5 +126,9 @@ def _sections(results: dict, previous: str | None) -> list[str]:
         "## 8. Generality: scenario families unlike the paper's",
         "",
         generality_section(results),
+        "",
+        "## 9. The planning service: `mapp serve` with a warm pool",
+        "",
+        service_section(results),
         "",
     ]
