@@ -1,6 +1,6 @@
 # TLS with mutual authentication for deploy/docker-compose.yml (an override file):
-#   ./gen-certs.sh                      # once: deploy/certs/{ca,router,coordinator,agent,tracker}.*
-#   sudo chown 10001:10001 certs/coordinator.key certs/agent.key certs/tracker.key
+#   ./gen-certs.sh                      # once: deploy/certs/{ca,router,coordinator,agent,tracker,service,client}.*
+#   sudo chown 10001:10001 certs/coordinator.key certs/agent.key certs/tracker.key certs/service.key
 #   export COMPOSE_FILE=docker-compose.yml:docker-compose.tls.yml
 #   docker compose up -d --scale agent=4 --scale tracker=4 router agent tracker
 #   docker compose up --exit-code-from coordinator coordinator
@@ -14,14 +14,15 @@
 #                            restrict keys to mapp/<run>/** for the run's certificates
 #   MAPP_ZENOH_CONNECT_TLS   endpoint(s) of the processes (tls/router:7443); the host name
 #                            must be a subjectAltName of certs/router.crt
-#   MAPP_ROUTER_TLS_PORT     host port of the TLS listener (7443; published on all addresses)
+# The TLS port of the router is published by docker-compose.ports.yml (MAPP_ROUTER_TLS_PORT).
+# A client of the service from outside presents the `client` certificate:
+#   mapp submit scenario1-8 --connect tls/HOST:7443 --config client-tls.json5 (its paths
+#   pointed at certs/ca.crt, certs/client.crt, certs/client.key)
 version: "3.8"
 
 services:
   router:
     command: -c ${MAPP_ROUTER_CONFIG:-/etc/zenoh/router-tls.json5} ${ZENOH_ROUTER_ARGS:-}
-    ports:
-      - "${MAPP_ROUTER_TLS_PORT:-7443}:7443"
     secrets:
       - ca.crt
       - router.crt
@@ -70,6 +71,20 @@ services:
         gid: "10001"
         mode: 0400
 
+  service:
+    environment:
+      MAPP_ZENOH_CONNECT: ${MAPP_ZENOH_CONNECT_TLS:-tls/router:7443}
+      MAPP_ZENOH_CONFIG: /etc/mapp/zenoh/client-tls.json5
+    secrets:
+      - ca.crt
+      - source: service.crt
+        target: client.crt
+      - source: service.key
+        target: client.key
+        uid: "10001"
+        gid: "10001"
+        mode: 0400
+
 secrets:
   ca.crt:
     file: ${MAPP_CERTS:-./certs}/ca.crt
@@ -89,3 +104,7 @@ secrets:
     file: ${MAPP_CERTS:-./certs}/tracker.crt
   tracker.key:
     file: ${MAPP_CERTS:-./certs}/tracker.key
+  service.crt:
+    file: ${MAPP_CERTS:-./certs}/service.crt
+  service.key:
+    file: ${MAPP_CERTS:-./certs}/service.key

@@ -5,10 +5,14 @@
 #   MAPP_IMAGE=registry.example.org/mapp:0.1.0 MAPP_AGENTS=4 docker stack deploy -c docker-stack.yml mapp
 # With TLS / mutual TLS (certificates become swarm secrets):
 #   ... docker stack deploy -c docker-stack.yml -c docker-compose.tls.yml mapp
+# The planning service, its warm pool the agents and trackers:
+#   MAPP_IMAGE=... MAPP_SERVICE=service MAPP_AGENTS=8 MAPP_TRACKERS=8 docker stack deploy -c docker-stack.yml mapp
 # Variables: as in docker-compose.yml, plus
 #   MAPP_IMAGE      the mapp image in a registry every node can pull from (required)
 #   MAPP_AGENTS     agent replicas (4): at least one per robot of SCENARIO; extra ones are spares
 #   MAPP_TRACKERS   tracker replicas (4)
+#   MAPP_SERVICE    agents and trackers join the warm pool of the `service` service (`service`)
+#                   instead of one run (empty: they serve the run of the coordinator)
 # Swarm configs are immutable: after editing a file in zenoh/, `docker stack rm mapp` first.
 version: "3.8"
 
@@ -17,6 +21,7 @@ x-mapp: &mapp
   init: true
   environment:
     MAPP_RUN_ID: ${MAPP_RUN_ID:-demo}
+    MAPP_SERVICE: ${MAPP_SERVICE:-}
     MAPP_ZENOH_CONNECT: ${MAPP_ZENOH_CONNECT:-tcp/router:7447}
     MAPP_ZENOH_CONFIG: ${MAPP_ZENOH_CONFIG:-/etc/mapp/zenoh/client.json5}
     MAPP_AGENT_IDLE_TIMEOUT: ${MAPP_AGENT_IDLE_TIMEOUT:-300}
@@ -71,6 +76,24 @@ services:
         delay: 5s
         max_attempts: 3
 
+  # the planning service: a job queue over the agents and trackers that join it
+  service:
+    <<: *mapp
+    command: >-
+      mapp serve --agents 0 --trackers 0 --state /data/state
+      --agent-wait ${MAPP_AGENT_WAIT:-120}
+    volumes:
+      - mapp-state:/data/state
+    deploy:
+      replicas: 1
+      # its state volume is local to a node: keep it on a manager
+      placement:
+        constraints:
+          - node.role == manager
+      restart_policy:
+        condition: any
+        delay: 5s
+
   agent:
     <<: *mapp
     command: ["mapp-agent"]
@@ -96,6 +119,7 @@ networks:
 
 volumes:
   mapp-out:
+  mapp-state:
 
 configs:
   zenoh-client:

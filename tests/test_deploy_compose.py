@@ -25,15 +25,19 @@ import zenoh
 
 from helpers import DEPLOY, ROOT, ZENOH_DIR, console_scripts, run_command, zenoh_version
 
-OUR_SERVICES = ("coordinator", "agent", "tracker")
-ROLE_COMMAND = {"coordinator": "mapp-coordinator", "agent": "mapp-agent", "tracker": "mapp-tracker"}
+OUR_SERVICES = ("coordinator", "agent", "tracker", "service")
+ROLE_COMMAND = {"coordinator": "mapp-coordinator", "agent": "mapp-agent", "tracker": "mapp-tracker",
+                "service": "mapp"}
 COMPOSE_SETS = {
     "compose": ["docker-compose.yml"],
     "compose+tls": ["docker-compose.yml", "docker-compose.tls.yml"],
+    "compose+ports": ["docker-compose.yml", "docker-compose.ports.yml"],
+    "compose+host": ["docker-compose.yml", "docker-compose.host.yml"],
+    "compose+host+tls": ["docker-compose.yml", "docker-compose.host.yml", "docker-compose.tls.yml"],
     "stack": ["docker-stack.yml"],
     "stack+tls": ["docker-stack.yml", "docker-compose.tls.yml"],
 }
-TLS_SETS = ("compose+tls", "stack+tls")
+TLS_SETS = ("compose+tls", "compose+host+tls", "stack+tls")
 
 
 # --- resolving compose files -------------------------------------------------------------------
@@ -195,21 +199,35 @@ def test_compose_services_images_and_commands(name):
         assert argv, f"{name}/{svc}: no command"
         assert argv[0] in scripts, f"{name}/{svc}: {argv[0]!r} is not a [project.scripts] entry"
         assert argv[0] == ROLE_COMMAND[svc]
+        if svc == "service":
+            assert argv[1] == "serve" and "--state" in argv
         env = env_of(conf)
         assert env.get("MAPP_RUN_ID") == "demo"
+        assert env.get("MAPP_SERVICE") == ""      # one run, unless MAPP_SERVICE is set
         assert env.get("MAPP_ZENOH_CONNECT", "").split("/")[0] in ("tcp", "tls")
-        if "build" in conf:   # the image is built from the checkout with deploy/Dockerfile
-            build = conf["build"]
-            context = Path(build["context"] if isinstance(build, dict) else build)
-            assert context.resolve() == ROOT
-            assert (context / build.get("dockerfile", "Dockerfile")).resolve() == DEPLOY / "Dockerfile"
-        else:
-            assert name.startswith("stack") and conf["image"] == "registry.example.org/mapp:test"
+        if name.startswith("stack"):
+            assert "build" not in conf and conf["image"] == "registry.example.org/mapp:test"
+    if name.startswith("compose"):   # the image is built once, from the checkout
+        builders = [svc for svc in OUR_SERVICES if "build" in services[svc]]
+        assert builders == ["agent"], f"{name}: the image is built by {builders}"
+        build = services["agent"]["build"]
+        context = Path(build["context"] if isinstance(build, dict) else build)
+        assert context.resolve() == ROOT
+        assert (context / build.get("dockerfile", "Dockerfile")).resolve() == DEPLOY / "Dockerfile"
+        assert len({services[svc]["image"] for svc in OUR_SERVICES}) == 1
     for svc in services:
         assert "container_name" not in services[svc], "scaled services cannot have fixed names"
     for svc in ("agent", "tracker"):
         for port in services[svc].get("ports") or []:
             raise AssertionError(f"{name}/{svc} publishes {port}: it could not be scaled")
+    published = services["router"].get("ports") or []
+    assert bool(published) == (name == "compose+ports"), \
+        f"{name}: only docker-compose.ports.yml publishes ports (host networking has none)"
+    host = "host" in name
+    assert all((services[svc].get("network_mode") == "host") == host for svc in services)
+    if host:
+        assert all(env_of(services[svc])["MAPP_ZENOH_CONNECT"] in
+                   ("tcp/127.0.0.1:7447", "tls/router:7443") for svc in OUR_SERVICES)
 
 
 @pytest.mark.parametrize("name", list(COMPOSE_SETS))

@@ -68,14 +68,19 @@ def _serve(args, state: Path) -> int:
     from common.wire.zenoh_bus import open_bus
     from .local_workers import LocalWorkers
     from .server import Service
-    listen = args.listen or (None if args.connect else [DEFAULT_ENDPOINT])
+    # as the workers do: without --listen, MAPP_ZENOH_CONNECT / MAPP_ZENOH_CONFIG (a container)
+    env_connect = [e for e in os.environ.get("MAPP_ZENOH_CONNECT", "").split(",") if e]
+    connect = args.connect or (None if args.listen else env_connect or None)
+    config_file = args.config or ((os.environ.get("MAPP_ZENOH_CONFIG") or None) if connect
+                                  else None)
+    listen = args.listen or (None if connect else [DEFAULT_ENDPOINT])
     try:
-        config = make_config(None if args.config else ("router" if listen else "client"),
-                             connect=args.connect, listen=listen, config_file=args.config)
+        config = make_config(None if config_file else ("router" if listen else "client"),
+                             connect=connect, listen=listen, config_file=config_file)
     except Exception as exc:
         _say(f"bad zenoh configuration: {exc}")
         return 2
-    endpoint = worker_endpoint(listen, args.connect)
+    endpoint = worker_endpoint(listen, connect)
     agents = args.agents
     trackers = agents if args.trackers is None else args.trackers
     signal.signal(signal.SIGTERM, _interrupt)
@@ -88,7 +93,7 @@ def _serve(args, state: Path) -> int:
                 _say(problem)
                 return 1
             local = LocalWorkers(args.service, endpoint, {"agent": agents, "tracker": trackers},
-                                 state / "logs", config=args.config, on_event=_say)
+                                 state / "logs", config=config_file, on_event=_say)
             service = Service(bus, args.service, state, local_workers=local,
                               agent_wait=args.agent_wait)
             where = f"listening on {', '.join(listen)}" if listen else f"on {endpoint}"
@@ -100,7 +105,7 @@ def _serve(args, state: Path) -> int:
         return 0
     except zenoh.ZError as exc:
         _say(f"zenoh: {exc} (is another mapp serve or router on "
-             f"{', '.join(listen or args.connect)}?)")
+             f"{', '.join(listen or connect)}?)")
         return 1
 
 
