@@ -2,7 +2,8 @@
 # Generate the certificates of a mapp cluster for zenoh TLS / mutual TLS (openssl only):
 #   ca.crt  ca.key                     the cluster's certificate authority (keep ca.key offline)
 #   router.crt router.key              the zenoh router(s): server and client auth (router mesh)
-#   NAME.crt NAME.key  per client name  one identity per role (default: coordinator agent tracker)
+#   NAME.crt NAME.key  per client name  one identity per role (default: coordinator agent tracker
+#                                      service client; `client`: for mapp submit and the others)
 #
 # usage: deploy/gen-certs.sh [OUTDIR]          (default OUTDIR: deploy/certs)
 # environment:
@@ -21,7 +22,7 @@ set -eu
 here=$(CDPATH= cd -- "$(dirname -- "$0")" && pwd)
 out=${1:-$here/certs}
 days=${MAPP_CERT_DAYS:-365}
-clients=${MAPP_CLIENT_NAMES:-coordinator agent tracker}
+clients=${MAPP_CLIENT_NAMES:-coordinator agent tracker service client}
 router_sans="DNS:router,DNS:localhost,IP:127.0.0.1${MAPP_ROUTER_SANS:+,$MAPP_ROUTER_SANS}"
 
 command -v openssl >/dev/null 2>&1 || { echo "gen-certs.sh: openssl not found" >&2; exit 2; }

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from common.wire.session import free_port, make_config
 from common.wire.zenoh_bus import open_bus
+from common.wire.service_protocol import DEFAULT_SERVICE
 from coordinator.service.client import Client
 from helpers import pid_alive, wait_for
 
@@ -68,7 +69,7 @@ class ServiceProcess:
 
 
 @contextmanager
-def client_of(endpoint: str, service: str = "service"):
+def client_of(endpoint: str, service: str = DEFAULT_SERVICE):
     with open_bus(make_config("client", connect=[endpoint])) as bus, \
             Client(bus, service) as client:
         yield client

@@ -63,7 +63,9 @@ def test_zenoh_config_parses_and_is_consistent(path):
         assert acl["enabled"] is True and acl["default_permission"] == "deny"
         for rule in acl["rules"]:
             assert rule["permission"] == "allow"
-            assert all(re.fullmatch(r"mapp/[A-Za-z0-9_-]+/\*\*", k) for k in rule["key_exprs"])
+            # the key space of one run or service, or keys within it
+            assert all(re.fullmatch(r"mapp/[A-Za-z0-9_-]+/(\*\*|[A-Za-z0-9_/*-]+)", k)
+                       for k in rule["key_exprs"])
     else:
         assert acl["enabled"] is False
 

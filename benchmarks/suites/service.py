@@ -128,9 +128,10 @@ def _wait(predicate, timeout: float) -> bool:
 def client(endpoint: str):
     from common.wire.session import make_config
     from common.wire.zenoh_bus import open_bus
+    from common.wire.service_protocol import DEFAULT_SERVICE
     from coordinator.service.client import Client
     with open_bus(make_config("client", connect=[endpoint])) as bus, \
-            Client(bus, "service") as c:
+            Client(bus, DEFAULT_SERVICE) as c:
         yield c
 
 
@@ -314,13 +315,17 @@ def scaling(cfg: BenchConfig) -> dict:
     try:
         start_s = served.start(timeout=1800)
         memory = served.tree_pss_mb()
-        result = run_job(served.endpoint, scenario, timeout=1800)
+        first = run_job(served.endpoint, scenario, timeout=1800)
+        again = run_job(served.endpoint, scenario, timeout=1800)   # its agents keep their cores
     finally:
         served.stop()
-    history = result["report"].get("history") or [{}]
+    history = again["report"].get("history") or [{}]
     return {"n": n, "pool_start_s": start_s, "pool_pss_mb": memory,
-            "submit_to_plan_s": result["s"], "epochs_s": history[-1].get("wall_s"),
-            "epochs": len(history) - 1, "feasible": result["report"].get("feasible")}
+            "submit_to_plan_s": again["s"], "epochs_s": history[-1].get("wall_s"),
+            "first_job": {"submit_to_plan_s": first["s"], "epochs_s": (
+                first["report"].get("history") or [{}])[-1].get("wall_s")},
+            "same_plan_twice": first["plan"] == again["plan"],
+            "epochs": len(history) - 1, "feasible": again["report"].get("feasible")}
 
 
 def _free_gb() -> float | None:
@@ -343,8 +348,11 @@ def summary_lines(out: dict) -> list[str]:
         f"submit to plan, {lat['scenario']}, warm: ring {ring:.2f} s, parallel {par:.2f} s "
         f"(target <= 3 s); mapp submit --wait (the CLI) {lat['cli_submit_wait_s']:.2f} s",
         f"{sc['n']} robots through a warm pool of {sc['n']} agents: {sc['epochs']} epochs in "
-        f"{sc['epochs_s']:.1f} s, submit to plan {sc['submit_to_plan_s']:.1f} s (target < 60 s);"
-        f" the pool took {sc['pool_start_s']:.0f} s to start, {sc['pool_pss_mb'] / 1024:.1f} GB",
+        f"{sc['epochs_s']:.1f} s, submit to plan {sc['submit_to_plan_s']:.1f} s (target < 60 s;"
+        + (f" the pool's first job: {sc['first_job']['epochs_s']:.1f} s and "
+           f"{sc['first_job']['submit_to_plan_s']:.1f} s" if "first_job" in sc else
+           " the pool's first job") + "); the pool took "
+        f"{sc['pool_start_s']:.0f} s to start, {sc['pool_pss_mb'] / 1024:.1f} GB",
         f"{cl['jobs']} jobs from {cl['clients']} clients: {cl['done']} done, "
         f"{cl['unique_ids']} distinct ids, seeds match {cl['seeds_match']}, service memory "
         f"grew {cl['rss_growth_after_first_mb']:.1f} MB after the first jobs",

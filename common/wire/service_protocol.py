@@ -19,11 +19,11 @@ FILE_CHUNK = 1 << 20                      # a file travels in pieces of 1 MiB
 
 
 def service_alive(service: str) -> str:
-    return P.key(service, "service", "alive")
+    return P.key(service, "alive")
 
 
 def service_inbox(service: str) -> str:
-    return P.key(service, "service", "inbox")
+    return P.key(service, "inbox")
 
 
 def worker_alive(service: str, kind: str = "*", worker: str = "*") -> str:
