@@ -128,7 +128,7 @@ class AgentService(Worker):
         except P.BadMessage as exc:
             self.drop(str(exc))
             return
-        if "inline" in msg:   # the curve accepted last, sent along (see ZenohPool._dispatch)
+        if "inline" in msg:   # the curve accepted last, sent along (see BusPool._dispatch)
             self._store_inline(msg["inline"])
         try:
             request = P.evolve_request(msg, wanted, self._resolve)
