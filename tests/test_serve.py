@@ -205,3 +205,22 @@ def test_submit_without_a_service_says_so():
                           text=True, timeout=60)
     assert proc.returncode == 1
     assert "mapp serve" in proc.stderr and proc.stdout == ""
+
+
+def test_the_service_benchmark_checks_what_it_measures(tmp_path):
+    """`python -m benchmarks --only service --quick`: its correctness parts hold (the numbers
+    themselves are for docs/benchmarks.md, not for a test)."""
+    from benchmarks.__main__ import main as bench_main
+    out = tmp_path / "results.json"
+    code = bench_main(["--quick", "--only", "service", "--out", str(out), "--docs",
+                       str(tmp_path / "benchmarks.md"), "--workdir", str(tmp_path / "work")])
+    assert code == 0
+    s = read_json(out)["service"]
+    assert s["clients"]["done"] == s["clients"]["unique_ids"] == s["clients"]["jobs"]
+    assert s["clients"]["seeds_match"]
+    assert s["restart"]["states"] == ["done", "done"]
+    assert s["restart"]["interrupted_plan_equals_uninterrupted"]
+    assert s["restart"]["queued_plan_equals"]
+    assert s["agent_loss"]["state"] == "done" and s["agent_loss"]["plan_equals_uninterrupted"]
+    assert s["scaling"]["same_plan_twice"] and s["scaling"]["feasible"] is not None
+    assert "## 9. The planning service" in (tmp_path / "benchmarks.md").read_text()

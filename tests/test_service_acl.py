@@ -87,3 +87,37 @@ def test_only_a_client_certificate_reaches_the_service(certs, tmp_path):
         thread.join(timeout=15)
         for s in reversed(sessions):
             s.close()
+
+
+def test_the_router_of_the_mapp_image_reads_the_deploy_configs(tmp_path):
+    """python -m common.wire.router (docker-compose.pyrouter.yml): router.json5 with its listen
+    endpoint replaced; a put from one client reaches another; SIGTERM ends it with 0."""
+    import signal
+    import subprocess
+    import sys
+
+    from common.wire.session import make_config, open_session
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = subprocess.Popen([sys.executable, "-m", "common.wire.router", "-c",
+                               str(DEPLOY / "zenoh" / "router.json5"), "-l", endpoint],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        got = []
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            try:
+                with open_session(make_config("client", connect=[endpoint])) as a, \
+                        open_session(make_config("client", connect=[endpoint])) as b:
+                    b.declare_subscriber("mapp/x/**", lambda s: got.append(s.payload.to_bytes()))
+                    while not got and time.monotonic() < deadline:
+                        a.put("mapp/x/y", b"hello")
+                        time.sleep(0.1)
+                break
+            except zenoh.ZError:
+                time.sleep(0.3)
+        assert got and got[0] == b"hello"
+    finally:
+        router.send_signal(signal.SIGTERM)
+        output, _ = router.communicate(timeout=20)
+    assert router.returncode == 0, output
+    assert endpoint in output

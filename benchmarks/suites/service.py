@@ -231,12 +231,14 @@ def many_clients(cfg: BenchConfig, served: Served, load_scenario) -> dict:
     wall = time.perf_counter() - began
     ids = [d["job"] for d in done]
     seeds_ok = all(d["report"].get("seed") == scenarios[d["k"]].planner.seed for d in done)
-    after_first = [m for n, m in memory if n >= min(10, jobs // 2)]
+    quarter = max(len(memory) // 4, 1)
+    early = stats(m for _, m in memory[quarter:2 * quarter])   # after the first jobs
+    late = stats(m for _, m in memory[-quarter:])
     return {"jobs": jobs, "clients": clients, "wall_s": wall, "completed": len(done),
             "done": sum(d["state"] == "done" for d in done), "unique_ids": len(set(ids)),
             "seeds_match": seeds_ok, "service_rss_mb": memory,
-            "rss_growth_after_first_mb": (max(after_first) - min(after_first)
-                                          if after_first else None)}
+            "rss_second_quarter_mb": early["median"], "rss_last_quarter_mb": late["median"],
+            "rss_growth_after_first_mb": late["median"] - early["median"]}
 
 
 def agent_loss(cfg: BenchConfig, served: Served, load_scenario) -> dict:
@@ -354,8 +356,9 @@ def summary_lines(out: dict) -> list[str]:
            " the pool's first job") + "); the pool took "
         f"{sc['pool_start_s']:.0f} s to start, {sc['pool_pss_mb'] / 1024:.1f} GB",
         f"{cl['jobs']} jobs from {cl['clients']} clients: {cl['done']} done, "
-        f"{cl['unique_ids']} distinct ids, seeds match {cl['seeds_match']}, service memory "
-        f"grew {cl['rss_growth_after_first_mb']:.1f} MB after the first jobs",
+        f"{cl['unique_ids']} distinct ids, seeds match {cl['seeds_match']}, the service's "
+        f"memory (median RSS) {cl.get('rss_second_quarter_mb') or 0:.0f} MB in the second "
+        f"quarter of the jobs, {cl.get('rss_last_quarter_mb') or 0:.0f} MB in the last",
         f"SIGKILL at epoch {rs['killed_at_epoch']}, restart: {rs['states']}, interrupted plan "
         f"equals the uninterrupted one: {rs['interrupted_plan_equals_uninterrupted']}",
         f"agent {al['killed_pid']} killed mid-job: {al['state']}, {len(al['lost_events'])} "

@@ -1,6 +1,7 @@
-"""The wire: zenoh key expressions, messages and their codecs (`protocol`), sessions
-(`session`) and one process's endpoint (`endpoint`: numbered sends, one inbox with liveliness).
+"""The wire: the transport seam (`bus`) with its zenoh (`zenoh_bus`, `session`) and in-process
+(`inprocess_bus`) implementations, the keys, messages and codecs of a run (`protocol`) and of
+the planning service (`service_protocol`), and one process's endpoint on a bus (`endpoint`).
 
-The only part of `common` that imports zenoh (with `common.ros2.rmw_zenoh`); the messages are
+Only `zenoh_bus` and `session` import zenoh (with `common.ros2.rmw_zenoh`); the messages are
 specified in docs/protocol.md.
 """
