@@ -31,7 +31,7 @@ COPY agent_worker /tmp/mapp-src/agent_worker
 RUN pip install /tmp/mapp-src "eclipse-zenoh==${ZENOH_VERSION}" \
  && rm -rf /tmp/mapp-src \
  && mapp scenarios >/dev/null \
- && mkdir -p /data/out \
+ && mkdir -p /data/out /data/state \
  && chown -R mapp:mapp /data
 
 # default zenoh client configs (deploy/zenoh/); compose mounts the same files over them
@@ -46,5 +46,6 @@ RUN mkdir -p "$NUMBA_CACHE_DIR" && chown mapp:0 "$NUMBA_CACHE_DIR" \
 USER mapp
 RUN python -m common.planner.kernels --warm && chmod -R g+rwX "$NUMBA_CACHE_DIR"
 WORKDIR /data
-# plans go to /data/out (the named volume mapp-out in deploy/docker-compose.yml)
+# plans go to /data/out (the named volume mapp-out in deploy/docker-compose.yml), the service's
+# store to /data/state (mapp-state): both belong to `mapp`, and so do the volumes made from them
 CMD ["mapp-agent"]

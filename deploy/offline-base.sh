@@ -13,6 +13,12 @@ if [ ! -x "$root/usr/bin/python3" ]; then
         --include=python3,python3-pip,python3-venv,python-is-python3,ca-certificates \
         bookworm "$root" http://deb.debian.org/debian
 fi
+# the certificate authorities this host trusts come along (a proxy's own CA, say), so that pip
+# in the build reaches the package index as it does here
+if [ -d /usr/local/share/ca-certificates ]; then
+    cp -r /usr/local/share/ca-certificates/. "$root/usr/local/share/ca-certificates/"
+fi
+cp /etc/ssl/certs/ca-certificates.crt "$root/etc/ssl/certs/ca-certificates.crt"
 # the image installs with pip into the system Python, as the official image allows
 rm -f "$root"/usr/lib/python3*/EXTERNALLY-MANAGED
 rm -rf "$root"/var/cache/apt/archives/*.deb "$root"/var/lib/apt/lists/*
