@@ -1,5 +1,5 @@
 """The benchmark suites by name: throughput, e2e, quality, scaling, profile, paper, spread,
-generality, maps; each takes a BenchConfig and returns a JSON dict (`python -m benchmarks` runs them)."""
+generality, maps, service; each takes a BenchConfig and returns a JSON dict (`python -m benchmarks` runs them)."""
 from __future__ import annotations
 
 from .config import BenchConfig, stats
@@ -9,11 +9,12 @@ from .generality_runs import generality, generality_rows, generality_summary
 from .map_runs import maps
 from .paper_budget import PAPER_LENGTHS_CM, PAPER_SCENARIOS, paper, spread
 from .profiling import profile, profile_evaluator, profile_mapp
+from .service import service
 
 SUITES = ("throughput", "e2e", "quality", "scaling", "profile", "paper", "spread", "generality",
-          "maps")
+          "maps", "service")
 
 __all__ = ["SUITES", "BenchConfig", "stats", "SCALING_N", "PAPER_SCENARIOS", "PAPER_LENGTHS_CM",
            "evaluator_setup", "profile_mapp", "profile_evaluator", "generality_rows",
            "generality_summary", "throughput", "e2e", "quality", "scaling", "profile", "paper",
-           "spread", "generality", "maps"]
+           "spread", "generality", "maps", "service"]

@@ -45,6 +45,13 @@ def load(path: Path, scenario: Scenario) -> Coevolution:
         raise CheckpointError(f"{path}: {exc}") from None
     except (OSError, ValueError, RecursionError) as exc:   # ValueError: JSON, UTF-8, digits
         raise CheckpointError(f"{path}: cannot read checkpoint: {str(exc)[:200]}") from None
+    return from_dict(data, scenario, source=str(path))
+
+
+def from_dict(data, scenario: Scenario, *, source: str = "checkpoint") -> Coevolution:
+    """The coordinator's state from a checkpoint document (`to_dict`'s; `source` names it in
+    errors), of `scenario`."""
+    path = source
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path}: not a {CHECKPOINT_FORMAT} file")
     try:
