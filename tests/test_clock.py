@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -70,6 +71,20 @@ def test_progress_monitor_faults():
         except ProgressFault:
             continue
         raise AssertionError(f"{bad} is not a fault")
+
+
+def test_a_late_odometry_sample_followed_at_once_by_the_next_is_no_fault():
+    """Odometry every 5 steps at 0.1 m/s (dt 0.01): one sample 3 steps late, the next on time
+    a step after it, each covering its own 5 steps of motion. A jump beyond what the waits
+    explain is still a fault."""
+    m = ProgressMonitor(0.01)
+    steps = [0, 5, 10, 18, 19, 24]            # the sample due at step 15 came at 18
+    x_at = {k: 0.001 * (5 * i) for i, k in enumerate(steps)}
+    for k in range(25):
+        known = max(j for j in steps if j <= k)
+        m.update(x_at[known] / 0.1, (x_at[known], 0.0, 0.0), max_speed=0.12)
+    with pytest.raises(ProgressFault):
+        ProgressMonitor(**vars(m)).update(m.best + 0.2, (x_at[24] + 0.001, 0, 0), max_speed=0.12)
 
 
 def straight(y, x0=-1.0, x1=1.0):

@@ -272,7 +272,7 @@ def test_epoch_0_seed_plan_comes_from_the_coordinator_over_the_wire(monkeypatch)
     message = P.decode(P.encode("evolve", "run", "coordinator", 1, **body), "run")
     # each agent with a geometry of its own, as in an agent process (this one's is shared)
     agent = AgentCore(sc, 1, ScenarioGeometry(sc))
-    seed = P.seed_from_wire(message["seed"], len(sc.robots), agent.encoding.n_control)
+    seed = P.seed_from_wire(message["seed"], 1, P.n_control_of(sc))
     routes = P.routes_from_wire(message["routes"], agent.encoding.n_free)
     assert len(routes) == len(coevo.geometry.guide(1))
     real_route_seeds = route_seed.route_seeds
@@ -289,8 +289,7 @@ def test_epoch_0_seed_plan_comes_from_the_coordinator_over_the_wire(monkeypatch)
     assert given.curve.to_wire() == alone.curve.to_wire() and given.cost == alone.cost
     some = next(iter(message["seed"]["others"].values()))
     with pytest.raises(P.BadMessage):    # a robot the scenario does not have
-        P.seed_from_wire({"planned": None, "others": {"9": some}}, len(sc.robots),
-                         agent.encoding.n_control)
+        P.seed_from_wire({"planned": None, "others": {"9": some}}, 1, P.n_control_of(sc))
     for bad in ([{"free": [[0.0, 0.0]], "weights": [1.0]}],        # too few free points
                 [{"free": message["routes"][0]["free"],
                   "weights": [0.0] * agent.encoding.n_free}],      # weights must be > 0

@@ -277,13 +277,14 @@ def test_departures():
 
 
 def test_a_curve_with_non_finite_points_is_named_so():
-    """Finite fields can still overflow: w x = 1e300 x 1e10 is inf, and every point NaN. The
-    check names the curve (and judges nothing else of it) instead of reporting NaN distances."""
+    """Finite fields can still overflow: w x = 1e306 x 5000 is inf (a control point within the
+    10 km the limits allow), and every point NaN. The check names the curve (and judges
+    nothing else of it) instead of reporting NaN distances."""
     e = line("a", (-1.0, 0.0), (1.0, 0.0))
     robot = robot_for(e)
     pts = e["control_points"]
-    pts[2] = [1e300, 0.0]
-    weights = [1.0, 1.0, 1e10, 1.0, 1.0]
+    pts[2] = [5000.0, 0.0]
+    weights = [1.0, 1.0, 1e306, 1.0, 1.0]
     with np.errstate(over="ignore", invalid="ignore"):
         report = validate_plan({"robots": [dict(e, control_points=pts, weights=weights)]},
                                world([robot]))

@@ -125,8 +125,10 @@ def test_a_checkerboard_map_is_refused_before_its_union(faces, tmp_path):
                                          "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
     (tmp_path / "team.toml").write_text('[[robots]]\nid = "a"\nstart = [1, 1, 0]\n'
                                         'goal = [2, 2, 0]\n')
+    # traced as polygons (as grids the cells are used as they are: no outline to trace)
     refused(faces.run(["import", "rosmap", str(tmp_path / "board.yaml"), "--robots",
-                       str(tmp_path / "team.toml"), "-o", str(tmp_path / "b.toml")]),
+                       str(tmp_path / "team.toml"), "--cells", "polygons",
+                       "-o", str(tmp_path / "b.toml")]),
             "board.yaml", "320,000 cell edges", "the limit is 100,000")
 
 

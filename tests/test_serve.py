@@ -223,4 +223,4 @@ def test_the_service_benchmark_checks_what_it_measures(tmp_path):
     assert s["restart"]["queued_plan_equals"]
     assert s["agent_loss"]["state"] == "done" and s["agent_loss"]["plan_equals_uninterrupted"]
     assert s["scaling"]["same_plan_twice"] and s["scaling"]["feasible"] is not None
-    assert "## 9. The planning service" in (tmp_path / "benchmarks.md").read_text()
+    assert "## 10. The planning service" in (tmp_path / "benchmarks.md").read_text()

@@ -38,9 +38,11 @@ import numpy as np
 
 from common.curves.nurbs import basis_matrices
 
-MAX_REFINEMENTS = 4     # each splits an uncertified interval in SPLIT: 8^4 = 4096 x finer
+MAX_REFINEMENTS = 8     # each splits an uncertified interval in SPLIT: 8^8 = 1.7e7 x finer
 SPLIT = 8
-MAX_REFINED = 50        # refined samples per curve at most, in units of `samples`
+# refined samples per curve at most, in units of `samples`: a peak of 0.91 x the limit on a
+# db-CBS-sized path needed ~300 (50 left a feasible plan uncertified); ~1 s per such curve
+MAX_REFINED = 400
 RATIO_TOL = 1e-9        # the same tolerance on kappa * v / omega_max as the sampled check
 CORNER_TOL = 1e-3       # rad: a turn across a stationary stretch (the pose heading tolerance)
 

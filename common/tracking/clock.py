@@ -64,17 +64,20 @@ class ProgressMonitor:
 
     A pose that is not finite, a move longer than STEP_FACTOR steps at the robot's top speed, a
     progress step larger than STEP_FACTOR * dt (each plus the steps, up to BURST_STEPS, since
-    the pose last changed), or a fall of more than BACKSLIDE_S below the
+    the pose last changed and that it had not changed before), or a fall of more than BACKSLIDE_S below the
     running maximum are faults: the clock's bound would not hold."""
     dt: float
     best: float = -math.inf
     last_xy: tuple | None = None
     unchanged: int = 0    # steps since the pose last changed
+    lagged: int = 0       # the steps it had not changed before that
 
     def update(self, sigma: float, pose, max_speed: float = math.inf) -> float:
         if not all(math.isfinite(float(c)) for c in pose):
             raise ProgressFault(f"pose is not finite: {tuple(float(c) for c in pose)}")
-        burst = min(self.unchanged, BURST_STEPS)
+        # A late odometry sample may be followed at once by the next: that one covers the
+        # steps the late one waited too.
+        burst = min(self.unchanged + self.lagged, BURST_STEPS)
         if self.last_xy is not None:
             moved = math.hypot(pose[0] - self.last_xy[0], pose[1] - self.last_xy[1])
             # A measured pose (odometry at its own rate) arrives in bursts: it may cover the
@@ -83,7 +86,10 @@ class ProgressMonitor:
             if moved > allowed:
                 raise ProgressFault(f"pose jumped by {moved:.3f} m in one step (at most "
                                     f"{allowed:.3f} m)")
-            self.unchanged = self.unchanged + 1 if moved == 0.0 else 0
+            if moved == 0.0:
+                self.unchanged += 1
+            else:
+                self.unchanged, self.lagged = 0, self.unchanged
         self.last_xy = (float(pose[0]), float(pose[1]))
         if math.isnan(sigma):
             raise ProgressFault("progress is NaN")
