@@ -13,11 +13,11 @@ import os
 import socket
 import time
 
+from common.process import log
 from common.wire import service_protocol as S
 from common.wire.bus import Bus
 from common.wire.endpoint import Endpoint
 
-from .worker import log
 
 JOIN_TIMEOUT_S = 30.0   # a joined run whose coordinator never shows up is given up after this
 

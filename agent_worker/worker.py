@@ -5,18 +5,13 @@ import argparse
 import os
 import signal
 import socket
-import sys
 import time
 from collections import deque
 
-from common.process import exit_now, peak_rss_mb
+from common.process import exit_now, log, peak_rss_mb
 from common.wire import protocol as P
 from common.wire.bus import Bus
 from common.wire.endpoint import Endpoint, Received
-
-
-def log(text: str) -> None:
-    print(text, file=sys.stderr, flush=True)
 
 
 def default_worker_id() -> str:

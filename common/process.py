@@ -7,6 +7,11 @@ import sys
 from typing import NoReturn
 
 
+def log(text: str) -> None:
+    """One line to stderr, at once (a worker's log is its stderr)."""
+    print(text, file=sys.stderr, flush=True)
+
+
 def peak_rss_mb() -> float:
     """Peak resident memory of this process, in MiB.
 

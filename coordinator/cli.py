@@ -133,11 +133,9 @@ def cmd_run(args) -> int:
     progress.note(f"mapp run {scenario.name}: {len(scenario.robots)} robots, seed "
                   f"{scenario.planner.seed}, schedule {scenario.planner.schedule}, "
                   f"{budget(scenario.planner)}, transport {args.transport}")
-    from common.planner.seeding.pose_ends import tight_poses
-    from common.planner.sizes import seed_plan_skipped
-    for line in [*tight_poses(scenario), seed_plan_skipped(scenario)]:
-        if line:
-            progress.note(f"mapp run: note: {line}")
+    from common.planner.preflight import notes
+    for line in notes(scenario):
+        progress.note(f"mapp run: note: {line}")
     from common import compiled
     problem = compiled.unavailable()   # before any process starts
     if problem:

@@ -44,7 +44,7 @@ COPY deploy/zenoh/client.json5 deploy/zenoh/client-tls.json5 /etc/mapp/zenoh/
 RUN mkdir -p "$NUMBA_CACHE_DIR" && chown mapp:0 "$NUMBA_CACHE_DIR" \
  && chmod 2775 "$NUMBA_CACHE_DIR"
 USER mapp
-RUN python -m common.planner.kernels --warm && chmod -R g+rwX "$NUMBA_CACHE_DIR"
+RUN python -m common.planner.warmup && chmod -R g+rwX "$NUMBA_CACHE_DIR"
 WORKDIR /data
 # plans go to /data/out (the named volume mapp-out in deploy/docker-compose.yml), the service's
 # store to /data/state (mapp-state): both belong to `mapp`, and so do the volumes made from them

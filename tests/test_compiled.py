@@ -133,7 +133,7 @@ def test_compiled_result_does_not_depend_on_blas_threads(tmp_path):
 
 def test_warm_module_compiles_into_the_given_cache(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT), NUMBA_CACHE_DIR=str(tmp_path / "cache"))
-    done = subprocess.run([sys.executable, "-m", "common.planner.kernels", "--warm"], env=env,
+    done = subprocess.run([sys.executable, "-m", "common.planner.warmup"], env=env,
                           capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "compiled evaluator ready" in done.stdout

@@ -71,7 +71,7 @@ def test_dockerfile_compiles_the_evaluator_at_build_time_for_the_runtime_user():
     assert cache, "the image must name numba's cache folder (site-packages is root's)"
     words = [word for word, _ in instructions]
     warm = [i for i, (word, arg) in enumerate(instructions)
-            if word == "RUN" and "common.planner.kernels --warm" in arg]
+            if word == "RUN" and "common.planner.warmup" in arg]
     assert warm, "the image must compile the evaluator at build time"
     last_user = max(i for i, word in enumerate(words) if word == "USER")
     assert last_user < warm[0], "compile as the user that runs the image (it owns the cache)"

@@ -172,6 +172,7 @@ def test_huge_planner_settings_are_refused(capsys, tmp_path, setting, words):
 
 def test_200_robots_in_a_60_m_arena_are_accepted_without_the_seed_plan(tmp_path):
     from common.planner import sizes
+    from common.planner.seeding import seed_plan
     from common.world.scenario import load_scenario
     robots = "\n".join(
         f'[[robots]]\nid = "r{k}"\nstart = [{-29 + k % 20 * 3.0}, {-29 + k // 20 * 3.0}, 0.0]\n'
@@ -179,7 +180,7 @@ def test_200_robots_in_a_60_m_arena_are_accepted_without_the_seed_plan(tmp_path)
     s = load_scenario(scenario(tmp_path, "crowd.toml", "[workspace]\nxmin = -30\nymin = -30\n"
                                                        "xmax = 30\nymax = 30\n" + robots))
     sizes.check_run(s, "crowd.toml")   # the planner's own tables fit
-    note = sizes.seed_plan_skipped(s)  # its seed plan would not: left out, with a note
+    note = seed_plan.seed_plan_skipped(s)  # its seed plan would not: left out, with a note
     assert note and "seed_plan" in note and "the limit is 2e7" in note
 
 

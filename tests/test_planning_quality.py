@@ -293,7 +293,7 @@ def test_mapp_run_notes_a_pose_with_no_room_for_a_turning_end(tmp_path):
     `mapp run` says so before planning. The paper's scenarios have no such pose."""
     import json
 
-    from common.planner.seeding.pose_ends import tight_poses
+    from common.planner.preflight import tight_poses
     from helpers import mapp
     doc = {"workspace": {"xmin": -1.6, "ymin": -1.0, "xmax": 1.6, "ymax": 1.0},
            "robots": [{"id": "a", "start": [0.0, 0.83, np.pi / 2], "goal": [1.0, 0.0, 0.0]}]}

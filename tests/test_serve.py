@@ -19,14 +19,23 @@ from service_helpers import ServiceProcess, client_of, job_state, wait_for_pool
 pytestmark = pytest.mark.timeout(420)
 
 
-@pytest.fixture
-def service(tmp_path):
-    svc = ServiceProcess(tmp_path / "state", agents=4, trackers=4).start()
+@pytest.fixture(scope="module")
+def warm_service(tmp_path_factory):
+    """One service for the tests that leave it as they found it (its start is most of a
+    test's time): jobs, refusals, a replaced agent, a cancel, clients at once."""
+    svc = ServiceProcess(tmp_path_factory.mktemp("serve") / "state", agents=4, trackers=4).start()
     try:
         wait_for_pool(svc.endpoint, 4, 4)
         yield svc
     finally:
         svc.stop()
+
+
+@pytest.fixture
+def service(warm_service):
+    """The shared service, its pool whole again (a test before may have lost an agent)."""
+    wait_for_pool(warm_service.endpoint, 4, 4)
+    return warm_service
 
 
 def test_a_job_gives_mapp_runs_plan_bytes_lines_and_files_on_warm_agents(service, tmp_path):
@@ -62,8 +71,9 @@ def test_a_job_gives_mapp_runs_plan_bytes_lines_and_files_on_warm_agents(service
     # what `mapp jobs` and `mapp result` show of them
     listing = service.mapp("jobs")
     assert listing.returncode == 0
+    ours = (job, str(int(job) + 1))   # the service is shared with the module's other tests
     rows = [ln.split() for ln in listing.stdout.splitlines()[1:]]
-    assert [r[:3] for r in rows] == [[job, "done", "scenario1-4"],
+    assert [r[:3] for r in rows if r[0] in ours] == [[job, "done", "scenario1-4"],
                                      [str(int(job) + 1), "done", "scenario1-4"]]
     again = tmp_path / "again"
     proc = service.mapp("result", job, "-o", str(again))
@@ -183,7 +193,8 @@ def test_clients_at_once_lose_and_duplicate_nothing(service, tmp_path):
     with client_of(service.endpoint) as c:
         assert c.wait_service(10)
         listing, _ = c.ask("list")
-    assert sorted(j["id"] for j in listing["jobs"]) == sorted(submitted)
+    listed = [j["id"] for j in listing["jobs"]]      # with the module's other tests' jobs
+    assert len(listed) == len(set(listed)) and set(submitted) <= set(listed)
     seeds = {}
     for j in submitted:
         with client_of(service.endpoint) as c:

@@ -34,10 +34,10 @@ from common.importers import ImportFormatError
 from common.importers.image import read_image
 from common.importers.yaml_in import number, numbers, read_yaml, require
 from common.world import limits
+from common.world.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
 MODES = ("trinary", "scale", "raw")
 SAVER_UNKNOWN = 205   # the shade map_saver gives unknown cells
-FREE, OCCUPIED, UNKNOWN = 0, 1, 2   # a cell's code (common.world.occupancy)
 _FINEST = 1e-6   # m, the smallest cell
 _ROBOTS_KEYS = ("name", "robot_defaults", "robots", "planner")
 
@@ -217,7 +217,6 @@ def _obstacles(map_path: Path, grid, info, blocked, world, *, cells: str, unknow
             entry["exact_thresholds"] = True
         return [entry]
     if cells == "inline":
-        from common.world.occupancy import OccupancyGrid
         return [OccupancyGrid(grid, info["resolution"], info["origin"], unknown).to_document()]
     out = []
     for poly in blocked_polygons(blocked):

@@ -387,7 +387,3 @@ def timing_and_cost(arc, speed, departure, alpha1, alpha2, v_pref):
         cost[p] = alpha1 * arrival[p] + alpha2 * (d * d)
     return length, travel, arrival, cost
 
-
-if __name__ == "__main__":   # `python -m common.planner.kernels --warm`, as documented before
-    from common.planner.warmup import main
-    raise SystemExit(main())

@@ -22,7 +22,7 @@ _DEPARTURE_TRIPS = 1.5
 _CAP_FACTOR = 2   # the time grid's cap, in estimated horizons (`time_grid_cap`)
 
 
-def _distance(robot) -> float:
+def distance(robot) -> float:
     return math.hypot(robot.goal[0] - robot.start[0], robot.goal[1] - robot.start[1])
 
 
@@ -31,14 +31,14 @@ def latest_departure(scenario: Scenario) -> float:
     cfg = scenario.planner
     if len(scenario.robots) < 2 or not cfg.departures:
         return 0.0
-    return max(_DEPARTURE_TRIPS * _distance(r) / r.v_min for r in scenario.robots) + cfg.time_step
+    return max(_DEPARTURE_TRIPS * distance(r) / r.v_min for r in scenario.robots) + cfg.time_step
 
 
 def slowest_trip(scenario: Scenario) -> tuple[float, int]:
     """The estimated longest travel time (s) and the robot it belongs to."""
     ws = scenario.workspace
     detour = ws.width + ws.height
-    times = [(2.0 * _distance(r) + detour) / r.v_min for r in scenario.robots]
+    times = [(2.0 * distance(r) + detour) / r.v_min for r in scenario.robots]
     k = max(range(len(times)), key=times.__getitem__)
     return times[k], k
 
@@ -89,26 +89,3 @@ def check_run(scenario: Scenario, file: str) -> None:
     reason = clearance_work(scenario)
     if reason:
         raise ScenarioError(file, "obstacles", reason)
-
-
-def seed_plan_positions(scenario: Scenario) -> float:
-    """Positions the seed plan's conflict table would hold: every robot's options (route seeds
-    x speeds x departures) at every instant of their slowest trip (0 without a seed plan)."""
-    from common.planner.seeding import route_seed, seed_plan
-    n = len(scenario.robots)
-    if n < 2 or not scenario.planner.seed_plan:
-        return 0.0
-    routes = route_seed._ROUTES if scenario.has_obstacles else 1 + len(seed_plan._BENDS)
-    waits = len(seed_plan._PLAN_WAITS) if scenario.planner.departures else 1
-    typical = sorted(_distance(r) / r.v_max for r in scenario.robots)[n // 2]
-    wait = max(seed_plan._PLAN_WAITS) * typical if scenario.planner.departures else 0.0
-    instants = (wait + slowest_trip(scenario)[0]) / scenario.planner.time_step + 1
-    return float(n * routes * seed_plan._PLAN_SPEEDS * waits * instants)
-
-
-def seed_plan_skipped(scenario: Scenario) -> str | None:
-    """Why the seed plan is left out of this scenario's run, or None: its conflict table would
-    be beyond `seed_plan_positions` (the run then starts as with seed_plan = false)."""
-    reason = limits.exceeded("seed_plan_positions", seed_plan_positions(scenario),
-                             f"the options of {len(scenario.robots)} robots", "make")
-    return reason and f"the seed plan (planner setting seed_plan) is left out: {reason}"

@@ -1,5 +1,5 @@
 """Compiling every kernel into numba's cache ahead of use: `warm()`, and the command
-`python -m common.planner.warmup` (also `python -m common.planner.kernels --warm`).
+`python -m common.planner.warmup`.
 
 Each kernel is called once with the argument types the planner passes, on a small made-up
 scenario, so that later processes load it instead of compiling it. On a cold cache the work is

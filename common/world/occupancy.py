@@ -27,8 +27,8 @@ from functools import cached_property
 
 import numpy as np
 
-from common.importers.rosmap import FREE, OCCUPIED, UNKNOWN
 
+FREE, OCCUPIED, UNKNOWN = 0, 1, 2   # a cell's code
 UNKNOWN_RULES = ("obstacle", "free")
 ROW_CODES = {".": FREE, "#": OCCUPIED, "?": UNKNOWN}   # the inline `rows` form
 ENCODING = "zlib+base64"                                 # the compact `data` form

@@ -28,10 +28,10 @@ def accept(scenario_doc: dict, options: dict):
 
 def header_lines(scenario: Scenario, job: str, service: str) -> list[str]:
     """What `mapp run` says before it plans, for a job."""
-    from common.planner.seeding.pose_ends import tight_poses
+    from common.planner.preflight import notes
     from coordinator.progress import budget
     cfg = scenario.planner
     lines = [f"{PROG} {scenario.name}: {len(scenario.robots)} robots, seed {cfg.seed}, schedule "
              f"{cfg.schedule}, {budget(cfg)}, job {job} of service {service}"]
-    lines += [f"{PROG}: note: {line}" for line in tight_poses(scenario)]
+    lines += [f"{PROG}: note: {line}" for line in notes(scenario)]
     return lines

@@ -34,7 +34,7 @@ from typing import NamedTuple
 import numpy as np
 
 from common.planner.constraints import clearance_needed
-from common.world.model import PlannerConfig, Robot, Scenario
+from common.world.model import PlannerConfig, Robot
 
 _ARC_SLACK = (1.25, 1.0)  # R = this x v / (omega_max (1 - curvature_margin)), widest first
 # A pose with room for none of those tries these radii at v_min (x v_min / omega) last: every
@@ -112,26 +112,6 @@ def orientation_points(robot: Robot, config: PlannerConfig, clearance) -> Ends:
             outward.append(float(np.arctan2(leg[1], leg[0])))
         out.append(turned)
     return Ends(out[0], out[1], (outward[0], outward[1]), tuple(tight))
-
-
-def tight_poses(scenario: Scenario) -> list[str]:
-    """One line per pose that needs a turning end but has room for none: `mapp run` says so
-    before planning. Not an error (such a pose is solvable, the certificate of the generality
-    benchmark says as much), but every one measured belonged to a run that found no plan
-    (docs/quality.md, 2026-12-17). The points come from the scenario's shared geometry, so the
-    planner that follows does not compute them again."""
-    from common.planner.scenario_geometry import geometry_of  # problem imports this module
-
-    if not scenario.planner.turning_ends:
-        return []
-    lines = []
-    for robot, ends in zip(scenario.robots, geometry_of(scenario).ends):
-        for name in ends.tight:
-            x, y, h = robot.start if name == "start" else robot.goal
-            lines.append(f"{robot.id}'s {name} ({x:.3f}, {y:.3f}, heading "
-                         f"{np.degrees(h):.1f} deg) has less room to turn than the planner's "
-                         f"curves need at v_min = {robot.v_min:g} m/s; plans there may fail")
-    return lines
 
 
 def _clear_ahead(p, d, clearance, need, reach) -> bool:

@@ -15,6 +15,7 @@ from common.planner.messages import InitialSeed
 from common.planner import sizes as run_sizes
 from common.planner.scenario_geometry import ScenarioGeometry
 from common.world import limits
+from common.world.model import Scenario
 
 _PLAN_SPEEDS = 6           # speeds per route seed, v_max down to v_min
 _PLAN_WAITS = (0.0, 0.5, 1.0)  # departures, in units of the team's typical travel time
@@ -136,7 +137,7 @@ def pair_conflicts(xi, yi, xj, yj, need, boxes_i, boxes_j, width):
 def _make_seed_plan(geometry: ScenarioGeometry) -> SeedPlan | None:
     scenario = geometry.scenario
     n = len(scenario.robots)
-    if n < 2 or run_sizes.seed_plan_skipped(scenario):
+    if n < 2 or seed_plan_skipped(scenario):
         return None
     if scenario.has_obstacles:
         routes = [geometry.guide(i) for i in range(n)]
@@ -279,3 +280,26 @@ def initial_seed(geometry: ScenarioGeometry, robot: int) -> InitialSeed:
     others = plan.resolved_others(robot) if plan else {}
     planned = plan.curves[robot] if others else None
     return InitialSeed(planned, tuple(sorted(others.items())))
+
+
+def seed_plan_positions(scenario: Scenario) -> float:
+    """Positions the seed plan's conflict table would hold: every robot's options (route seeds
+    x speeds x departures) at every instant of their slowest trip (0 without a seed plan)."""
+    from common.planner.seeding import route_seed
+    n = len(scenario.robots)
+    if n < 2 or not scenario.planner.seed_plan:
+        return 0.0
+    routes = route_seed._ROUTES if scenario.has_obstacles else 1 + len(_BENDS)
+    waits = len(_PLAN_WAITS) if scenario.planner.departures else 1
+    typical = sorted(run_sizes.distance(r) / r.v_max for r in scenario.robots)[n // 2]
+    wait = max(_PLAN_WAITS) * typical if scenario.planner.departures else 0.0
+    instants = (wait + run_sizes.slowest_trip(scenario)[0]) / scenario.planner.time_step + 1
+    return float(n * routes * _PLAN_SPEEDS * waits * instants)
+
+
+def seed_plan_skipped(scenario: Scenario) -> str | None:
+    """Why the seed plan is left out of this scenario's run, or None: its conflict table would
+    be beyond `seed_plan_positions` (the run then starts as with seed_plan = false)."""
+    reason = limits.exceeded("seed_plan_positions", seed_plan_positions(scenario),
+                             f"the options of {len(scenario.robots)} robots", "make")
+    return reason and f"the seed plan (planner setting seed_plan) is left out: {reason}"
