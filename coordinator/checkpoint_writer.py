@@ -10,7 +10,7 @@ from __future__ import annotations
 import threading
 from pathlib import Path
 
-from common.plans import checkpoint
+from common.planner import checkpoint
 from common.planner.coevolution import Coevolution
 from common.plans.plan import atomic_write_text, json_text
 

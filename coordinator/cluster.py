@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 
-from common.plans import checkpoint
+from common.planner import checkpoint
 from common.planner.coevolution import Coevolution
 from common.world.model import Scenario
 from common.world.scenario import ScenarioError

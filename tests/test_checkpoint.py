@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from common.plans import checkpoint
+from common.planner import checkpoint
 from common.planner.coevolution import Coevolution
 from common.world.scenario import load_scenario
 from coordinator.checkpoint_writer import CheckpointWriter

@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from common.plans import checkpoint
+from common.planner import checkpoint
 from common.planner.coevolution import Coevolution
 from common.world.scenario import builtin_path, load_scenario
 from common.plans.validate import validate_plan

@@ -93,6 +93,13 @@ class Coevolution:
         self._dense: tuple | None = None    # (shared versions, the dense check's violations)
 
     # --- requests -------------------------------------------------------------------------
+    def restore(self, shared: list[SharedCurve], *, epoch: int, cost: float, violation: float,
+                evaluations: int, history: list["EpochRecord"]) -> None:
+        """Resume from a checkpoint (common.planner.checkpoint): the accepted curves and the
+        record of the epochs so far."""
+        self.shared, self.epoch, self.evaluations = shared, epoch, evaluations
+        self.cost, self.violation, self.history = cost, violation, history
+
     def request(self, robot: int, epoch: int, snapshot: list[SharedCurve]) -> EvolveRequest:
         others = tuple(s for s in snapshot if s.robot != robot)
         seed = initial_seed(self.geometry, robot) if epoch == 0 else None

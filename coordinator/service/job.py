@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from common.plans import checkpoint
+from common.planner import checkpoint
 from common.plans.plan import json_text
 from common.wire import service_protocol as S
 from common.wire.bus import Bus

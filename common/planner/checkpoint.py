@@ -62,15 +62,16 @@ def from_dict(data, scenario: Scenario, *, source: str = "checkpoint") -> Coevol
     if data.get("scenario") != coevo.scenario.to_dict():
         raise CheckpointError(f"{path}: the checkpoint is of another scenario or settings")
     try:
-        coevo.shared = [SharedCurve(int(s["robot"]), int(s["version"]), Curve.from_wire(s))
-                        for s in data["shared"]]
-        if [s.robot for s in coevo.shared] != list(range(len(scenario.robots))):
+        shared = [SharedCurve(int(s["robot"]), int(s["version"]), Curve.from_wire(s))
+                  for s in data["shared"]]
+        if [s.robot for s in shared] != list(range(len(scenario.robots))):
             raise ValueError("shared: expected one curve per robot, in order")
-        coevo.epoch = int(data["epoch"])
-        coevo.cost = float("inf") if data["cost"] is None else float(data["cost"])
-        coevo.violation = float("inf") if data["violation"] is None else float(data["violation"])
-        coevo.evaluations = int(data["evaluations"])
-        coevo.history = [EpochRecord(**h) for h in data["history"]]
+        coevo.restore(shared, epoch=int(data["epoch"]),
+                      cost=float("inf") if data["cost"] is None else float(data["cost"]),
+                      violation=(float("inf") if data["violation"] is None
+                                 else float(data["violation"])),
+                      evaluations=int(data["evaluations"]),
+                      history=[EpochRecord(**h) for h in data["history"]])
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise CheckpointError(f"{path}: malformed checkpoint: {exc!r}") from exc
     return coevo
