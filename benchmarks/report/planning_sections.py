@@ -169,4 +169,9 @@ def maps_section(results: dict) -> str:
                      "epoch 0 s after", "wall s", "cost (solved)"], rows)
             + "\n\n" + table(["instance", "robots", "solved", "method", "epoch",
                                "agents ready s", "epoch 0 s after", "wall s", "cost", "verdict"],
-                              detail))
+                              detail)
+            + "\n\n![warehouse-08-1](figures/map_warehouse_paths.png)\n\n"
+            "warehouse-08-1 as `mapp run` draws it (paths.png, seed 1, tracked; 2026-12-22 at "
+            "commit e45a938): the occupancy grid shaded as RViz shows it (occupied black, "
+            "unknown grey), the rho contour around the blocked cells dotted, each path with its "
+            "safety tube.")

@@ -137,7 +137,7 @@ def pair_conflicts(xi, yi, xj, yj, need, boxes_i, boxes_j, width):
 def _make_seed_plan(geometry: ScenarioGeometry) -> SeedPlan | None:
     scenario = geometry.scenario
     n = len(scenario.robots)
-    if n < 2 or seed_plan_skipped(scenario):
+    if n < 2:
         return None
     if scenario.has_obstacles:
         routes = [geometry.guide(i) for i in range(n)]
@@ -195,7 +195,7 @@ def _conflicts(geometry: ScenarioGeometry, options) -> dict | None:
     horizon = max(t.arrival for ts in trajectories for t in ts)
     steps = int(np.ceil(horizon / dt)) + 1
     if limits.exceeded("seed_plan_positions", sum(map(len, options)) * steps):
-        return None   # routes longer than sizes.seed_plan_positions estimated: no seed plan
+        return None   # the table's real size, before it is allocated: no seed plan
     times = dt * np.arange(steps)
     where = [np.stack([t.position_at(times) for t in ts]) for ts in trajectories]  # (O, K, 2)
     wx = [np.ascontiguousarray(w[..., 0]) for w in where]                          # (O, K)
@@ -298,8 +298,13 @@ def seed_plan_positions(scenario: Scenario) -> float:
 
 
 def seed_plan_skipped(scenario: Scenario) -> str | None:
-    """Why the seed plan is left out of this scenario's run, or None: its conflict table would
-    be beyond `seed_plan_positions` (the run then starts as with seed_plan = false)."""
+    """Why the seed plan may be left out of this scenario's run, or None: by the estimate
+    `seed_plan_positions` (an upper bound) its conflict table would be beyond the limit. It is
+    left out (the run then starts as with seed_plan = false) if its real size, known once
+    the routes are, is beyond it too (`_conflicts`); the 64 robots of the scaling benchmark
+    are estimated at 2.5e7 and hold 8.6e6."""
     reason = limits.exceeded("seed_plan_positions", seed_plan_positions(scenario),
-                             f"the options of {len(scenario.robots)} robots", "make")
-    return reason and f"the seed plan (planner setting seed_plan) is left out: {reason}"
+                             f"by an upper estimate, the options of {len(scenario.robots)} "
+                             "robots", "make")
+    return reason and (f"the seed plan (planner setting seed_plan) may be left out: {reason}; "
+                       "it is if its real size is beyond the limit too")
