@@ -292,6 +292,17 @@ def test_a_curve_with_non_finite_points_is_named_so():
     assert "non-finite" in report.violations[0].message
 
 
+def test_a_curve_that_does_not_move_is_named_so():
+    """Every control point the same: the path is a point (length 0, no direction), so the
+    check names the curve instead of judging its poses or headings from it."""
+    e = line("a", (-1.0, 0.0), (1.0, 0.0))
+    robot = robot_for(e)
+    still = dict(e, control_points=[[0.3, 0.2]] * len(e["control_points"]))
+    report = validate_plan({"robots": [still]}, world([robot]))
+    assert [v.kind for v in report.violations] == ["curve"]
+    assert "does not move" in report.violations[0].message
+
+
 def test_a_robot_missing_or_unknown():
     e = line("a", (-1.0, 0.0), (1.0, 0.0))
     other = Robot("b", (0.0, -1.0, math.pi / 2), (0.0, 1.0, math.pi / 2))

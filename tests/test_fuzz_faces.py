@@ -169,8 +169,22 @@ def room(tmp_path_factory):
 
 # --------------------------------------------------------------------------- faces
 
+def _with_grid(compact: bool) -> dict:
+    """The base scenario with its block as an occupancy grid (0.1 m cells), inline or in the
+    compact form plan files carry: the grid obstacle is a face of its own."""
+    from common.world.occupancy import OccupancyGrid
+    doc = base_scenario_dict()
+    rows = ["." * 32] * 8 + ["." * 14 + "####" + "." * 14] * 4 + ["." * 32] * 8
+    entry = {"grid": {"origin": [-1.6, -1.0], "resolution": 0.1, "rows": rows}}
+    if compact:
+        cells = np.array([[{".": 0, "#": 1}[c] for c in row] for row in rows], np.int8)
+        entry = OccupancyGrid(cells, 0.1, (-1.6, -1.0)).to_document()
+    doc["obstacles"] = [entry]
+    return doc
+
+
 SCENARIOS = [tomllib.loads(builtin_path(n).read_text()) for n in builtin_names()] \
-    + [base_scenario_dict()]
+    + [base_scenario_dict(), _with_grid(False), _with_grid(True)]
 
 
 @FUZZ
