@@ -303,6 +303,18 @@ def test_a_curve_that_does_not_move_is_named_so():
     assert "does not move" in report.violations[0].message
 
 
+def test_a_control_point_beyond_the_reach_is_refused_before_the_check():
+    """A control point 100 km outside the workspace (its squares would overflow the
+    distances): the check refuses the plan (PlanUncheckable) instead of judging it."""
+    from common.plans.validate import PlanUncheckable
+    e = line("a", (-1.0, 0.0), (1.0, 0.0))
+    robot = robot_for(e)
+    pts = e["control_points"]
+    pts[2] = [1e5, 0.0]
+    with pytest.raises(PlanUncheckable, match=r"robots\[0\]\.control_points.*outside"):
+        validate_plan({"robots": [dict(e, control_points=pts)]}, world([robot]))
+
+
 def test_a_robot_missing_or_unknown():
     e = line("a", (-1.0, 0.0), (1.0, 0.0))
     other = Robot("b", (0.0, -1.0, math.pi / 2), (0.0, 1.0, math.pi / 2))
