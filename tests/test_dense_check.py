@@ -10,6 +10,8 @@ shapely measures distances, and the motion in time is integrated from geomdl's p
 """
 from __future__ import annotations
 
+import dataclasses
+
 import math
 
 import numpy as np
@@ -313,6 +315,20 @@ def test_a_control_point_beyond_the_reach_is_refused_before_the_check():
     pts[2] = [1e5, 0.0]
     with pytest.raises(PlanUncheckable, match=r"robots\[0\]\.control_points.*outside"):
         validate_plan({"robots": [dict(e, control_points=pts)]}, world([robot]))
+
+
+def test_a_check_beyond_its_clearance_work_is_refused(monkeypatch):
+    """Robots x dense samples x obstacle edges beyond `dense_clearance_work` (lowered here
+    through MAPP_LIMITS, as a user may): refused before any distance is computed."""
+    from common.plans.validate import PlanUncheckable
+    e = line("a", (-1.0, 0.0), (1.0, 0.0))
+    robot = robot_for(e)
+    scenario = world([robot])
+    scenario = dataclasses.replace(scenario, obstacles=(((0.0, 0.5), (0.2, 0.5), (0.1, 0.7)),))
+    assert validate_plan({"robots": [e]}, scenario).feasible            # within the limit
+    monkeypatch.setenv("MAPP_LIMITS", "dense_clearance_work=1000")
+    with pytest.raises(PlanUncheckable, match="obstacles: .*obstacle edges.*the limit is"):
+        validate_plan({"robots": [e]}, scenario)
 
 
 def test_a_robot_missing_or_unknown():
