@@ -63,15 +63,34 @@ def run(tmp_path: Path, name: str, args: list[str]) -> dict:
             "cost": round(plan["cost"], 9)}
 
 
+def platform_of() -> dict:
+    """What the plans' bits depend on beyond the code: the CPU's architecture and the BLAS
+    kernels numpy's OpenBLAS chose for it (it sums matrix products in another order on
+    another core type), and numpy's version."""
+    import platform
+
+    import numpy
+    import threadpoolctl
+    blas = sorted({f"{i.get('internal_api')} {i.get('architecture')}"
+                   for i in threadpoolctl.threadpool_info() if i.get("user_api") == "blas"})
+    return {"machine": platform.machine(), "blas": blas, "numpy": numpy.__version__}
+
+
 def test_small_runs_write_the_golden_plans(tmp_path):
+    recorded = json.loads(GOLDEN.read_text())
+    if not os.environ.get("MAPP_GOLDEN_UPDATE") and recorded["platform"] != platform_of():
+        pytest.skip(f"the golden plans were recorded on {recorded['platform']}, this is "
+                    f"{platform_of()}: another BLAS kernel sums in another order, and the "
+                    "plans' bits differ (docs/architecture.md)")
     got = {name: run(tmp_path, name, args) for name, args in cases(tmp_path).items()}
     # premises: the set covers feasible and infeasible plans and the fallback's
     assert got["fallback-head-on"]["method"] == "sequential" and got["fallback-head-on"]["feasible"]
     assert {g["exit"] for g in got.values()} == {0, 3}
     if os.environ.get("MAPP_GOLDEN_UPDATE"):
-        GOLDEN.write_text(json.dumps(got, indent=1, sort_keys=True) + "\n")
+        GOLDEN.write_text(json.dumps({"platform": platform_of(), "plans": got}, indent=1,
+                                     sort_keys=True) + "\n")
         pytest.skip(f"recorded {len(got)} golden plans in {GOLDEN}")
-    golden = json.loads(GOLDEN.read_text())
+    golden = recorded["plans"]
     changed = [f"{name}: {golden.get(name)} -> {entry}" for name, entry in got.items()
                if golden.get(name) != entry]
     assert not changed and set(golden) == set(got), (
