@@ -12,9 +12,12 @@ from common.tracking.from_plan import TrackOptions
 TUBE_TOL = 1e-3
 
 def execution_summary(execution: Execution, options: TrackOptions, *, trackers: list,
-                      poses: int, lost: list[str] | None = None) -> dict:
+                      poses: int, lost: list[str] | None = None,
+                      bounds: tuple[float, float] | None = None) -> dict:
     """The report's `execution` block (docs/formats.md): the execution's metrics, the options
-    it ran with, the clock, a fault and whether it succeeded."""
+    it ran with, the clock, a fault and whether it succeeded. `bounds`: the largest lag bound
+    and braking time of robots with acceleration limits (from_plan.clock_bounds)."""
+    lag, brake = bounds if bounds is not None else (lag_bound(options.dt), 0.0)
     summary = execution.summary()
     summary.update({
         "disturbance_m_s": options.disturbance, "disturbance_mode": options.mode,
@@ -32,7 +35,7 @@ def execution_summary(execution: Execution, options: TrackOptions, *, trackers: 
     summary["time_cost_s"] = (max(arrivals) - planned_end if None not in arrivals else None)
     final_s = execution.plan_time[:, -1]
     summary["clock"] = {
-        "shared": options.shared_clock, "lead_s": LEAD_S, "lag_bound_s": lag_bound(options.dt),
+        "shared": options.shared_clock, "lead_s": LEAD_S, "lag_bound_s": lag,
         "final_plan_time_s": float(final_s.min()), "final_time_s": float(execution.times[-1]),
         "held_fraction": [held_share(execution, i) for i in range(execution.n)],
         # the largest gap between two robots' progress the clock allowed (plan seconds)
@@ -53,7 +56,7 @@ def execution_summary(execution: Execution, options: TrackOptions, *, trackers: 
                                  & (np.abs(execution.v_now) > 0)).any(axis=0))
         summary["fault"]["last_motion_t"] = (float(execution.times[moving[-1]] + options.dt)
                                              if len(moving) else 0.0)
-        summary["fault"]["stop_bound_s"] = stop_bound_s(options.dt)
+        summary["fault"]["stop_bound_s"] = stop_bound_s(options.dt, ramp_s=brake)
     for robot in summary["robots"]:
         robot["record_from"] = "progress stream" if robot["id"] in (lost or []) else "tracker"
     summary["success"] = execution_failure(summary) is None

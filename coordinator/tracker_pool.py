@@ -11,7 +11,7 @@ from typing import Callable, Protocol
 from common.world.model import Scenario
 from common.tracking.clock import LockstepClock
 from common.tracking.execution import Execution
-from common.tracking.from_plan import TrackOptions, make_tracker
+from common.tracking.from_plan import TrackOptions, clock_bounds, make_tracker
 from common.tracking.records import merge_records, record_from_progress
 from common.tracking.simulation import simulate
 from common.wire import protocol as P
@@ -44,7 +44,8 @@ def track_inprocess(plan: dict, scenario: Scenario, options: TrackOptions, model
     clock = (LockstepClock([r.id for r in scenario.robots], options.dt)
              if options.shared_clock else None)
     execution = simulate(trackers, dt=options.dt, t_max=options.t_max, clock=clock)
-    return execution_summary(execution, options, trackers=[], poses=0), execution
+    return execution_summary(execution, options, trackers=[], poses=0,
+                             bounds=clock_bounds(plan, scenario, options)), execution
 
 
 class InProcessTrackers:
@@ -183,7 +184,8 @@ class BusTrackerPool:
         order = [r["id"] for r in plan["robots"]]
         execution = merge_records([records[rid] for rid in order], fault=fault)
         return execution_summary(execution, options, trackers=list(trackers.values()),
-                                 poses=self.poses_received, lost=lost_robots), execution
+                                 poses=self.poses_received, lost=lost_robots,
+                                 bounds=clock_bounds(plan, scenario, options)), execution
 
     def _halt(self, robot: str | None, reason: str, t: float) -> None:
         self._send(P.halt(self.run), "halt", robot=robot or "", reason=reason, t=t)

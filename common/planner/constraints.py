@@ -24,6 +24,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from common.world.model import PlannerConfig, Scenario
+from common.plans.ramp import schedule_gap
 
 
 def _unit_weight(scenario: Scenario) -> float:
@@ -126,8 +127,28 @@ def boxes_apart(box_a, box_b, needed: float) -> bool:
     return gx * gx + gy * gy > (needed + 1e-6) ** 2
 
 
-def separation_needed(rho_a, rho_b, speed_a, speed_b, config: PlannerConfig):
+def separation_needed(rho_a, rho_b, speed_a, speed_b, config: PlannerConfig,
+                      a_max_a: float | None = None, a_max_b=None):
     """The distance two robots must keep at an instant of the temporal grid: rho_a + rho_b +
     separation margin + half of what both can cover in a time step (their relative position
-    moves at most (v_a + v_b) dt between instants). Arrays broadcast."""
-    return rho_a + rho_b + config.separation_margin + 0.5 * config.time_step * (speed_a + speed_b)
+    moves at most (v_a + v_b) dt between instants). Arrays broadcast.
+
+    A robot with an acceleration limit (`a_max_*`; an array of them, NaN for none, for b) adds
+    its schedule gap v^2 / (2 a_max): the planner times its candidates at constant speed, the
+    plan promises the ramped schedule, and that is never farther than the gap from the other
+    (common.plans.ramp). Without limits nothing is added (plans are as they were)."""
+    need = rho_a + rho_b + config.separation_margin + 0.5 * config.time_step * (speed_a + speed_b)
+    if a_max_a is not None:
+        need = need + schedule_gap(speed_a, a_max_a)
+    if a_max_b is not None:
+        gap_b = schedule_gap(speed_b, a_max_b)
+        need = need + (np.nan_to_num(gap_b) if isinstance(gap_b, np.ndarray) else gap_b)
+    return need
+
+
+def ramp_limits(a_max: list[float | None]) -> np.ndarray | None:
+    """Robots' a_max as separation_needed takes them for b: None if no robot has one, else an
+    array with NaN where a robot has none."""
+    if all(a is None for a in a_max):
+        return None
+    return np.array([np.nan if a is None else a for a in a_max], dtype=float)

@@ -102,6 +102,8 @@ class RobotProblem:
         self.others_horizon = max((o.arrival for o in self.others), default=0.0)
         self.others_radius = np.array([o.safety_radius for o in self.others])
         self.others_speed = np.array([o.speed for o in self.others])
+        self.others_a_max = constraints.ramp_limits(
+            [geometry.scenario.robots[j].a_max for j in self.others_index])
         # Top speed of each other's interpolated position (speed x largest chord/arc ratio).
         self.others_reach = np.array([o.reach for o in self.others])
         self.others_x = self.others_y = np.zeros((len(self.others), 0))
@@ -159,7 +161,8 @@ class RobotProblem:
         steps = int(np.ceil(max(arrival.max(), horizon) / dt)) + 1
         self.extend_others(steps)
         needed = separation_needed(self.others_radius, self.robot.safety_radius,
-                                   s.speed[:, None], self.others_speed, cfg)       # (P, J)
+                                   s.speed[:, None], self.others_speed, cfg,       # (P, J)
+                                   self.robot.a_max, self.others_a_max)
         return temporal_kernels.temporal_pairs(
             s.xs, s.ys, s.arc, s.speed, s.departure, arrival, self.others_x, self.others_y,
             needed, self.others_reach, dt, horizon, _COARSE, _COARSE * _TOP)

@@ -178,7 +178,8 @@ class SolutionEvaluator:
         robots = self.geometry.scenario.robots
         speed_i, speed_j = key_i[0], key_j[0]   # (a waiting robot moves slower: still safe)
         needed = separation_needed(robots[i].safety_radius, robots[j].safety_radius,
-                                   speed_i, speed_j, self.geometry.config)
+                                   speed_i, speed_j, self.geometry.config,
+                                   robots[i].a_max, robots[j].a_max)
         k_both = max(len(own_i.positions), len(own_j.positions))
         if boxes_apart(own_i.box, own_j.box, needed):   # every excess exactly 0
             return 0.0, 0.0, k_both

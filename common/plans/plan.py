@@ -15,6 +15,7 @@ from common.world import limits
 from common.world.document import shown
 from common.world.model import Scenario
 from common.curves.nurbs import knot_vector
+from common.plans.ramp import SpeedProfile
 
 PLAN_FORMAT = "mapp-plan/1"
 REPORT_FORMAT = "mapp-report/1"
@@ -74,7 +75,7 @@ def write_json(path: str | os.PathLike, data: dict) -> None:
 
 
 def robot_entry(robot_id: str, degree: int, curve: Curve, length: float,
-                clamped: bool) -> dict:
+                clamped: bool, a_max: float | None = None) -> dict:
     return {
         "id": robot_id,
         "degree": degree,
@@ -83,9 +84,11 @@ def robot_entry(robot_id: str, degree: int, curve: Curve, length: float,
         "weights": curve.weights.tolist(),
         "speed": float(curve.speed),
         "length": float(length),
-        "travel_time": float(length / curve.speed),
+        "travel_time": float(SpeedProfile(float(length), float(curve.speed), a_max).travel_time),
         # optional, absent means 0 (plans without waiting are as they were)
         **({"departure": float(curve.departure)} if curve.departs_late else {}),
+        # optional, absent means constant speed (docs/formats.md: the ramped timing)
+        **({"a_max": float(a_max)} if a_max is not None else {}),
     }
 
 
@@ -99,7 +102,7 @@ def make_plan(scenario: Scenario, curves: list[Curve], lengths: list[float], *, 
         "cost": float(cost),
         "violation": float(violation),
         "robots": [robot_entry(r.id, scenario.planner.degree, c, L,
-                              scenario.planner.clamped_knots)
+                              scenario.planner.clamped_knots, r.a_max)
                    for r, c, L in zip(scenario.robots, curves, lengths)],
     }
 
@@ -133,6 +136,13 @@ def _non_negative(value) -> float:
     result = _number(value)
     if result < 0:
         raise ValueError(f"must be >= 0, got {shown(value)}")
+    return result
+
+
+def _positive(value) -> float:
+    result = _number(value)
+    if not result > 0:
+        raise ValueError(f"must be > 0, got {shown(value)}")
     return result
 
 
@@ -215,6 +225,8 @@ def check_plan(data: Any, path: str = "<plan>") -> dict:
         for optional in ("length", "travel_time"):   # metres, seconds
             if r.get(optional) is not None:
                 _field(where, r, optional, _non_negative)
+        if r.get("a_max") is not None:   # m/s^2: the ramps the timing assumes
+            _field(where, r, "a_max", _positive)
         if r.get("departure") is not None:
             try:
                 _non_negative(r["departure"])

@@ -8,8 +8,9 @@ common.plans.curvature_bound. Nothing here reuses the planner's samples. What ea
 guarantees: docs/formats.md, `mapp validate`.
 
 The motion checked is the plan's promise (docs/formats.md): robot i stands at its start until
-its `departure` (absent: 0), drives its curve at its constant speed, and stands at its goal
-once it arrives; the separation check covers every instant until the last robot arrives.
+its `departure` (absent: 0), drives its curve at its constant speed (with the robot's `a_max`:
+ramped at a_max from rest and to rest, common.plans.ramp), and stands at its goal once it
+arrives; the separation check covers every instant until the last robot arrives.
 """
 from __future__ import annotations
 
@@ -25,6 +26,7 @@ from common.world.obstacle_field import ObstacleField
 from common.world.model import Robot, Scenario
 from common.curves.nurbs import CurveSamples, NurbsBasis, valid_domain
 from common.plans.curvature_bound import certify_curvature
+from common.plans.ramp import SpeedProfile
 
 DENSE_SAMPLES = 6000
 CURVATURE_SAMPLES = 2000  # intervals of the curvature bound before refinement
@@ -81,11 +83,27 @@ class DenseCurve:
         return float(self.arc[-1])
 
     @property
+    def profile(self) -> SpeedProfile:
+        """Arc length against time: constant speed, or ramped at the robot's a_max."""
+        return SpeedProfile(self.length, self.speed, self.robot.a_max)
+
+    @property
     def arrival(self) -> float:
-        return self.departure + self.length / self.speed
+        if self.robot.a_max is None:
+            return self.departure + self.length / self.speed
+        return self.departure + self.profile.travel_time
+
+    def time_at_arc(self, arc: float) -> float:
+        """The plan time at which the robot passes arc length `arc`."""
+        if self.robot.a_max is None:
+            return self.departure + arc / self.speed
+        return self.departure + self.profile.time_at(arc)
 
     def position_at(self, t: np.ndarray) -> np.ndarray:
-        s = np.clip(self.speed * (t - self.departure), 0.0, self.length)
+        if self.robot.a_max is None:
+            s = np.clip(self.speed * (t - self.departure), 0.0, self.length)
+        else:
+            s = self.profile.arc_at(t - self.departure)
         return np.stack([np.interp(s, self.arc, self.points[:, 0]),
                          np.interp(s, self.arc, self.points[:, 1])], axis=-1)
 
@@ -123,7 +141,7 @@ def _add(rep: ValidationReport, dc: DenseCurve, kind: str, msg: str, k: int | No
     where = time = None
     if k is not None:
         where = (float(pts[k, 0]), float(pts[k, 1]))
-        time = float(dc.departure + dc.arc[k] / dc.speed) if dc.speed > 0 else None
+        time = float(dc.time_at_arc(float(dc.arc[k]))) if dc.speed > 0 else None
     rep.violations.append(Violation(kind, (rid,), f"{rid}: {msg}", where, time, amount))
 
 
@@ -148,11 +166,28 @@ def _check_robot(rep: ValidationReport, dc: DenseCurve, entry: dict,
     if not any(v.kind == "curvature" and v.robots == (r.id,) for v in rep.violations):
         _check_curvature_between_samples(rep, dc, entry)
     claimed = entry.get("travel_time")
-    actual = dc.length / dc.speed
+    actual = dc.arrival - dc.departure
     if claimed is not None and abs(float(claimed) - actual) > 1e-3 * actual + 1e-6:
-        _add(rep, dc, "timing", f"travel_time {float(claimed):.4f} s but length/speed = "
+        how = ("length/speed" if r.a_max is None else
+               f"length/speed + the ramps at a_max {r.a_max:g} m/s^2")
+        _add(rep, dc, "timing", f"travel_time {float(claimed):.4f} s but {how} = "
                                 f"{actual:.4f} s", amount=float(abs(float(claimed) - actual)))
+    _check_ramp(rep, dc, entry)
     return True
+
+
+def _check_ramp(rep: ValidationReport, dc: DenseCurve, entry: dict) -> None:
+    """A plan entry's `a_max` (the ramps its timing assumes) must be the robot's: a plan made
+    for a base that accelerates faster promises arrivals this one cannot keep, and one without
+    ramps promises positions during them that no base with limits reaches."""
+    r, given = dc.robot, entry.get("a_max")
+    if given is None and r.a_max is None:
+        return
+    if given is None or r.a_max is None or abs(float(given) - r.a_max) > 1e-12 * r.a_max:
+        said = "no a_max (constant speed)" if given is None else f"a_max {float(given):g} m/s^2"
+        robot = "none" if r.a_max is None else f"{r.a_max:g} m/s^2"
+        _add(rep, dc, "timing", f"the plan's timing assumes {said} but the robot's a_max is "
+                                f"{robot}")
 
 
 def _check_ends(rep: ValidationReport, dc: DenseCurve, moving: np.ndarray) -> None:

@@ -39,19 +39,41 @@ def lag_bound(dt: float, lead: float = LEAD_S) -> float:
     return lead + STEP_FACTOR * dt + BACKSLIDE_S
 
 
-def clock_lag_m(v: float, dt: float, lead: float = LEAD_S) -> float:
+def ramp_lead_s(v: float, a_max: float | None, du: float = 0.0) -> float:
+    """Plan seconds a robot with an acceleration limit may get ahead of its clock beyond one
+    step: it is told to stop once its progress reaches s, and braking from v at a_max it covers
+    v^2 / (2 a_max) more, plus what the disturbance adds while it brakes (Du v / a_max), at most
+    v / (2 a_max) + Du / a_max of plan time at the plan's speed v (0 without a limit). Every
+    tracker checks it (ProgressMonitor.update): a robot farther ahead is a fault."""
+    if a_max is None:
+        return 0.0
+    return v / (2.0 * a_max) + abs(du) / a_max
+
+
+def robot_lag_bound(dt: float, v: float, a_max: float | None = None, du: float = 0.0,
+                    lead: float = LEAD_S) -> float:
+    """The plan-time gap the separation proof books for a robot (docs/tracking.md): the
+    lag bound, plus its braking lead with a_max."""
+    return lag_bound(dt, lead) + ramp_lead_s(v, a_max, du)
+
+
+def clock_lag_m(v: float, dt: float, lead: float = LEAD_S, a_max: float | None = None,
+                du: float = 0.0) -> float:
     """The lag bound as distance along a path travelled at v: what the safety margin must cover."""
-    return v * lag_bound(dt, lead)
+    if a_max is None:
+        return v * lag_bound(dt, lead)
+    return v * robot_lag_bound(dt, v, a_max, du, lead)
 
 
 MIN_PROGRESS_RATE = 0.5   # plan seconds per second a moving robot makes at least (docs/tracking.md)
 
 
-def stop_bound_s(dt: float, lead: float = LEAD_S) -> float:
+def stop_bound_s(dt: float, lead: float = LEAD_S, ramp_s: float = 0.0) -> float:
     """Simulated seconds within which every robot stands still once a robot's progress stops
     coming: the others' clocks stay within `lead` of its last progress, and a robot reaches its
-    clock (at most lead + lag bound of plan time ahead) at MIN_PROGRESS_RATE or faster."""
-    return (lead + lag_bound(dt, lead)) / MIN_PROGRESS_RATE
+    clock (at most lead + lag bound of plan time ahead) at MIN_PROGRESS_RATE or faster; a robot
+    with an acceleration limit then brakes, for at most `ramp_s` (the largest v / a_max)."""
+    return (lead + lag_bound(dt, lead)) / MIN_PROGRESS_RATE + ramp_s
 
 
 class ProgressFault(RuntimeError):
@@ -71,7 +93,8 @@ class ProgressMonitor:
     last_xy: tuple | None = None
     unchanged: int = 0    # steps since the pose last changed
 
-    def update(self, sigma: float, pose, max_speed: float = math.inf) -> float:
+    def update(self, sigma: float, pose, max_speed: float = math.inf,
+               ahead_of: float | None = None) -> float:
         if not all(math.isfinite(float(c)) for c in pose):
             raise ProgressFault(f"pose is not finite: {tuple(float(c) for c in pose)}")
         burst = min(self.unchanged, BURST_STEPS)
@@ -94,6 +117,10 @@ class ProgressMonitor:
             if sigma < self.best - BACKSLIDE_S:
                 raise ProgressFault(f"progress fell back by {self.best - sigma:.3f} s of plan "
                                     f"time (at most {BACKSLIDE_S:.3f} s)")
+        if ahead_of is not None and math.isfinite(sigma) and sigma > ahead_of + 1e-9:
+            # a braking robot (a_max) that overran its clock by more than the lead booked
+            raise ProgressFault(f"progress {sigma:.3f} s is ahead of the clock by more than its "
+                                f"braking lead allows (at most {ahead_of:.3f} s)")
         self.best = max(self.best, sigma)
         return self.best
 
@@ -146,8 +173,14 @@ def monitored_progress(tracker, monitor: ProgressMonitor) -> float:
     """A tracker's progress, checked; ExecutionStop (naming the robot) on a fault."""
     try:
         sigma = tracker.progress()
-        top = max(tracker.v, tracker.v_max) + float(getattr(tracker.disturbance, "du", 0.0))
-        monitor.update(sigma, tracker.model.pose, top)
+        du = float(getattr(tracker.disturbance, "du", 0.0))
+        top = max(tracker.v, tracker.v_max) + du
+        a_max = getattr(tracker, "a_max", None)
+        ahead_of = None
+        if a_max is not None and tracker.steps:   # its clock's s of the last step + the lead
+            ahead_of = (tracker.plan_time + STEP_FACTOR * monitor.dt
+                        + ramp_lead_s(tracker.v, a_max, du))
+        monitor.update(sigma, tracker.model.pose, top, ahead_of)
     except ProgressFault as exc:
         raise ExecutionStop(tracker.name, f"robot {tracker.name}: {exc}") from None
     return sigma

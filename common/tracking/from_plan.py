@@ -10,10 +10,11 @@ import numpy as np
 
 from common.world.model import Robot
 from common.plans.validate import dense_curve
-from common.tracking.clock import clock_lag_m
+from common.tracking.clock import clock_lag_m, lag_bound, robot_lag_bound
 from common.tracking.defaults import DEFAULT_DT, DEFAULT_KF, DEFAULT_LOOKAHEAD
 from common.tracking.disturbances import MODES, make_disturbance
-from common.tracking.margins import check_margin, max_safe_disturbance
+from common.tracking.margins import (check_margin, max_safe_disturbance, r_control,
+                                     ramp_allowance)
 from common.tracking.path import SampledPath
 from common.tracking.robot import RobotModel
 from common.tracking.tracker import PathTracker
@@ -49,18 +50,48 @@ class TrackOptions:
         return opts
 
 
-def execution_lag_m(v: float, dt: float = DEFAULT_DT, shared_clock: bool = True) -> float:
-    """The shared clock's lag bound as path length at speed v (0 without the clock)."""
-    return clock_lag_m(v, dt) if shared_clock else 0.0
+def execution_lag_m(v: float, dt: float = DEFAULT_DT, shared_clock: bool = True,
+                    a_max: float | None = None, du: float = 0.0) -> float:
+    """The shared clock's lag bound as path length at speed v (0 without the clock); with
+    a_max it includes the robot's braking lead (common.tracking.clock.ramp_lead_s)."""
+    return clock_lag_m(v, dt, a_max=a_max, du=du) if shared_clock else 0.0
+
+
+def _ramp_terms(robot: Robot, v: float, du: float, dt: float, shared_clock: bool
+                ) -> tuple[float, float]:
+    """(clock lag, ramp allowance) in metres that the margin books for `robot` at Du."""
+    lag = execution_lag_m(v, dt, shared_clock, robot.a_max, du)
+    ramp = 0.0 if robot.a_max is None else ramp_allowance(du, v, robot.a_max)
+    return lag, ramp
+
+
+def _safe_du(robot: Robot, v: float, k_f: float, dt: float, shared_clock: bool) -> float:
+    """The largest Du robot's safety radius covers (docs/tracking.md)."""
+    body = robot.radius + DEFAULT_LOOKAHEAD
+    if robot.a_max is None:
+        return max_safe_disturbance(k_f, v, body + execution_lag_m(v, dt, shared_clock),
+                                    robot.safety_radius)
+
+    # With a_max the lag and the ramps grow with Du: the largest Du that fits, by bisection
+    # (every term is increasing in Du), rounded down.
+    def fits(du: float) -> bool:
+        lag, ramp = _ramp_terms(robot, v, du, dt, shared_clock)
+        return body + lag + ramp + r_control(k_f, du, v) <= robot.safety_radius
+    lo, hi = 0.0, max_safe_disturbance(k_f, v, body, robot.safety_radius)
+    if not fits(lo):
+        return 0.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if fits(mid) else (lo, mid)
+    return lo
 
 
 def safe_disturbance(robots: list[Robot], speeds: list[float], k_f: float = DEFAULT_KF, *,
                      dt: float = DEFAULT_DT, shared_clock: bool = True) -> float:
     """The largest Du that every robot's safety radius covers: radius + look-ahead d +
-    r_control + clock lag <= rho (docs/tracking.md: then no two bodies touch)."""
-    return min(max_safe_disturbance(k_f, v, r.radius + DEFAULT_LOOKAHEAD
-                                    + execution_lag_m(v, dt, shared_clock), r.safety_radius)
-               for r, v in zip(robots, speeds))
+    r_control + clock lag (+ the ramps' terms with a_max) <= rho (docs/tracking.md: then no
+    two bodies touch)."""
+    return min(_safe_du(r, v, k_f, dt, shared_clock) for r, v in zip(robots, speeds))
 
 
 def margin_problems(robots: list[Robot], speeds: list[float], du: float,
@@ -68,12 +99,27 @@ def margin_problems(robots: list[Robot], speeds: list[float], du: float,
                     shared_clock: bool = True) -> list[str]:
     out = []
     for r, v in zip(robots, speeds):
+        lag, ramp = _ramp_terms(r, v, du, dt, shared_clock)
         msg = check_margin(k_f, du, v, r.radius, r.safety_radius, robot=r.id,
-                           lookahead=DEFAULT_LOOKAHEAD,
-                           lag=execution_lag_m(v, dt, shared_clock))
+                           lookahead=DEFAULT_LOOKAHEAD, lag=lag, ramp=ramp,
+                           safe_du=(None if r.a_max is None
+                                    else _safe_du(r, v, k_f, dt, shared_clock)))
         if msg:
             out.append(msg)
     return out
+
+
+def clock_bounds(plan: dict, scenario, options: TrackOptions) -> tuple[float, float]:
+    """(the largest plan-time gap the proof books for a robot, the longest braking v / a_max)
+    of a plan's execution: (lag_bound(dt), 0) without acceleration limits."""
+    entries = {r["id"]: r for r in plan["robots"]}
+    lag, brake = lag_bound(options.dt), 0.0
+    for r in scenario.robots:
+        if r.a_max is not None and r.id in entries:
+            v = float(entries[r.id]["speed"])
+            lag = max(lag, robot_lag_bound(options.dt, v, r.a_max, options.disturbance))
+            brake = max(brake, v / r.a_max)
+    return lag, brake
 
 
 def make_tracker(robot: Robot, index: int, entry: dict, options: TrackOptions,
@@ -89,7 +135,8 @@ def make_tracker(robot: Robot, index: int, entry: dict, options: TrackOptions,
                        schedule_keeping=options.schedule_keeping, v_min=robot.v_min
                        if options.schedule_keeping else None,
                        v_max=robot.v_max if options.schedule_keeping else None,
-                       model=model, departure=departure(entry))
+                       model=model, departure=departure(entry), a_max=robot.a_max,
+                       alpha_max=robot.alpha_max)
 
 
 def departure(entry: dict) -> float:

@@ -47,24 +47,42 @@ def min_speed_for_margin(k_f: float, du: float, radius: float, safety_radius: fl
     return 0.5 * math.pi * abs(du) / math.atan(k_f * margin)
 
 
+def ramp_allowance(du: float, v: float, a_max: float) -> float:
+    """How much farther from its path than r_control the reference point may be pushed while
+    its robot ramps (a_max): ``2 Du v / a_max``.
+
+    At a speed scale u < v the tube is wider than r_control(v) (r_control(u) -> inf as u -> Du),
+    but the distance D grows no faster than Du whatever u is (``D' <= -u G(D) + Du``). A ramp
+    from v to rest or back lasts v / a_max, so one stop and one restart (the clock holding the
+    robot once) add at most 2 Du v / a_max; from rest at the start the departure ramp adds at
+    most half of it, the arrival ramp at most half of it. Repeated holds before the tube
+    recovers could add more: that is measured (every run's body_within_bound), not assumed."""
+    return 2.0 * abs(du) * v / a_max
+
+
 def check_margin(k_f: float, du: float, v: float, radius: float, safety_radius: float,
-                 robot: str = "robot", lookahead: float = 0.0, lag: float = 0.0) -> str | None:
+                 robot: str = "robot", lookahead: float = 0.0, lag: float = 0.0,
+                 ramp: float = 0.0, safe_du: float | None = None) -> str | None:
     """None if ``radius + lookahead + lag + r_control(k_f, du, v) <= safety_radius``, else a
     message.
 
     ``lookahead = 0`` is the paper's margin (the reference point is what the theory bounds);
     pass the look-ahead ``d`` to also cover the body centre being up to ``d`` from that point,
     and ``lag`` (m) for how far along its path a robot may be from the common plan time
-    (common.tracking.clock).
+    (common.tracking.clock), and ``ramp`` (m) for the drift while ramping (ramp_allowance);
+    ``safe_du`` is the largest Du that fits when lag and ramp depend on Du (default: computed
+    with them fixed).
     """
-    body = radius + lookahead + lag
+    body = radius + lookahead + lag + ramp
     rc = r_control(k_f, du, v)
     needed = body + rc
     if needed <= safety_radius + 1e-12:
         return None
-    safe_du = max_safe_disturbance(k_f, v, body, safety_radius)
+    if safe_du is None:
+        safe_du = max_safe_disturbance(k_f, v, body, safety_radius)
     what = (f"radius {radius:g}" + (f" + look-ahead {lookahead:g}" if lookahead else "")
-            + (f" + clock lag {lag:.4f}" if lag else ""))
+            + (f" + clock lag {lag:.4f}" if lag else "")
+            + (f" + ramps {ramp:.4f}" if ramp else ""))
     rc_txt = "inf (Du >= v: no tube exists)" if math.isinf(rc) else f"{rc:.4f}"
     msg = (f"robot {robot!r}: safety radius {safety_radius:g} m is too small for the tracking "
            f"tube: needs {what} + r_control {rc_txt} = "
@@ -74,7 +92,7 @@ def check_margin(k_f: float, du: float, v: float, radius: float, safety_radius: 
         # rounded towards safety: the printed Du fits, the printed gain suffices
         msg += f"; a disturbance up to Du={math.floor(safe_du * 1e5) / 1e5:.5f} m/s would be safe"
         k_need = gain_for_margin(du, v, body, safety_radius)
-        if math.isfinite(k_need):
+        if math.isfinite(k_need) and not ramp:   # with ramps the gain is not the only term
             msg += f", or a gain k_f >= {math.ceil(k_need * 100) / 100:g}/m"
     else:
         msg += "; no disturbance is safe (safety radius does not exceed the body)"

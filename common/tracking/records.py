@@ -10,7 +10,8 @@ import numpy as np
 from common.tracking.defaults import DEFAULT_LOOKAHEAD
 from common.tracking.execution import Execution
 from common.tracking.from_plan import departure
-from common.tracking.margins import r_control
+from common.plans.ramp import SpeedProfile
+from common.tracking.margins import r_control, ramp_allowance
 
 _ARRAYS = ("poses", "references", "dev_ref", "dev_body", "s_actual", "s_plan", "v_now",
            "parked", "saturated", "plan_time", "held", "progress")
@@ -97,6 +98,7 @@ def record_from_progress(samples: list[dict], robot, entry: dict, options) -> di
         rows.append(cur)
     d = DEFAULT_LOOKAHEAD
     speed = float(entry["speed"])
+    profile = SpeedProfile(float(entry["length"]), speed, robot.a_max)
 
     def col(name, default=0.0):
         return [float(r.get(name, default)) for r in rows]
@@ -107,13 +109,16 @@ def record_from_progress(samples: list[dict], robot, entry: dict, options) -> di
         "references": [[float(r["x"]) + d * np.cos(r["psi"]),
                         float(r["y"]) + d * np.sin(r["psi"])] for r in rows],
         "dev_ref": col("dev_ref"), "dev_body": col("dev_body"), "s_actual": col("s_body"),
-        "s_plan": [min(max(speed * (float(r["s"]) - departure(entry)), 0.0),
-                       float(entry["length"])) for r in rows],
+        "s_plan": ([min(max(speed * (float(r["s"]) - departure(entry)), 0.0),
+                        float(entry["length"])) for r in rows] if robot.a_max is None else
+                   [float(profile.arc_at(float(r["s"]) - departure(entry))) for r in rows]),
         "v_now": [speed] * len(rows), "parked": [bool(r.get("parked")) for r in rows],
         "saturated": [False] * len(rows), "plan_time": col("s"),
         "held": [False] * len(rows), "progress": col("progress"),
         "radii": robot.radius, "planned_time": departure(entry) + float(entry["travel_time"]),
-        "tube_radius": r_control(options.k_f, options.disturbance, speed),
+        "tube_radius": r_control(options.k_f, options.disturbance, speed) + (
+            0.0 if robot.a_max is None
+            else ramp_allowance(options.disturbance, speed, robot.a_max)),
         "saturated_fraction": 0.0,
     }
     if options.time_scale > 0:

@@ -17,13 +17,15 @@ class RobotModel(Protocol):
 
 
 class Unicycle:
-    """``x' = v cos psi + du_x``, ``y' = v sin psi + du_y``, ``psi' = w``, ``|w| <= omega_max``.
+    """``x' = v cos psi + du_x``, ``y' = v sin psi + du_y``, ``psi' = w``, ``|w| <= omega_max``,
+    and with ``a_max`` / ``alpha_max`` ``|v' | <= a_max``, ``|w'| <= alpha_max`` (per step).
 
     Integrated exactly for inputs held constant over the step (zero-order hold).
     """
 
     def __init__(self, x: float = 0.0, y: float = 0.0, psi: float = 0.0,
-                 omega_max: float = math.inf, v_max: float = math.inf):
+                 omega_max: float = math.inf, v_max: float = math.inf,
+                 a_max: float | None = None, alpha_max: float | None = None):
         self.x = float(x)
         self.y = float(y)
         self.psi = float(psi)
@@ -31,6 +33,10 @@ class Unicycle:
         self.v_max = float(v_max)
         self.last_v = 0.0
         self.last_w = 0.0
+        # a base's acceleration limits (None: none): what it applies moves from the last
+        # applied speeds by at most a_max dt and alpha_max dt, whatever is commanded
+        self.a_max = a_max
+        self.alpha_max = alpha_max
 
     @property
     def pose(self) -> tuple[float, float, float]:
@@ -40,6 +46,10 @@ class Unicycle:
         vm, wm = self.v_max, self.omega_max
         v = -vm if v_cmd < -vm else (vm if v_cmd > vm else v_cmd)
         w = -wm if w_cmd < -wm else (wm if w_cmd > wm else w_cmd)
+        if self.a_max is not None:
+            v = min(max(v, self.last_v - self.a_max * dt), self.last_v + self.a_max * dt)
+        if self.alpha_max is not None:
+            w = min(max(w, self.last_w - self.alpha_max * dt), self.last_w + self.alpha_max * dt)
         psi = self.psi
         if abs(w * dt) < 1e-9:
             c, s_ = math.cos(psi + 0.5 * w * dt), math.sin(psi + 0.5 * w * dt)

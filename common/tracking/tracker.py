@@ -29,6 +29,18 @@ worst-case push would keep it at the tube's edge forever).  Without disturbance 
 is no longer applied (a robot with stopped wheels does not drift).  Arrival time = first parked
 instant.
 
+Acceleration limits
+-------------------
+With ``a_max`` (m/s^2) the speed scale of the field ramps: towards ``v`` (or ``v_now``) while
+the robot may go, towards 0 while the clock holds it, before its departure and once parked, by
+at most ``a_max dt`` a step; the goal's brake distance becomes ``v^2 / (2 a_max)`` (the field's
+constant deceleration is then a_max).  Progress and the planned arc length follow the plan's
+ramped profile (common.plans.ramp).  With ``alpha_max`` (rad/s^2) the turn-rate command moves by
+at most ``alpha_max dt`` a step, and the linear one by ``a_max dt``: the commands sent never change
+faster than the limits, and the built-in unicycle applies the same limits.  A robot stands
+(zero command, no disturbance) only once both commands have reached 0.  Without the limits
+nothing of this applies: commands are ``v`` or 0 as before.
+
 Speed and schedule keeping
 --------------------------
 Plain tracking moves at the constant planned speed ``v``.  With ``schedule_keeping=True`` the
@@ -50,9 +62,10 @@ from typing import Any, Sequence
 
 from common.tracking.defaults import (DEFAULT_BRAKE_DISTANCE, DEFAULT_GOAL_TOL, DEFAULT_KF, DEFAULT_KS,
                        DEFAULT_LOOKAHEAD)
+from common.plans.ramp import SpeedProfile
 from common.tracking.disturbances import Disturbance, DisturbanceContext, NoDisturbance
 from common.tracking.field import _field
-from common.tracking.margins import min_speed_for_margin, r_control
+from common.tracking.margins import min_speed_for_margin, r_control, ramp_allowance
 from common.tracking.path import SampledPath
 from common.tracking.robot import RobotModel, Unicycle
 
@@ -91,7 +104,8 @@ class PathTracker:
                  brake_distance: float = DEFAULT_BRAKE_DISTANCE,
                  goal_tol: float = DEFAULT_GOAL_TOL, park: bool = True,
                  park_radius: float | None = None,
-                 start_pose: Sequence[float] | None = None, departure: float = 0.0):
+                 start_pose: Sequence[float] | None = None, departure: float = 0.0,
+                 a_max: float | None = None, alpha_max: float | None = None):
         if v <= 0 or k_f <= 0 or d <= 0:
             raise ValueError(f"v, k_f and d must be positive (v={v}, k_f={k_f}, d={d})")
         self.path = path if isinstance(path, SampledPath) else SampledPath(path, s)
@@ -116,7 +130,17 @@ class PathTracker:
         if self.v_min > self.v_max:
             raise ValueError(f"v_min {self.v_min} > v_max {self.v_max}")
         self.k_s = float(k_s)
+        self.a_max = None if a_max is None else float(a_max)
+        self.alpha_max = None if alpha_max is None else float(alpha_max)
+        if (self.a_max is not None and not self.a_max > 0) or (
+                self.alpha_max is not None and not self.alpha_max > 0):
+            raise ValueError(f"a_max and alpha_max must be positive (a_max={a_max}, "
+                             f"alpha_max={alpha_max})")
         self.brake = float(brake_distance)
+        if self.a_max is not None:   # the field's brake decelerates at a_max
+            self.brake = max(self.brake, self.v * self.v / (2.0 * self.a_max))
+        self._u = 0.0                # the field's speed scale, ramped (a_max only)
+        self.plan_time = 0.0         # the plan time of the last step (the clock's s)
         self.goal_tol = float(goal_tol)
         self.park = bool(park)
         if model is None:
@@ -125,10 +149,15 @@ class PathTracker:
                 psi0 = self.path.start_heading
             else:
                 x0, y0, psi0 = start_pose
-            model = Unicycle(x0, y0, psi0, omega_max=self.omega_max)
+            model = Unicycle(x0, y0, psi0, omega_max=self.omega_max, a_max=self.a_max,
+                             alpha_max=self.alpha_max)
         self.model = model
         self.departure = float(departure)   # plan time at which the robot leaves its start
-        self.planned_time = self.departure + self.path.length / self.v
+        self.profile = SpeedProfile(self.path.length, self.v, self.a_max)
+        if self.a_max is None:
+            self.planned_time = self.departure + self.path.length / self.v
+        else:
+            self.planned_time = self.departure + self.profile.travel_time
         self.parked = False
         self.saturated_steps = 0
         self.steps = 0
@@ -162,21 +191,34 @@ class PathTracker:
         schedule keeping) and the disturbance bound."""
         du = float(getattr(self.disturbance, "du", 0.0))
         vv = min(self.v, self.v_min) if self.schedule_keeping else self.v
-        return r_control(self.k_f, du, vv)
+        tube = r_control(self.k_f, du, vv)
+        if self.a_max is not None:   # drift while ramping (common.tracking.margins)
+            tube += ramp_allowance(du, self.v, self.a_max)
+        return tube
 
     def s_plan(self, plan_time: float) -> float:
         """Planned arc length at plan time ``plan_time`` (at the start until the departure)."""
+        if self.a_max is not None:
+            return self.profile.arc_at(plan_time - self.departure)
         return min(max(self.v * (plan_time - self.departure), 0.0), self.path.length)
 
     def progress(self) -> float:
-        """The plan time the robot's position corresponds to: departure + s_body / v (``inf``
-        once parked: the plan keeps it at its goal for every later plan time)."""
+        """The plan time the robot's position corresponds to: departure + s_body / v (with
+        a_max: the time the ramped profile reaches s_body; ``inf`` once parked: the plan keeps
+        it at its goal for every later plan time)."""
         if self.parked:
             return math.inf
         x, y, _psi = self.model.pose
         ib, fb, _d2 = self._body_nearest(x, y)
         sl = self.path._sl
+        if self.a_max is not None:
+            return self.departure + self.profile.time_at(sl[ib] + fb * (sl[ib + 1] - sl[ib]))
         return self.departure + (sl[ib] + fb * (sl[ib + 1] - sl[ib])) / self.v
+
+    @property
+    def limited(self) -> bool:
+        """Whether the commands ramp (a_max or alpha_max given)."""
+        return self.a_max is not None or self.alpha_max is not None
 
     def _hold(self, t, dt, pose, q, dev_ref, dev_body, s_body, s_plan):
         """Zero command for one step; stopped wheels do not drift (no disturbance)."""
@@ -194,6 +236,8 @@ class PathTracker:
         commands zero speeds for this step (the clock holds the robot); before its departure
         the robot holds too."""
         plan_time = t if plan_time is None else plan_time
+        if self.limited:
+            return self._step_limited(t, dt, plan_time, hold)
         x, y, psi = self.model.pose
         c, sn = math.cos(psi), math.sin(psi)
         d = self.d
@@ -238,6 +282,71 @@ class PathTracker:
                                 False, v_now, sat)
         du = self.disturbance(DisturbanceContext(t, dt, (x, y), (qx, qy), (cx, cy), (nx, ny),
                                                  (tx, ty), D))
+        self.last_command = (t, v_cmd, w_cmd)
+        self.model.apply(v_cmd, w_cmd, dt, du)
+        return self.model.pose
+
+    def _step_limited(self, t: float, dt: float, plan_time: float, hold: bool):
+        """`step` with acceleration limits: the speed scale and the commands ramp (module
+        docstring); the robot stands only once its commands are 0."""
+        self.plan_time = plan_time
+        x, y, psi = self.model.pose
+        c, sn = math.cos(psi), math.sin(psi)
+        d = self.d
+        qx, qy = x + d * c, y + d * sn
+        ib, fb, d2b = self._body_nearest(x, y)
+        dev_body = math.sqrt(d2b)
+        sl = self.path._sl
+        s_body = sl[ib] + fb * (sl[ib + 1] - sl[ib])
+        s_plan = self.s_plan(plan_time)
+        go = not (hold or plan_time < self.departure or self.parked)
+        if not go:
+            target = 0.0
+        elif self.schedule_keeping:
+            target = self.v + self.k_s * (s_plan - s_body)
+            target = self.v_min if target < self.v_min else (self.v_max if target > self.v_max
+                                                             else target)
+        else:
+            target = self.v
+        if self.a_max is not None:
+            step_v = self.a_max * dt
+            u = min(max(target, self._u - step_v), self._u + step_v)
+            u = max(u, 0.0)
+        else:
+            u = target
+        self._u = u
+        _t, last_v, last_w = self.last_command
+        self.steps += 1
+        if u == 0.0 and last_v == 0.0 and last_w == 0.0:   # standing: as a plain hold
+            ir, fr, d2r = self.ref_path._nearest_raw(qx, qy, self._hint_ref, self._prev_ref)
+            self._hint_ref, self._prev_ref = ir, math.sqrt(d2r)
+            if self.parked or not go:
+                return self._hold(t, dt, (x, y, psi), (qx, qy), math.sqrt(d2r), dev_body,
+                                  s_body, s_plan)
+        (ux, uy, i, _f, D, s_ref, cx, cy, nx, ny, tx, ty) = _field(
+            self.ref_path, qx, qy, self._hint_ref, self._prev_ref, self.k_f, u, self.brake)
+        self._hint_ref = i
+        self._prev_ref = D
+        self._check_park(qx, qy, s_ref)
+        v_cmd = c * ux + sn * uy
+        w_cmd = (-sn * ux + c * uy) / d
+        sat = abs(w_cmd) > self.omega_max
+        if sat:
+            self.saturated_steps += 1
+            w_cmd = self.omega_max if w_cmd > 0 else -self.omega_max
+        if self.a_max is not None:
+            v_cmd = min(max(v_cmd, last_v - self.a_max * dt), last_v + self.a_max * dt)
+        elif not go:
+            v_cmd = 0.0
+        if self.alpha_max is not None:
+            w_cmd = min(max(w_cmd, last_w - self.alpha_max * dt), last_w + self.alpha_max * dt)
+        elif not go and u == 0.0:
+            w_cmd = 0.0
+        self.last = Observation(t, (x, y, psi), (qx, qy), D, dev_body, s_body, s_plan,
+                                self.parked, u, sat, not go)
+        moving = v_cmd != 0.0 or w_cmd != 0.0
+        du = (self.disturbance(DisturbanceContext(t, dt, (x, y), (qx, qy), (cx, cy), (nx, ny),
+                                                  (tx, ty), D)) if moving else (0.0, 0.0))
         self.last_command = (t, v_cmd, w_cmd)
         self.model.apply(v_cmd, w_cmd, dt, du)
         return self.model.pose

@@ -42,6 +42,9 @@ LIMITS: dict[str, Limit] = {
     "obstacle_vertices": Limit(100_000, "the obstacles' outlines", "vertices"),
     "workspace_m": Limit(10_000.0, "the workspace", "m across"),
     "speed_m_s": Limit(100.0, "a speed", "m/s"),
+    # a_max and alpha_max: how long a ramp from rest to the top speed (v_max / a_max) or turn
+    # rate (omega_max / alpha_max) may last; the plan's timing and the execution grow with it
+    "ramp_s": Limit(60.0, "a speed ramp", "s"),
     # plans
     "control_points": Limit(1000, "a curve", "control points"),
     "degree": Limit(10, "a curve's degree"),

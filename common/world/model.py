@@ -42,10 +42,17 @@ class Robot:
     v_min: float = 0.05
     v_max: float = 0.1
     ros_namespace: str | None = None   # ROS 2 output: topics under it (default: /<id>)
+    # Acceleration limits of the base (optional: absent, commands may jump as they always did).
+    # With a_max the plan's timing ramps the speed at departure and arrival
+    # (common.plans.ramp) and the trackers ramp their commands; docs/tracking.md.
+    a_max: float | None = None       # m/s^2, linear
+    alpha_max: float | None = None   # rad/s^2, angular
 
 
 # Robot fields that may appear in [robot_defaults] and be overridden per robot.
 ROBOT_DEFAULT_FIELDS = ("radius", "safety_radius", "omega_max", "v_pref", "v_min", "v_max")
+# Optional robot fields that may appear there too: absent means no limit (None).
+ROBOT_OPTIONAL_FIELDS = ("a_max", "alpha_max")
 
 
 @dataclass(frozen=True)
@@ -181,6 +188,7 @@ class Scenario:
 
 def _robot_dict(r: Robot) -> dict[str, Any]:
     out = {**asdict(r), "start": list(r.start), "goal": list(r.goal)}
-    if out["ros_namespace"] is None:   # optional: absent unless given
-        del out["ros_namespace"]
+    for optional in ("ros_namespace", *ROBOT_OPTIONAL_FIELDS):   # absent unless given
+        if out[optional] is None:
+            del out[optional]
     return out

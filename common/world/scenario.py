@@ -30,6 +30,7 @@ from common.world.occupancy import BlockedCells, OccupancyGrid
 from common.world.model import (
     PLANNER_FIELDS,
     ROBOT_DEFAULT_FIELDS,
+    ROBOT_OPTIONAL_FIELDS,
     PlannerConfig,
     Robot,
     Scenario,
@@ -48,7 +49,8 @@ _BUILTINS = ("scenario1-2", "scenario1-4", "scenario1-8", "scenario2", "scenario
 _ID_RE = re.compile(r"[A-Za-z0-9_-]+")
 _TOP_KEYS = ("name", "workspace", "robot_defaults", "obstacles", "robots", "planner")
 _WORKSPACE_KEYS = ("xmin", "ymin", "xmax", "ymax")
-_ROBOT_KEYS = ("id", "start", "goal", *ROBOT_DEFAULT_FIELDS, "ros_namespace")
+_ROBOT_KEYS = ("id", "start", "goal", *ROBOT_DEFAULT_FIELDS, *ROBOT_OPTIONAL_FIELDS,
+               "ros_namespace")
 _OBSTACLE_KEYS = ("polygon",)   # or those of an occupancy grid (common.world.grid_obstacle)
 _SCHEDULES = ("ring", "parallel")
 # Clearances are compared with this slack (metres) so that a pose placed exactly rho away
@@ -123,7 +125,8 @@ def _read_document(path: Path, file: str) -> dict[str, Any]:
 
 
 # Every robot field that may come from [robot_defaults]; all are strictly positive.
-_ROBOT_SPECS: dict[str, doc.Spec] = {name: doc.POSITIVE for name in ROBOT_DEFAULT_FIELDS}
+_ROBOT_SPECS: dict[str, doc.Spec] = {name: doc.POSITIVE
+                                     for name in (*ROBOT_DEFAULT_FIELDS, *ROBOT_OPTIONAL_FIELDS)}
 
 _PLANNER_SPECS: dict[str, doc.Spec] = {
     # Degree 1 is a polyline: its corners have no curvature to bound. The upper bounds keep a
@@ -255,7 +258,8 @@ def _workspace(file: str, value: Any) -> Workspace:
 
 
 def _robot_defaults(file: str, value: Any) -> dict[str, float]:
-    table = doc.table(file, "robot_defaults", value, ROBOT_DEFAULT_FIELDS)
+    table = doc.table(file, "robot_defaults", value,
+                      (*ROBOT_DEFAULT_FIELDS, *ROBOT_OPTIONAL_FIELDS))
     return {
         key: doc.read(file, f"robot_defaults.{key}", v, _ROBOT_SPECS[key]) for key, v in table.items()
     }
@@ -340,6 +344,13 @@ def _robot(file: str, i: int, value: Any, defaults: dict[str, float]) -> Robot:
         else:
             params[key] = next(f.default for f in fields(Robot) if f.name == key)
             source[key] = f"{where}.{key}"
+    for key in ROBOT_OPTIONAL_FIELDS:   # absent: None (no limit)
+        if key in table:
+            params[key] = doc.read(file, f"{where}.{key}", table[key], _ROBOT_SPECS[key])
+            source[key] = f"{where}.{key}"
+        elif key in defaults:
+            params[key] = defaults[key]
+            source[key] = f"robot_defaults.{key}"
     _check_robot_params(file, params, source)
     namespace = None
     if "ros_namespace" in table:
@@ -363,6 +374,12 @@ def _check_robot_params(file: str, p: dict[str, float], source: dict[str, str]) 
     for key, ok, reason in rules:
         if not ok:
             raise ScenarioError(file, source[key], reason)
+    ramp_cap = limits.limit("ramp_s")
+    for key, top, what in (("a_max", "v_max", "m/s^2"), ("alpha_max", "omega_max", "rad/s^2")):
+        if key in p and not p[top] / p[key] <= ramp_cap:   # a ramp of hours, or an overflow
+            raise ScenarioError(file, source[key],
+                                f"{p[key]!r} {what} takes {p[top] / p[key]:.4g} s to reach "
+                                f"{top} = {p[top]!r}; the limit is {limits.size_text(ramp_cap)} s")
 
 
 def _planner(file: str, value: Any) -> PlannerConfig:

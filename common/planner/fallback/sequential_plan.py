@@ -32,6 +32,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from common.world.model import Scenario
+from common.plans.ramp import SpeedProfile
 
 from .arc_path import nurbs, robot_pieces, rotations
 from .certificate import SLACK, Certificate, Step, _Witness, certify
@@ -288,7 +289,9 @@ def _schedule(scenario, w, steps: list[Step], step_ends: list[int], pieces: dict
         ctrl, wts, knots, length = nurbs(pieces[i], w.R[i], turns[i])
         entry = {"id": r.id, "degree": 2, "knots": knots, "control_points": ctrl,
                  "weights": wts, "speed": speed[i], "length": length,
-                 "travel_time": length / speed[i]}
+                 "travel_time": SpeedProfile(length, speed[i], r.a_max).travel_time}
+        if r.a_max is not None:   # the ramps its timing assumes (docs/formats.md)
+            entry["a_max"] = r.a_max
         if departure[i] > 0.0:
             entry["departure"] = departure[i]
         entries[i] = entry

@@ -207,7 +207,8 @@ def _conflicts(geometry: ScenarioGeometry, options) -> dict | None:
     for i in range(len(options)):
         for j in range(i + 1, len(options)):
             need = separation_needed(robots[i].safety_radius, robots[j].safety_radius,
-                                     speed[i][:, None], speed[j][None, :], cfg)
+                                     speed[i][:, None], speed[j][None, :], cfg,
+                                     robots[i].a_max, robots[j].a_max)
             if boxes_apart(robot_boxes[i], robot_boxes[j], need.max()):
                 conflict[i, j] = np.zeros(need.shape, bool)   # far apart whatever they choose
                 continue
