@@ -273,3 +273,13 @@ def test_the_run_s_plan_passes_mapp_validate_and_its_commands_keep_the_limits(ru
         dv, dw = rates(model, options.dt)
         assert dv <= A_MAX * (1 + 1e-9) and dw <= ALPHA_MAX * (1 + 1e-9)
         assert dv == pytest.approx(A_MAX)      # it does ramp at the limit
+
+
+def test_a_plan_entry_s_a_max_must_be_a_positive_number(tmp_path):
+    from common.plans.plan import PlanError, check_plan
+    e = line("a", (-1.0, 0.0), (1.0, 0.0))
+    plan = {"format": "mapp-plan/1", "robots": [dict(e, a_max=0.5)]}
+    assert check_plan(plan) is plan
+    for bad in (0.0, -1.0, "0.5", True):
+        with pytest.raises(PlanError, match=r"robots\[0\]\.a_max"):
+            check_plan({"format": "mapp-plan/1", "robots": [dict(e, a_max=bad)]})

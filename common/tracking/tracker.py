@@ -342,9 +342,10 @@ class PathTracker:
             w_cmd = min(max(w_cmd, last_w - self.alpha_max * dt), last_w + self.alpha_max * dt)
         elif not go and u == 0.0:
             w_cmd = 0.0
-        self.last = Observation(t, (x, y, psi), (qx, qy), D, dev_body, s_body, s_plan,
-                                self.parked, u, sat, not go)
         moving = v_cmd != 0.0 or w_cmd != 0.0
+        # a braking robot is not held: its command is not zero yet (held_fraction, last motion)
+        self.last = Observation(t, (x, y, psi), (qx, qy), D, dev_body, s_body, s_plan,
+                                self.parked, u, sat, not moving)
         du = (self.disturbance(DisturbanceContext(t, dt, (x, y), (qx, qy), (cx, cy), (nx, ny),
                                                   (tx, ty), D)) if moving else (0.0, 0.0))
         self.last_command = (t, v_cmd, w_cmd)
