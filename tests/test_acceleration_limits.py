@@ -283,3 +283,17 @@ def test_a_plan_entry_s_a_max_must_be_a_positive_number(tmp_path):
     for bad in (0.0, -1.0, "0.5", True):
         with pytest.raises(PlanError, match=r"robots\[0\]\.a_max"):
             check_plan({"format": "mapp-plan/1", "robots": [dict(e, a_max=bad)]})
+
+
+def test_a_disturbance_the_ramps_do_not_cover_is_refused_with_the_safe_value(run):
+    _code, _out, plan, _report = run
+    scenario = scenario_from_dict(plan["scenario"])
+    safe = track_options(plan, scenario, None).disturbance
+    unlimited = scenario_from_dict({**plan["scenario"], "robots": [
+        {k: v for k, v in r.items() if k not in ("a_max", "alpha_max")}
+        for r in plan["scenario"]["robots"]]})
+    assert safe < track_options(plan, unlimited, None).disturbance      # the ramps cost margin
+    with pytest.raises(ValueError) as err:
+        track_options(plan, scenario, 1.5 * safe)
+    text = str(err.value)
+    assert "+ ramps" in text and f"Du={math.floor(safe * 1e5) / 1e5:.5f}" in text
