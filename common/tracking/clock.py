@@ -43,8 +43,10 @@ def ramp_lead_s(v: float, a_max: float | None, du: float = 0.0) -> float:
     """Plan seconds a robot with an acceleration limit may get ahead of its clock beyond one
     step: it is told to stop once its progress reaches s, and braking from v at a_max it covers
     v^2 / (2 a_max) more, plus what the disturbance adds while it brakes (Du v / a_max), at most
-    v / (2 a_max) + Du / a_max of plan time at the plan's speed v (0 without a limit). Every
-    tracker checks it (ProgressMonitor.update): a robot farther ahead is a fault."""
+    v / (2 a_max) + Du / a_max of plan time at the plan's cruise speed v (0 without a limit; on
+    the plan's own ramps the robot is no faster than the plan there). Every tracker checks it
+    (ProgressMonitor.update): a robot farther ahead is a fault, so the bound the proof uses is
+    checked, not inferred."""
     if a_max is None:
         return 0.0
     return v / (2.0 * a_max) + abs(du) / a_max
