@@ -365,3 +365,16 @@ def test_junk_in_a_maps_robots_file_is_refused_by_field(capsys, tmp_path, team, 
     refused_here(capsys, ["import", "rosmap", str(tmp_path / "m.yaml"), "--robots",
                           str(tmp_path / "team.toml"), "-o", str(tmp_path / "o.toml")],
                  "team.toml", field)
+
+
+def test_a_map_image_of_400_digit_size_is_refused(capsys, tmp_path):
+    """A PGM header whose width has 400 digits: the cell count is beyond any float, and the
+    refusal still says how large (a fuzzer case that once ended in an OverflowError)."""
+    (tmp_path / "huge.pgm").write_bytes(b"P5\n" + b"9" * 400 + b" 2\n255\n" + bytes(8))
+    (tmp_path / "huge.yaml").write_text("image: huge.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n"
+                                        "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    (tmp_path / "team.toml").write_text('[[robots]]\nid = "a"\nstart = [1, 1, 0]\n'
+                                        'goal = [2, 2, 0]\n')
+    refused_here(capsys, ["import", "rosmap", str(tmp_path / "huge.yaml"), "--robots",
+                          str(tmp_path / "team.toml"), "-o", str(tmp_path / "h.toml")],
+                 "huge.pgm", "2e400", "the limit is")

@@ -106,6 +106,12 @@ def size_text(x: float) -> str:
         return f"{int(x):,}"
     if x < 1e6:
         return f"{x:.3g}"
+    if isinstance(x, int) and x >= 1e300:   # beyond a float (a header of 400 digits)
+        digits, exponent = str(x), len(str(x)) - 1
+        head = int(digits[:2]) + (digits[2] >= "5")   # two digits, rounded
+        if head == 100:
+            head, exponent = 10, exponent + 1
+        return f"{head // 10}.{head % 10}e{exponent}".replace(".0e", "e")
     mantissa, exponent = f"{x:.1e}".split("e")
     return f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}"
 
