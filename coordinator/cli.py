@@ -190,7 +190,8 @@ def run_outcome(result, out: Path, progress, started: float, *, figures: bool,
         progress.note(f"{prog}: {result.plan['fallback']}")
     progress.note(f"{'feasible' if feasible else 'NO feasible plan'}: cost {result.plan['cost']:.3f}, "
                   f"violation {result.plan['violation']:.4g}, first feasible epoch "
-                  f"{result.coevo.epochs_to_feasible}; wrote {out}/plan.json, report.json"
+                  f"{result.coevo.epochs_to_feasible}{gap_words(result.report)}; wrote "
+                  f"{out}/plan.json, report.json"
                   + (", paths.png, convergence.png" if figures else "")
                   + f" in {time.perf_counter() - started:.1f} s")
     if result.report.get("failures"):
@@ -204,6 +205,14 @@ def run_outcome(result, out: Path, progress, started: float, *, figures: bool,
     if code is not None:
         return code
     return EXIT_OK if feasible else EXIT_INFEASIBLE
+
+
+def gap_words(report: dict) -> str:
+    """The final line's words on the plan's summed arrival over its summed lower bound."""
+    ratio = (report.get("lower_bound") or {}).get("ratio")
+    if ratio is None:
+        return ""
+    return f", arrival {ratio:.3f} x its lower bound"
 
 
 def entry() -> None:

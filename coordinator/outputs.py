@@ -6,6 +6,7 @@ import re
 import time
 from pathlib import Path
 
+from common.bounds.arrival import plan_gap
 from common.planner.coevolution import Coevolution
 from common.plans.plan import REPORT_FORMAT, write_json
 from common.plans.validate import run_violations
@@ -152,6 +153,8 @@ def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], started:
             for h in coevo.history
         ],
         "dense_check": plan.get("dense_check"),
+        # how far the plan may be from the best: arrivals against their lower bounds
+        "lower_bound": plan_gap(plan, coevo.scenario, coevo.geometry),
         "dropped_messages": dropped or {},
         "events": events or [],
     }
