@@ -364,3 +364,33 @@ def test_mapp_run_reports_the_ratio(tmp_path):
         sum(e.get("departure", 0.0) + e["travel_time"] for e in plan["robots"]))
     final = [line for line in r.stderr.splitlines() if line.startswith("feasible")][-1]
     assert f"arrival {block['ratio']:.3f} x its lower bound" in final
+
+
+# --- the benchmarks' families ------------------------------------------------------------------
+def test_benchmark_families_report_median_p90_and_worst_of_the_solved():
+    from benchmarks import report
+    from benchmarks.suites.config import arrival_gap, gap_stats
+    from benchmarks.suites.generality_runs import generality_summary
+
+    ratios = [1.0, 1.2, 1.5, 3.0]
+    rows = [{"name": f"boxes-0{k}", "family": "boxes", "robots": 2, "obstacles": 3,
+             "arena_m": [3.0, 2.0], "returncode": 0, "feasible": True, "valid": True,
+             "solved": True, "method": "coevolution", "epochs": 20, "evaluations": 1,
+             "epochs_to_feasible": 1, "cost": 30.0, "violation": 0.0, "sum_length_m": 3.0,
+             "cpu_s": 5.0, "wall_s": 9.0, "violations": [], "error": None,
+             **arrival_gap({"lower_bound": {"ratio": q, "sum_arrival_s": 10.0 * q,
+                                            "sum_bound_s": 10.0}})}
+            for k, q in enumerate(ratios)]
+    # an unsolved instance's plan says nothing about how close plans come
+    rows.append(dict(rows[0], name="boxes-09", solved=False, valid=False,
+                     arrival_over_bound=9.0))
+    summary = generality_summary(rows)["boxes"]["arrival_over_bound"]
+    assert summary == {"median": 1.35, "p90": pytest.approx(2.55), "worst": 3.0, "n": 4}
+    assert gap_stats([None, float("nan")]) == {"median": None, "p90": None, "worst": None,
+                                               "n": 0}
+    assert arrival_gap({})["arrival_over_bound"] is None
+    text = report.render({"machine": {"commit": "abc"}, "generality": {
+        "command": "c", "budget": "default settings", "instances": "quick", "manifest": [],
+        "rows": rows, "summary": generality_summary(rows), "meta": {}}})
+    assert "arrival / bound: median / p90 / worst" in text
+    assert "| 1.35 / 2.55 / 3.00 |" in text

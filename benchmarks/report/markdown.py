@@ -1,4 +1,5 @@
-"""Markdown cells and tables: numbers to a few significant digits, median (min–max), yes/no."""
+"""Markdown cells and tables: numbers to a few significant digits, median (min–max), a gap's
+median / p90 / worst, yes/no."""
 from __future__ import annotations
 
 import math
@@ -25,6 +26,14 @@ def med(s: dict | None, digits: int = 3, scale: float = 1.0) -> str:
     if s.get("n", 1) <= 1 or lo == hi:
         return num(m, digits)
     return f"{num(m, digits)} ({num(lo, digits)}–{num(hi, digits)})"
+
+
+def gap(s: dict | None) -> str:
+    """'median / p90 / worst' of a gap_stats dict (benchmarks/suites/config.py): summed arrival
+    over summed lower bound; n/a where no solved run reported one."""
+    if not s or s.get("median") is None:
+        return "n/a"
+    return " / ".join(num(s[k], 3) for k in ("median", "p90", "worst"))
 
 
 def yes(ok) -> str:

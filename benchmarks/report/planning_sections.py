@@ -1,8 +1,14 @@
 """The planning-quality sections of docs/benchmarks.md: the paper's budget, seed-to-seed spread,
-generality."""
+generality, maps; with each family's summed arrival over its summed lower bound."""
 from __future__ import annotations
 
-from .markdown import med, num, table, yes
+from .markdown import gap, med, num, table, yes
+
+GAP_WORDS = ("*Arrival / bound*: each plan's summed arrival time (departure + travel) over the "
+             "sum of its robots' lower bounds (report.json `lower_bound`: the shortest Dubins "
+             "path at radius v / omega_max at the best speed, or the shortest free path at "
+             "v_max where obstacles force a detour; docs/method.md), as median / 90th "
+             "percentile / worst over the solved instances; 1 would be a plan no plan can beat.")
 
 
 def paper_section(results: dict) -> str:
@@ -12,19 +18,20 @@ def paper_section(results: dict) -> str:
     rows = [[r["scenario"], r["seed"], yes(r["feasible"]).strip("*"),
              yes(r["valid"]).strip("*"), r["epochs_to_feasible"] if r["epochs_to_feasible"]
              is not None else "-", num(r["sum_length_cm"], 6), num(r["cost"], 6),
-             num(r["cpu_s"])] for r in q["rows"]]
+             num(r.get("arrival_over_bound"), 4), num(r["cpu_s"])] for r in q["rows"]]
     lines = []
     for name, v in q["summary"].items():
         paper = (f" (paper {v['paper_length_cm']:.2f} cm)" if v.get("paper_length_cm")
                  else "")
         mean = f"{num(v['mean_length_cm'], 6)} cm" if v["mean_length_cm"] is not None else "-"
         lines.append(f"- {name}: {v['feasible']}/{v['runs']} feasible, {v['valid']} validated; "
-                     f"mean sum of lengths {mean}{paper}")
+                     f"mean sum of lengths {mean}{paper}; arrival / bound "
+                     f"{gap(v.get('arrival_over_bound'))}")
     return ("`" + q["command"] + "`, budget: " + q["budget"] + ". Lengths are sums over the "
             "robots (cm); *epoch* is the first epoch whose complete solution was feasible; CPU "
-            "is the whole run's.\n\n" + table(
+            "is the whole run's. " + GAP_WORDS + "\n\n" + table(
                 ["scenario", "seed", "feasible", "validated", "epoch", "sum length cm",
-                 "cost", "CPU s"], rows) + "\n\n" + "\n".join(lines))
+                 "cost", "arrival / bound", "CPU s"], rows) + "\n\n" + "\n".join(lines))
 
 
 def spread_section(results: dict) -> str:
@@ -69,7 +76,8 @@ def generality_section(results: dict) -> str:
                  f"{v['solved']}/{v['instances']}", f"{100 * v['rate']:.0f} %",
                  v.get("by_coevolution", "-"),
                  sum(1 for r in g["rows"] if r["family"] == name and r["valid"]),
-                 med(v["cpu_s"]), med(v["wall_s"]), med(v["cost_solved"])]
+                 med(v["cpu_s"]), med(v["wall_s"]), med(v["cost_solved"]),
+                 gap(v.get("arrival_over_bound"))]
                 for name, v in g["summary"].items()]
 
     def verdict(r):
@@ -85,8 +93,8 @@ def generality_section(results: dict) -> str:
              f"{num(r['arena_m'][0])} x {num(r['arena_m'][1])}", yes(r["solved"]).strip("*"),
              r["epochs_to_feasible"] if r["epochs_to_feasible"] is not None else "-",
              r.get("method", "coevolution") if r["solved"] else "-",
-             num(r["cost"], 4), num(r["violation"], 3), num(r["cpu_s"]), num(r["wall_s"]),
-             verdict(r).replace("|", "/")]
+             num(r["cost"], 4), num(r.get("arrival_over_bound"), 4), num(r["violation"], 3),
+             num(r["cpu_s"]), num(r["wall_s"]), verdict(r).replace("|", "/")]
             for r in g["rows"]]
     total = sum(v["instances"] for v in g["summary"].values())
     solved = sum(v["solved"] for v in g["summary"].values())
@@ -109,13 +117,15 @@ def generality_section(results: dict) -> str:
             "co-evolution found; the others are its fallback (planner setting `fallback`): "
             "the certificate's witness as a plan, one robot at a time at v_min, used only when "
             "the co-evolution ends without a feasible plan (their cost is far higher). CPU is "
-            "the whole run's (user + system).\n\n"
+            "the whole run's (user + system). " + GAP_WORDS + "\n\n"
             f"Solved {solved} of {total}.\n\n"
             + table(["family", "robots", "solved", "rate", "by the co-evolution",
                      "mapp validate passes", "CPU s",
-                     "wall s", "cost of the solved"], fam_rows)
+                     "wall s", "cost of the solved", "arrival / bound: median / p90 / worst"],
+                    fam_rows)
             + "\n\n" + table(["instance", "robots", "obstacles", "arena m", "solved",
-                               "epoch", "plan", "cost", "violation", "CPU s", "wall s",
+                               "epoch", "plan", "cost", "arrival / bound", "violation",
+                               "CPU s", "wall s",
                                "first violations (mapp validate)"], rows)
             + "\n\n![instances](figures/generality_instances.png)")
 
@@ -128,7 +138,8 @@ def maps_section(results: dict) -> str:
     commit = meta.get("commit") or (results.get("machine") or {}).get("commit", "?")
     rows = [[name, ", ".join(str(n) for n in v["robots"]), f"{v['solved']}/{v['instances']}",
              f"{100 * v['rate']:.0f} %", v["by_coevolution"], med(v["agents_ready_s"]),
-             med(v["epoch0_after_ready_s"]), med(v["wall_s"]), med(v["cost_solved"])]
+             med(v["epoch0_after_ready_s"]), med(v["wall_s"]), med(v["cost_solved"]),
+             gap(v.get("arrival_over_bound"))]
             for name, v in g["summary"].items()]
 
     def verdict(r):
@@ -144,7 +155,8 @@ def maps_section(results: dict) -> str:
                r["method"] if r["solved"] else "-",
                r["epochs_to_feasible"] if r["epochs_to_feasible"] is not None else "-",
                num(r["timing"].get("agents_ready_s")), num(r["epoch0_after_ready_s"]),
-               num(r["wall_s"]), num(r["cost"], 4), verdict(r).replace("|", "/")]
+               num(r["wall_s"]), num(r["cost"], 4), num(r.get("arrival_over_bound"), 4),
+               verdict(r).replace("|", "/")]
               for r in g["rows"]]
     total = sum(v["instances"] for v in g["summary"].values())
     solved = sum(v["solved"] for v in g["summary"].values())
@@ -164,9 +176,10 @@ def maps_section(results: dict) -> str:
             "(classified in the benchmark itself). *Agents ready*: seconds from the planning "
             "stage's start until every robot's agent is ready (the set-up of the route seeds "
             "and the seed plan runs while they start); *epoch 0*: seconds from then until epoch "
-            "0 closed (report.json `timing`).\n\n"
+            "0 closed (report.json `timing`). " + GAP_WORDS + "\n\n"
             + table(["map", "robots", "solved", "rate", "by co-evolution", "agents ready s",
-                     "epoch 0 s after", "wall s", "cost (solved)"], rows)
+                     "epoch 0 s after", "wall s", "cost (solved)",
+                     "arrival / bound: median / p90 / worst"], rows)
             + "\n\n" + table(["instance", "robots", "solved", "method", "epoch",
-                               "agents ready s", "epoch 0 s after", "wall s", "cost", "verdict"],
-                              detail))
+                               "agents ready s", "epoch 0 s after", "wall s", "cost",
+                               "arrival / bound", "verdict"], detail))

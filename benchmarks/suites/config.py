@@ -1,4 +1,5 @@
-"""What every suite is given (BenchConfig) and how it summarises repeated measurements (stats)."""
+"""What every suite is given (BenchConfig), how it summarises repeated measurements (stats), and
+how far plans are from their lower bounds (arrival_gap, gap_stats)."""
 from __future__ import annotations
 
 import math
@@ -29,3 +30,23 @@ def stats(values) -> dict:
         return {"median": None, "min": None, "max": None, "n": 0, "values": []}
     return {"median": statistics.median(vals), "min": min(vals), "max": max(vals),
             "n": len(vals), "values": vals}
+
+
+def arrival_gap(report: dict) -> dict:
+    """A run's summed arrival over its summed lower bound (report.json `lower_bound`,
+    common/bounds/arrival.py) and the two sums, for a suite's row (None where the report has
+    no such block)."""
+    block = (report or {}).get("lower_bound") or {}
+    return {"arrival_over_bound": block.get("ratio"),
+            "sum_arrival_s": block.get("sum_arrival_s"), "sum_bound_s": block.get("sum_bound_s")}
+
+
+def gap_stats(values) -> dict:
+    """Median, 90th percentile and worst of the finite ratios (None when there are none); the
+    percentile interpolates linearly between the sorted values (numpy's default)."""
+    vals = sorted(float(v) for v in values if v is not None and math.isfinite(float(v)))
+    if not vals:
+        return {"median": None, "p90": None, "worst": None, "n": 0}
+    import numpy as np
+    return {"median": statistics.median(vals), "p90": float(np.percentile(vals, 90)),
+            "worst": vals[-1], "n": len(vals)}

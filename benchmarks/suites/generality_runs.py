@@ -4,7 +4,7 @@ from __future__ import annotations
 import shutil
 
 from ..runner import mapp_command, run_measured
-from .config import BenchConfig, stats
+from .config import BenchConfig, arrival_gap, gap_stats, stats
 from .mapp_runs import two_at_a_time
 
 GENERALITY_SEED = 1
@@ -36,6 +36,7 @@ def _generality_case(cfg: BenchConfig, record: dict) -> dict:
            "epochs": rep.get("epochs"), "evaluations": rep.get("evaluations"),
            "epochs_to_feasible": rep.get("epochs_to_feasible"), "cost": rep.get("cost"),
            "violation": rep.get("violation"), "sum_length_m": rep.get("sum_length_m"),
+           **arrival_gap(rep),
            "cpu_s": m.cpu_s, "wall_s": m.wall_s,
            "violations": [v for v in verdict if v.startswith("violation")][:5],
            "error": None if m.returncode in (0, 3) else m.stderr_tail[-800:]}
@@ -65,7 +66,8 @@ def generality_rows(cfg: BenchConfig, records: list[dict]) -> list[dict]:
 
 
 def generality_summary(rows: list[dict]) -> dict:
-    """Per family: instances, solved, rate, team sizes, CPU and wall time, cost of the solved."""
+    """Per family: instances, solved, rate, team sizes, CPU and wall time, cost of the solved,
+    and their summed arrival over summed lower bound (median, 90th percentile, worst)."""
     from ..generality import FAMILIES
 
     summary = {}
@@ -83,6 +85,8 @@ def generality_summary(rows: list[dict]) -> dict:
             "by_coevolution": sum(1 for r in solved if r.get("method", "coevolution")
                                   == "coevolution"),
             "cost_solved": stats(r["cost"] for r in solved),
+            # summed arrival over summed lower bound, of the solved instances
+            "arrival_over_bound": gap_stats(r.get("arrival_over_bound") for r in solved),
             "errors": sum(1 for r in mine if r["error"]),
         }
     return summary

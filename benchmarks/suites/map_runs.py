@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..runner import mapp_command, run_measured
-from .config import BenchConfig, stats
+from .config import BenchConfig, arrival_gap, gap_stats, stats
 
 MAP_SEED = 1
 MAP_TIMEOUT_S = 1800.0
@@ -58,7 +58,7 @@ def _map_case(cfg: BenchConfig, record: dict) -> dict:
            "solved": bool(rep.get("feasible")) and valid and raw_ok,
            "method": rep.get("method", "coevolution"),
            "epochs_to_feasible": rep.get("epochs_to_feasible"), "cost": rep.get("cost"),
-           "timing": timing, "epoch0_after_ready_s": epoch0_after_ready,
+           **arrival_gap(rep), "timing": timing, "epoch0_after_ready_s": epoch0_after_ready,
            "epoch0_wall_s": (m.extra.get("phases") or {}).get("epoch0_s"),
            "free_points_of": planner.get("free_points_of"),
            "cpu_s": m.cpu_s, "wall_s": m.wall_s, "max_rss_mb": m.tree_maxrss_mb,
@@ -85,6 +85,7 @@ def map_summary(rows: list[dict]) -> dict:
                                     if r["timing"].get("agents_ready_s") is not None),
             "wall_s": stats(r["wall_s"] for r in mine),
             "cost_solved": stats(r["cost"] for r in solved),
+            "arrival_over_bound": gap_stats(r.get("arrival_over_bound") for r in solved),
             "errors": sum(1 for r in mine if r["error"]),
         }
     return summary

@@ -5,7 +5,7 @@ import math
 import statistics
 
 from ..runner import mapp_command
-from .config import BenchConfig
+from .config import BenchConfig, arrival_gap, gap_stats
 from .mapp_runs import inprocess_run, sum_length_cm, two_at_a_time
 
 PAPER_SCENARIOS = ("scenario1-2", "scenario1-4", "scenario1-8", "scenario2", "scenario3")
@@ -25,6 +25,7 @@ def _paper_case(cfg: BenchConfig, name: str, seed: int) -> dict:
            "epochs_to_feasible": rep.get("epochs_to_feasible"),
            "sum_length_cm": sum_length_cm(rep),
            "cost": rep.get("cost"), "violation": rep.get("violation"),
+           **arrival_gap(rep),
            "cpu_s": m.cpu_s, "wall_s": m.wall_s,
            "validate": (check.stdout + check.stderr).strip().splitlines()[-1:]}
     cfg.note(f"paper {name} seed {seed}: feasible {row['feasible']}, valid {row['valid']}, "
@@ -52,6 +53,8 @@ def paper(cfg: BenchConfig) -> dict:
             "mean_length_cm": statistics.mean(lengths) if len(lengths) == len(mine) else None,
             "paper_length_cm": PAPER_LENGTHS_CM.get(name),
             "epochs_to_feasible": [r["epochs_to_feasible"] for r in mine],
+            "arrival_over_bound": gap_stats(r.get("arrival_over_bound") for r in mine
+                                            if r["feasible"] and r["valid"]),
         }
     return {"command": "mapp run NAME --transport inprocess --no-track --no-figures --seed N; "
                        "mapp validate plan.json",
@@ -69,7 +72,7 @@ def _spread_case(cfg: BenchConfig, name: str, seed: int) -> dict:
     m, rep, _ = inprocess_run(cfg, "spread", name, seed)
     row = {"scenario": name, "seed": seed, "returncode": m.returncode,
            "feasible": rep.get("feasible"), "cost": rep.get("cost"),
-           "sum_length_cm": sum_length_cm(rep),
+           "sum_length_cm": sum_length_cm(rep), **arrival_gap(rep),
            "speeds": [r["speed"] for r in rep.get("robots", [])], "cpu_s": m.cpu_s}
     cfg.note(f"spread {name} seed {seed}: length {row['sum_length_cm']}, cost {row['cost']}")
     return row
