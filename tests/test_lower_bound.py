@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
-from common.bounds.arrival import SPEED_TOLERANCE, plan_gap, robot_bounds, time_bound
+from common.bounds.arrival import LENGTH_SLACK, SPEED_TOLERANCE, plan_gap, robot_bounds, time_bound
 from common.bounds.dubins import WORDS, shortest, word_lengths
 from common.bounds.free_path import OCTILE, free_path_bound
 from common.planner.coevolution import Coevolution, InProcessPool, run_coevolution
@@ -126,7 +126,15 @@ def test_hand_checked_lengths(start, goal, r, expected):
 def test_shortest_equals_the_brute_force_construction(start, goal, r):
     expected = brute_force(start, goal, r)
     assert math.isfinite(expected)
-    assert float(shortest(start, goal, r)) == pytest.approx(expected, rel=1e-7, abs=1e-7 * _scale(r))
+    got = float(shortest(start, goal, r))
+    tol = 1e-7 * expected + 1e-7 * _scale(r)
+    assert got <= expected + tol
+    # equal, but where two circles of the same turn (nearly) coincide: there a word is a
+    # turn or a full circle more by a rounding error, and shortest takes the turn
+    near = min(float(np.hypot(*(_centre(goal, side, r) - _centre(start, side, r))))
+               for side in (1.0, -1.0))
+    if near > 2e-6 * r:
+        assert got == pytest.approx(expected, abs=tol)
 
 
 @settings(max_examples=300, deadline=None)
@@ -146,7 +154,8 @@ def test_every_word_that_exists_ends_on_the_goal(start, goal, r):
 def test_straight_aligned_poses_give_the_euclidean_distance(start, distance, r):
     x, y, th = start
     goal = (x + distance * math.cos(th), y + distance * math.sin(th), th)
-    assert float(shortest(start, goal, r)) == pytest.approx(distance, abs=1e-9 * (1 + distance))
+    # good to a square root of rounding where the turns vanish (arrival.LENGTH_SLACK)
+    assert float(shortest(start, goal, r)) == pytest.approx(distance, abs=3e-8 * (r + distance))
 
 
 @settings(max_examples=300, deadline=None)
@@ -212,13 +221,14 @@ def test_time_bound_is_below_the_model_minimum_and_within_its_tolerance(
     fine = np.geomspace(v_min, v_max, 200_001)
     finest = (np.maximum(shortest(np.array(start)[None], np.array(goal)[None], fine / omega),
                          floor) / fine).min()
-    assert bound >= finest / ((1 + SPEED_TOLERANCE) * (1 + 2e-5))
+    slack = LENGTH_SLACK * (v_max / omega + math.dist(start[:2], goal[:2])) / v_min
+    assert bound >= finest / ((1 + SPEED_TOLERANCE) * (1 + 2e-5)) - slack
 
 
 def test_time_bound_at_one_speed_and_on_a_straight_line():
-    assert time_bound((0, 0, 0), (2, 0, 0), 0.8, 0.1, 0.1) == pytest.approx(20.0, rel=1e-8)
+    assert time_bound((0, 0, 0), (2, 0, 0), 0.8, 0.1, 0.1) == pytest.approx(20.0, rel=1e-6)
     # a straight line is fastest at v_max
-    assert time_bound((0, 0, 0), (2, 0, 0), 0.8, 0.05, 0.1) == pytest.approx(20.0, rel=1e-8)
+    assert time_bound((0, 0, 0), (2, 0, 0), 0.8, 0.05, 0.1) == pytest.approx(20.0, rel=1e-6)
     assert time_bound((0, 0, 0), (2, 0, 0), 0.8, 0.05, 0.1) <= 20.0
     # a U-turn in a tight space: slower is shorter (radius v / omega), and the bound knows it
     slow = time_bound((0, 0, 0), (0, 0.1, math.pi), 0.8, 0.04, 0.4)

@@ -11,7 +11,7 @@ v_0 = v_min < v_1 < ... < v_n = v_max with v_(i+1) / v_i <= 1 + SPEED_TOLERANCE:
 [v_i, v_(i+1)], Dubins(v / omega) >= Dubins(v_i / omega) (it never decreases with the radius)
 and 1 / v >= 1 / v_(i+1), so T >= max(Dubins(v_i / omega), free) / v_(i+1) there. The bound is
 the least of these, never above the true minimum and at most a factor 1 + SPEED_TOLERANCE
-below it, rounded down by ROUNDING for the arithmetic.
+below it, rounded down for the arithmetic (LENGTH_SLACK, ROUNDING).
 """
 from __future__ import annotations
 
@@ -25,6 +25,9 @@ from common.bounds.free_path import free_path_bound
 
 SPEED_TOLERANCE = 1e-4   # the bound is at most this fraction below the model's true minimum
 ROUNDING = 1e-9          # relative: the bound is lowered by this much for floating point
+LENGTH_SLACK = 1e-7      # x (radius + distance): the Dubins lengths are lowered by this much, the
+#                          words' arithmetic being good to about 3e-8 of it (a square root of
+#                          rounding where a straight or a turn of a word vanishes)
 _CLEAR_SAMPLES = 0.25    # h: the straight-line check's sample spacing, in route grid steps
 
 
@@ -50,8 +53,10 @@ def time_bound(start, goal, omega_max: float, v_min: float, v_max: float,
     else:
         speeds = v_min * (v_max / v_min) ** (np.arange(n + 1) / n)
         speeds[-1] = v_max
-    lengths = shortest(np.asarray(start, float)[None], np.asarray(goal, float)[None],
-                       speeds[:-1] / omega_max)
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    radii = speeds[:-1] / omega_max
+    distance = math.hypot(goal[0] - start[0], goal[1] - start[1])
+    lengths = shortest(start[None], goal[None], radii) - LENGTH_SLACK * (radii + distance)
     lengths = np.maximum(lengths, floor_m)
     return float(np.min(lengths / speeds[1:])) * (1.0 - ROUNDING)
 

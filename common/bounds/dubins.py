@@ -7,7 +7,11 @@ Notation of Shkel & Lumelsky (2001): in the frame of the chord, scaled by r, the
 heading is alpha, the goal heading beta, the distance d; a word is (t, p, q) in units of r.
 
 The set of curves of curvature <= 1 / r shrinks as r grows, so `shortest` never decreases
-with r (common.bounds.arrival rests on that).
+with r (common.bounds.arrival rests on that). Rounding is resolved towards the shorter word
+(a turn a hair short of a full circle is none; a tangent or a middle circle that exists but
+for rounding exists), and where the two circles of LSL (RSR) lie within 1e-6 r of each other,
+where the straight's direction is rounding noise, that word counts as its total turn alone:
+no longer than the word, so the minimum stays a lower bound.
 """
 from __future__ import annotations
 
