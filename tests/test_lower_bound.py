@@ -45,7 +45,8 @@ def _drive(pose, turns):
 
 
 def _centre(pose, side, r):
-    return np.array([pose[0] - side * r * math.sin(pose[2]), pose[1] + side * r * math.cos(pose[2])])
+    x, y, th = pose
+    return np.array([x - side * r * math.sin(th), y + side * r * math.cos(th)])
 
 
 def _arc(a):
@@ -267,8 +268,8 @@ def visibility_path(obstacles, start, goal, rho=RHO) -> float:
     inner = box(ARENA.xmin + rho, ARENA.ymin + rho, ARENA.xmax - rho, ARENA.ymax - rho)
     blocked = grown.buffer(-1e-9)
     corners = [tuple(c) for g in getattr(grown, "geoms", [grown]) for c in g.exterior.coords[:-1]]
-    nodes = [tuple(start), tuple(goal)] + [c for c in corners
-                                           if inner.covers(Point(c)) and not blocked.covers(Point(c))]
+    nodes = [tuple(start), tuple(goal)] + [
+        c for c in corners if inner.covers(Point(c)) and not blocked.covers(Point(c))]
     n = len(nodes)
     rows, cols, vals = [], [], []
     for i in range(n):
@@ -320,7 +321,8 @@ def _around_corners(start, goal, c1, c2, rho):
     -> arc -> tangent -> goal, both circles above the path's wall (a convex hull)."""
     def tangent(p, c):
         d = math.dist(p, c)
-        return math.sqrt(d * d - rho * rho), math.atan2(c[1] - p[1], c[0] - p[0]), math.asin(rho / d)
+        return (math.sqrt(d * d - rho * rho), math.atan2(c[1] - p[1], c[0] - p[0]),
+                math.asin(rho / d))
     l1, a1, b1 = tangent(start, c1)
     l2, a2, b2 = tangent(goal, c2)
     # headings: up the left tangent (turning right round c1), along the top, down to the goal
