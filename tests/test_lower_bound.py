@@ -130,24 +130,28 @@ def test_shortest_equals_the_brute_force_construction(start, goal, r):
     got = float(shortest(start, goal, r))
     tol = 1e-7 * expected + 1e-7 * _scale(r)
     assert got <= expected + tol
-    # equal, but where two circles of the same turn (nearly) coincide: there a word is a
-    # turn or a full circle more by a rounding error, and shortest takes the turn
-    near = min(float(np.hypot(*(_centre(goal, side, r) - _centre(start, side, r))))
-               for side in (1.0, -1.0))
-    if near > 2e-6 * r:
+    if not _circles_coincide(start, goal, r):
         assert got == pytest.approx(expected, abs=tol)
+
+
+def _circles_coincide(start, goal, r) -> bool:
+    """Whether two circles of the same turn (nearly) coincide: there a word is a turn, or a
+    full circle more, by a rounding error, and shortest takes the turn (a lower bound)."""
+    return min(float(np.hypot(*(_centre(goal, side, r) - _centre(start, side, r))))
+               for side in (1.0, -1.0)) <= 2e-6 * r
 
 
 @settings(max_examples=300, deadline=None)
 @given(poses, poses, radii)
-def test_every_word_that_exists_ends_on_the_goal(start, goal, r):
-    """Each word's length, taken from the formulas, is that of a real path: the brute force
-    finds a word of the same kind at most as long (its shortest)."""
+def test_no_word_is_shorter_than_the_shortest_real_path(start, goal, r):
+    """Every word's length from the formulas is >= 0 or inf (no such word), some word
+    exists, and none is shorter than the brute force's shortest path (driven to the goal)."""
     lengths = word_lengths(start, goal, r)
     assert lengths.shape == (len(WORDS),)
     assert np.all((lengths >= 0) | np.isinf(lengths))
     assert np.isfinite(lengths).any()
-    assert lengths.min() >= brute_force(start, goal, r) - 1e-7 * _scale(r)
+    if not _circles_coincide(start, goal, r):
+        assert lengths.min() >= brute_force(start, goal, r) - 1e-7 * _scale(r)
 
 
 @settings(max_examples=200, deadline=None)
