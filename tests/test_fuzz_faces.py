@@ -104,7 +104,12 @@ def rescale(data, doc):
         for key in ws:
             ws[key] *= k
         for ob in doc.get("obstacles", []):
-            ob["polygon"] = [[k * x, k * y] for x, y in ob["polygon"]]
+            if "polygon" in ob:
+                ob["polygon"] = [[k * x, k * y] for x, y in ob["polygon"]]
+            else:   # an occupancy grid: its cells grow with the world
+                grid = ob["grid"]
+                grid["origin"] = [k * grid["origin"][0], k * grid["origin"][1]]
+                grid["resolution"] *= k
         for r in doc["robots"]:
             r["start"] = [k * r["start"][0], k * r["start"][1], r["start"][2]]
             r["goal"] = [k * r["goal"][0], k * r["goal"][1], r["goal"][2]]
