@@ -66,6 +66,14 @@ def spread_section(results: dict) -> str:
             + "\n\n" + "\n".join(lines) + "\n\n![spread](figures/bench_spread.png)")
 
 
+def failure_words(row: dict) -> str:
+    """Why a benchmark run failed, as its table says it: the exit code of a run that ended in
+    an error, else the first two violations `mapp validate` found ("" if none)."""
+    if row["error"]:
+        return f"exit {row['returncode']}"
+    return "; ".join(v.removeprefix("violation ") for v in row["violations"][:2])
+
+
 def generality_section(results: dict) -> str:
     g = results.get("generality")
     if not g:
@@ -81,13 +89,9 @@ def generality_section(results: dict) -> str:
                 for name, v in g["summary"].items()]
 
     def verdict(r):
-        if r["error"]:
-            return f"exit {r['returncode']}"
-        if r["violations"]:
-            return "; ".join(v.removeprefix("violation ") for v in r["violations"][:2])
-        if r["valid"] and not r["feasible"]:
+        if r["valid"] and not r["feasible"] and not r["error"] and not r["violations"]:
             return "passes mapp validate; the planner's own check (with its margins) does not"
-        return ""
+        return failure_words(r)
 
     rows = [[r["name"], r["robots"], r["obstacles"],
              f"{num(r['arena_m'][0])} x {num(r['arena_m'][1])}", yes(r["solved"]).strip("*"),
@@ -143,13 +147,9 @@ def maps_section(results: dict) -> str:
             for name, v in g["summary"].items()]
 
     def verdict(r):
-        if r["error"]:
-            return f"exit {r['returncode']}"
-        if r["violations"]:
-            return "; ".join(v.removeprefix("violation ") for v in r["violations"][:2])
-        if r["valid"] and not r["raw_ok"]:
+        if r["valid"] and not r["raw_ok"] and not r["error"] and not r["violations"]:
             return f"the raw-image check fails by {num(-(r['raw_margin_m'] or 0), 3)} m"
-        return ""
+        return failure_words(r)
 
     detail = [[r["name"], r["robots"], yes(r["solved"]).strip("*"),
                r["method"] if r["solved"] else "-",

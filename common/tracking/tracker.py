@@ -238,28 +238,14 @@ class PathTracker:
         plan_time = t if plan_time is None else plan_time
         if self.limited:
             return self._step_limited(t, dt, plan_time, hold)
-        x, y, psi = self.model.pose
-        c, sn = math.cos(psi), math.sin(psi)
-        d = self.d
-        qx, qy = x + d * c, y + d * sn
-        # body centre on the planned path (metrics, schedule keeping)
-        ib, fb, d2b = self._body_nearest(x, y)
-        dev_body = math.sqrt(d2b)
-        sl = self.path._sl
-        s_body = sl[ib] + fb * (sl[ib + 1] - sl[ib])
-        s_plan = self.s_plan(plan_time)
+        x, y, psi, c, sn, qx, qy, dev_body, s_body, s_plan = self._locate(plan_time)
         if hold or plan_time < self.departure:
             self.steps += 1
             ir, fr, d2r = self.ref_path._nearest_raw(qx, qy, self._hint_ref, self._prev_ref)
             self._hint_ref, self._prev_ref = ir, math.sqrt(d2r)
             return self._hold(t, dt, (x, y, psi), (qx, qy), math.sqrt(d2r), dev_body, s_body,
                               s_plan)
-        if self.schedule_keeping:
-            v_now = self.v + self.k_s * (s_plan - s_body)
-            v_now = self.v_min if v_now < self.v_min else (self.v_max if v_now > self.v_max
-                                                            else v_now)
-        else:
-            v_now = self.v
+        v_now = self._scheduled_speed(s_plan, s_body)
         (ux, uy, i, _f, D, s_ref, cx, cy, nx, ny, tx, ty) = _field(
             self.ref_path, qx, qy, self._hint_ref, self._prev_ref, self.k_f, v_now, self.brake)
         self._hint_ref = i
@@ -272,12 +258,7 @@ class PathTracker:
             self.last_command = (t, 0.0, 0.0)
             self.model.apply(0.0, 0.0, dt, (0.0, 0.0))
             return self.model.pose
-        v_cmd = c * ux + sn * uy
-        w_cmd = (-sn * ux + c * uy) / d
-        sat = abs(w_cmd) > self.omega_max
-        if sat:
-            self.saturated_steps += 1
-            w_cmd = self.omega_max if w_cmd > 0 else -self.omega_max
+        v_cmd, w_cmd, sat = self._command(ux, uy, c, sn)
         self.last = Observation(t, (x, y, psi), (qx, qy), D, dev_body, s_body, s_plan,
                                 False, v_now, sat)
         du = self.disturbance(DisturbanceContext(t, dt, (x, y), (qx, qy), (cx, cy), (nx, ny),
@@ -286,28 +267,47 @@ class PathTracker:
         self.model.apply(v_cmd, w_cmd, dt, du)
         return self.model.pose
 
+    def _locate(self, plan_time: float):
+        """Pose, heading's cosine and sine, the tracked point ahead of the body, and the body
+        centre on the planned path (its deviation and arc length: metrics, schedule keeping)
+        against where the plan stands."""
+        x, y, psi = self.model.pose
+        c, sn = math.cos(psi), math.sin(psi)
+        qx, qy = x + self.d * c, y + self.d * sn
+        ib, fb, d2b = self._body_nearest(x, y)
+        sl = self.path._sl
+        s_body = sl[ib] + fb * (sl[ib + 1] - sl[ib])
+        return x, y, psi, c, sn, qx, qy, math.sqrt(d2b), s_body, self.s_plan(plan_time)
+
+    def _scheduled_speed(self, s_plan: float, s_body: float) -> float:
+        """The speed scale: the plan's speed, or with schedule keeping that corrected by how
+        far the body is behind the plan, within [v_min, v_max]."""
+        if not self.schedule_keeping:
+            return self.v
+        v = self.v + self.k_s * (s_plan - s_body)
+        return self.v_min if v < self.v_min else (self.v_max if v > self.v_max else v)
+
+    def _command(self, ux: float, uy: float, c: float, sn: float):
+        """The unicycle command (v, omega) of the field's velocity at the tracked point, the
+        turn rate saturated at omega_max (counted)."""
+        v_cmd = c * ux + sn * uy
+        w_cmd = (-sn * ux + c * uy) / self.d
+        sat = abs(w_cmd) > self.omega_max
+        if sat:
+            self.saturated_steps += 1
+            w_cmd = self.omega_max if w_cmd > 0 else -self.omega_max
+        return v_cmd, w_cmd, sat
+
     def _step_limited(self, t: float, dt: float, plan_time: float, hold: bool):
         """`step` with acceleration limits: the speed scale and the commands ramp (module
         docstring); the robot stands only once its commands are 0."""
         self.plan_time = plan_time
-        x, y, psi = self.model.pose
-        c, sn = math.cos(psi), math.sin(psi)
-        d = self.d
-        qx, qy = x + d * c, y + d * sn
-        ib, fb, d2b = self._body_nearest(x, y)
-        dev_body = math.sqrt(d2b)
-        sl = self.path._sl
-        s_body = sl[ib] + fb * (sl[ib + 1] - sl[ib])
-        s_plan = self.s_plan(plan_time)
+        x, y, psi, c, sn, qx, qy, dev_body, s_body, s_plan = self._locate(plan_time)
         go = not (hold or plan_time < self.departure or self.parked)
         if not go:
             target = 0.0
-        elif self.schedule_keeping:
-            target = self.v + self.k_s * (s_plan - s_body)
-            target = self.v_min if target < self.v_min else (self.v_max if target > self.v_max
-                                                             else target)
         else:
-            target = self.v
+            target = self._scheduled_speed(s_plan, s_body)
         if self.a_max is not None:
             step_v = self.a_max * dt
             u = min(max(target, self._u - step_v), self._u + step_v)
@@ -328,12 +328,7 @@ class PathTracker:
         self._hint_ref = i
         self._prev_ref = D
         self._check_park(qx, qy, s_ref)
-        v_cmd = c * ux + sn * uy
-        w_cmd = (-sn * ux + c * uy) / d
-        sat = abs(w_cmd) > self.omega_max
-        if sat:
-            self.saturated_steps += 1
-            w_cmd = self.omega_max if w_cmd > 0 else -self.omega_max
+        v_cmd, w_cmd, sat = self._command(ux, uy, c, sn)
         if self.a_max is not None:
             v_cmd = min(max(v_cmd, last_v - self.a_max * dt), last_v + self.a_max * dt)
         elif not go:
