@@ -297,3 +297,25 @@ def test_a_disturbance_the_ramps_do_not_cover_is_refused_with_the_safe_value(run
         track_options(plan, scenario, 1.5 * safe)
     text = str(err.value)
     assert "+ ramps" in text and f"Du={math.floor(safe * 1e5) / 1e5:.5f}" in text
+
+
+def test_a_robot_that_waits_for_its_departure_is_not_ahead_of_the_clock(tmp_path):
+    """Two robots whose starts face each other's paths: the plan has one wait at its start
+    (its progress there is its departure time, seconds ahead of the clock's first steps). Its
+    braking lead counts from the departure: the run succeeds without contact."""
+    doc = {"name": "ramp-wait",
+           "workspace": {"xmin": -1.6, "ymin": -1.0, "xmax": 1.6, "ymax": 1.0},
+           "robot_defaults": {"a_max": 0.5, "alpha_max": 2.0},
+           "robots": [{"id": "a", "start": [-1.2, -0.4, 0.0], "goal": [1.2, 0.4, 0.0]},
+                      {"id": "b", "start": [-1.2, 0.4, 0.0], "goal": [1.2, -0.4, 0.0]}]}
+    src = tmp_path / "wait.json"
+    src.write_text(json.dumps(doc))
+    out = tmp_path / "run"
+    done = mapp("run", str(src), "--seed", "1", "--epochs", "2", "--evaluations", "200",
+                "--transport", "inprocess", "--no-figures", "--disturbance-mode", "worst",
+                "--out", str(out))
+    plan, report = read_json(out / "plan.json"), read_json(out / "report.json")
+    assert any(e.get("departure", 0.0) > 1.0 for e in plan["robots"])   # the premise
+    assert done.returncode == 0, done.stderr[-2000:]
+    ex = report["execution"]
+    assert ex["fault"] is None and ex["success"] and ex["collisions"] == 0

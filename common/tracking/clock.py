@@ -88,8 +88,8 @@ class ProgressMonitor:
 
     A pose that is not finite, a move longer than STEP_FACTOR steps at the robot's top speed, a
     progress step larger than STEP_FACTOR * dt (each plus the steps, up to BURST_STEPS, since
-    the pose last changed and that it had not changed before), or a fall of more than BACKSLIDE_S below the
-    running maximum are faults: the clock's bound would not hold."""
+    the pose last changed and that it had not changed before), or a fall of more than
+    BACKSLIDE_S below the running maximum are faults: the clock's bound would not hold."""
     dt: float
     best: float = -math.inf
     last_xy: tuple | None = None
@@ -186,7 +186,9 @@ def monitored_progress(tracker, monitor: ProgressMonitor) -> float:
         a_max = getattr(tracker, "a_max", None)
         ahead_of = None
         if a_max is not None and tracker.steps:   # its clock's s of the last step + the lead
-            ahead_of = (tracker.plan_time + STEP_FACTOR * monitor.dt
+            # a robot waiting for its departure stands where the plan has it at the departure
+            # (its progress is the departure time): the lead counts from then
+            ahead_of = (max(tracker.plan_time, tracker.departure) + STEP_FACTOR * monitor.dt
                         + ramp_lead_s(tracker.v, a_max, du))
         monitor.update(sigma, tracker.model.pose, top, ahead_of)
     except ProgressFault as exc:
