@@ -99,11 +99,6 @@ class OccupancyGrid:
                          "unknown": self.unknown, "encoding": ENCODING,
                          "data": data.decode("ascii")}}
 
-    def cell_of(self, x: float, y: float) -> tuple[int, int]:
-        """(row from the bottom, column) of the cell holding (x, y) (may be off the map)."""
-        return (int(np.floor((y - self.origin[1]) / self.resolution)),
-                int(np.floor((x - self.origin[0]) / self.resolution)))
-
     def covering(self, xmin: float, ymin: float, xmax: float, ymax: float) -> "OccupancyGrid":
         """The same cells cut or extended (with UNKNOWN) to the smallest cell-aligned box that
         holds the given one: what a field over that workspace needs. Cells beyond the box do
