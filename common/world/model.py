@@ -47,12 +47,21 @@ class Robot:
     # (common.plans.ramp) and the trackers ramp their commands; docs/tracking.md.
     a_max: float | None = None       # m/s^2, linear
     alpha_max: float | None = None   # rad/s^2, angular
+    # The motion model (common.world.motion): "unicycle", the paper's forward-only robot, or
+    # "diff-drive", which may also turn on the spot and, with `reverse`, drive backwards (at
+    # most v_reverse_max, default v_max).
+    model: str = "unicycle"
+    reverse: bool = False
+    v_reverse_max: float | None = None   # m/s
 
 
 # Robot fields that may appear in [robot_defaults] and be overridden per robot.
 ROBOT_DEFAULT_FIELDS = ("radius", "safety_radius", "omega_max", "v_pref", "v_min", "v_max")
 # Optional robot fields that may appear there too: absent means no limit (None).
-ROBOT_OPTIONAL_FIELDS = ("a_max", "alpha_max")
+ROBOT_OPTIONAL_FIELDS = ("a_max", "alpha_max", "v_reverse_max")
+# The motion model's fields there: a name and a switch, written only where not the default.
+ROBOT_MODEL_FIELDS = ("model", "reverse")
+MOTION_MODELS = ("unicycle", "diff-drive")
 
 
 @dataclass(frozen=True)
@@ -191,4 +200,8 @@ def _robot_dict(r: Robot) -> dict[str, Any]:
     for optional in ("ros_namespace", *ROBOT_OPTIONAL_FIELDS):   # absent unless given
         if out[optional] is None:
             del out[optional]
+    if out["model"] == "unicycle":   # the paper's robot: its files and plans as they were
+        del out["model"]
+    if not out["reverse"]:
+        del out["reverse"]
     return out

@@ -31,6 +31,8 @@ from common.world.model import (
     PLANNER_FIELDS,
     ROBOT_DEFAULT_FIELDS,
     ROBOT_OPTIONAL_FIELDS,
+    ROBOT_MODEL_FIELDS,
+    MOTION_MODELS,
     PlannerConfig,
     Robot,
     Scenario,
@@ -50,7 +52,7 @@ _ID_RE = re.compile(r"[A-Za-z0-9_-]+")
 _TOP_KEYS = ("name", "workspace", "robot_defaults", "obstacles", "robots", "planner")
 _WORKSPACE_KEYS = ("xmin", "ymin", "xmax", "ymax")
 _ROBOT_KEYS = ("id", "start", "goal", *ROBOT_DEFAULT_FIELDS, *ROBOT_OPTIONAL_FIELDS,
-               "ros_namespace")
+               *ROBOT_MODEL_FIELDS, "ros_namespace")
 _OBSTACLE_KEYS = ("polygon",)   # or those of an occupancy grid (common.world.grid_obstacle)
 _SCHEDULES = ("ring", "parallel")
 # Clearances are compared with this slack (metres) so that a pose placed exactly rho away
@@ -257,12 +259,25 @@ def _workspace(file: str, value: Any) -> Workspace:
     return Workspace(**bounds)
 
 
-def _robot_defaults(file: str, value: Any) -> dict[str, float]:
+def _robot_defaults(file: str, value: Any) -> dict[str, Any]:
     table = doc.table(file, "robot_defaults", value,
-                      (*ROBOT_DEFAULT_FIELDS, *ROBOT_OPTIONAL_FIELDS))
+                      (*ROBOT_DEFAULT_FIELDS, *ROBOT_OPTIONAL_FIELDS, *ROBOT_MODEL_FIELDS))
     return {
-        key: doc.read(file, f"robot_defaults.{key}", v, _ROBOT_SPECS[key]) for key, v in table.items()
+        key: _model_field(file, f"robot_defaults.{key}", key, v) if key in ROBOT_MODEL_FIELDS
+        else doc.read(file, f"robot_defaults.{key}", v, _ROBOT_SPECS[key])
+        for key, v in table.items()
     }
+
+
+def _model_field(file: str, field: str, key: str, value: Any) -> Any:
+    """A robot's `model` (one of MOTION_MODELS) or `reverse` (a boolean)."""
+    if key == "reverse":
+        return doc.boolean(file, field, value)
+    name = doc.string(file, field, value)
+    if name not in MOTION_MODELS:
+        raise ScenarioError(file, field, f"unknown motion model {doc.shown(name)}; expected one "
+                                         f"of {', '.join(MOTION_MODELS)}")
+    return name
 
 
 def _obstacles(file: str, value: Any, base: Path | None
@@ -351,6 +366,13 @@ def _robot(file: str, i: int, value: Any, defaults: dict[str, float]) -> Robot:
         elif key in defaults:
             params[key] = defaults[key]
             source[key] = f"robot_defaults.{key}"
+    for key in ROBOT_MODEL_FIELDS:
+        if key in table:
+            params[key] = _model_field(file, f"{where}.{key}", key, table[key])
+            source[key] = f"{where}.{key}"
+        elif key in defaults:
+            params[key] = defaults[key]
+            source[key] = f"robot_defaults.{key}"
     _check_robot_params(file, params, source)
     namespace = None
     if "ros_namespace" in table:
@@ -374,6 +396,18 @@ def _check_robot_params(file: str, p: dict[str, float], source: dict[str, str]) 
     for key, ok, reason in rules:
         if not ok:
             raise ScenarioError(file, source[key], reason)
+    model = p.get("model", "unicycle")
+    if p.get("reverse") and model != "diff-drive":
+        raise ScenarioError(file, source["reverse"], f"reverse needs model = \"diff-drive\" "
+                                                     f"(the {model} drives forward only)")
+    if "v_reverse_max" in p:
+        if not p.get("reverse"):
+            raise ScenarioError(file, source["v_reverse_max"],
+                                "v_reverse_max needs reverse = true")
+        if p["v_reverse_max"] < p["v_min"]:
+            raise ScenarioError(file, source["v_reverse_max"],
+                                f"v_reverse_max ({p['v_reverse_max']!r}) < v_min "
+                                f"({p['v_min']!r})")
     ramp_cap = limits.limit("ramp_s")
     for key, top, what in (("a_max", "v_max", "m/s^2"), ("alpha_max", "omega_max", "rad/s^2")):
         if key in p and not p[top] / p[key] <= ramp_cap:   # a ramp of hours, or an overflow
