@@ -57,7 +57,7 @@ def sequential_fallback(coevo: Coevolution, plan: dict) -> dict:
         failing: set[int] = set()
         # the kept robots first, then the replanned ones; else the other way round
         for keep_first in ((True, False) if keep else (True,)):
-            fallback, named, why = _sequential_plan(scenario, plan, keep, keep_first, cert)
+            fallback, named, why = _sequential_plan(coevo, plan, keep, keep_first, cert)
             if fallback is not None:
                 return fallback
             failing |= named
@@ -84,20 +84,23 @@ def _nearest_kept(scenario, replan: set[int], count: int = 2) -> set[int]:
     return set(sorted(others, key=gap.get)[:count])
 
 
-def _sequential_plan(scenario, plan: dict, keep: dict[int, dict], keep_first: bool, cert
-                     ) -> tuple[dict | None, set[int], str]:
+def _sequential_plan(coevo: Coevolution, plan: dict, keep: dict[int, dict], keep_first: bool,
+                     cert) -> tuple[dict | None, set[int], str]:
     """(the fallback plan, an empty set, "") if the witness plan for the robots not in `keep`
     passes the dense check, with earlier departures where they stay clear or else as it is;
     else (None, the robots the dense check names, why). The plan's `violation` is 0: it is
     judged by the dense check alone (the planner's own check is the co-evolution's)."""
     from common.planner.fallback.sequential_plan import plan_cost, plan_sequentially
 
+    # the witness moves the planning robots (forward unicycles); the plan is the user's
+    scenario, checked = coevo.scenario, coevo.checked_scenario
     sequential = plan_sequentially(scenario, cert, keep, keep_first)
     if sequential is None:
         return None, set(), "the certificate's witness found no plan for these robots"
     ids = scenario.robot_ids
     failing: set[int] = set()
     for robots, compacted in ((sequential.compacted(), True), (sequential.robots, False)):
+        robots = coevo.definition.lift_entries(robots)
         fallback = {
             "format": plan["format"], "scenario": plan["scenario"], "seed": plan["seed"],
             "feasible": True, "cost": plan_cost(scenario, robots), "violation": 0.0,
@@ -105,7 +108,7 @@ def _sequential_plan(scenario, plan: dict, keep: dict[int, dict], keep_first: bo
             "coevolution": {"cost": plan["cost"], "violation": plan["violation"],
                             "dense_check": plan["dense_check"]},
         }
-        violations = run_violations(fallback, scenario)
+        violations = run_violations(fallback, checked)
         if not violations:
             fallback["dense_check"] = {"passed": True, "violations": []}
             fallback["sequential"] = {
@@ -154,18 +157,19 @@ def build_report(coevo: Coevolution, plan: dict, *, agents: list[dict], started:
         ],
         "dense_check": plan.get("dense_check"),
         # how far the plan may be from the best: arrivals against their lower bounds
-        "lower_bound": plan_gap(plan, coevo.scenario, coevo.geometry),
+        "lower_bound": plan_gap(plan, coevo.checked_scenario, coevo.geometry),
         "dropped_messages": dropped or {},
         "events": events or [],
     }
     if not plan["feasible"]:
-        report["failures"] = plan_failures(plan, coevo.scenario, coevo.dense_check(plan))
+        report["failures"] = plan_failures(plan, coevo.checked_scenario,
+                                           coevo.dense_check(plan))
     if "fallback" in plan:
         report["fallback"] = plan["fallback"]
     if plan.get("method") == "sequential":
         # what the co-evolution had, and where it failed
         report["coevolution"] = dict(plan["coevolution"], failures=plan_failures(
-            coevo.plan(), coevo.scenario, coevo.dense_check()))
+            coevo.plan(), coevo.checked_scenario, coevo.dense_check()))
         report["sequential"] = plan["sequential"]
     if messages is not None:
         report["messages"] = messages

@@ -164,4 +164,8 @@ def test_planner_spec_covers_every_field():
     data = base_scenario_dict()
     data["planner"] = PlannerConfig().to_dict()
     assert scenario_from_dict(data).planner == PlannerConfig()
-    assert set(data["planner"]) == set(PLANNER_FIELDS)
+    # `holds` is written only where a robot turns on the spot (plans of unicycles unchanged)
+    assert set(data["planner"]) == set(PLANNER_FIELDS) - {"holds"}
+    data["planner"]["holds"] = {"r1": 1.5}
+    held = scenario_from_dict(data).planner
+    assert held.hold_for("r1") == 1.5 and held.to_dict()["holds"] == {"r1": 1.5}

@@ -1,4 +1,4 @@
-"""Lower bounds on each robot's arrival time under the paper's model, and how far a plan is
+"""Lower bounds on each robot's arrival time under its motion model, and how far a plan is
 from them (report.json `lower_bound`, docs/formats.md; the argument: docs/method.md).
 
 The model: a robot drives forward at one constant speed v in [v_min, v_max] along a path of
@@ -12,6 +12,10 @@ v_0 = v_min < v_1 < ... < v_n = v_max with v_(i+1) / v_i <= 1 + SPEED_TOLERANCE:
 and 1 / v >= 1 / v_(i+1), so T >= max(Dubins(v_i / omega), free) / v_(i+1) there. The bound is
 the least of these, never above the true minimum and at most a factor 1 + SPEED_TOLERANCE
 below it, rounded down for the arithmetic (LENGTH_SLACK, ROUNDING).
+
+A robot that turns on the spot (diff-drive, common.world.motion) is bound by its model's
+`trip_bound_s` instead: no faster than the straight line, or the free path, at its fastest
+speed, nor than the heading change turned on the spot.
 """
 from __future__ import annotations
 
@@ -22,6 +26,7 @@ import numpy as np
 
 from common.bounds.dubins import shortest
 from common.bounds.free_path import free_path_bound
+from common.world.motion import model_of
 
 SPEED_TOLERANCE = 1e-4   # the bound is at most this fraction below the model's true minimum
 ROUNDING = 1e-9          # relative: the bound is lowered by this much for floating point
@@ -67,15 +72,25 @@ def robot_bounds(scenario, geometry=None) -> list[RobotBound]:
     the free-path bound."""
     out = []
     for robot in scenario.robots:
+        model = model_of(robot)
         args = (robot.start, robot.goal, robot.omega_max, robot.v_min, robot.v_max)
-        dubins_s = time_bound(*args)
+        distance = math.hypot(robot.goal[0] - robot.start[0], robot.goal[1] - robot.start[1])
+        turn = robot.goal[2] - robot.start[2]
+        # a robot that turns on the spot is bound by its model's trip bound, not Dubins's
+        dubins_s = (model.trip_bound_s(distance, turn) * (1.0 - ROUNDING)
+                    if model.turns_in_place else time_bound(*args))
         free_m = None
         if geometry is not None and scenario.has_obstacles and not _straight_is_clear(
                 geometry, robot):
             xs, ys, clearance = geometry.route_grid
             free_m = free_path_bound(xs, ys, clearance, robot.safety_radius,
                                      robot.start[:2], robot.goal[:2])
-        bound_s = time_bound(*args, floor_m=free_m) if free_m else dubins_s
+        if not free_m:
+            bound_s = dubins_s
+        elif model.turns_in_place:
+            bound_s = model.trip_bound_s(max(free_m, distance), turn) * (1.0 - ROUNDING)
+        else:
+            bound_s = time_bound(*args, floor_m=free_m)
         out.append(RobotBound(robot.id, bound_s, dubins_s, free_m))
     return out
 
@@ -93,6 +108,14 @@ def _straight_is_clear(geometry, robot) -> bool:
     return bool(np.all(clearance - 0.5 * spacing >= robot.safety_radius))
 
 
+def finish_time(entry: dict) -> float:
+    """When a plan entry's robot is done: its arrival (departure + travel time), or the end of
+    its last motion (a turn on the spot at the goal, docs/formats.md)."""
+    arrival = float(entry.get("departure") or 0.0) + float(entry["travel_time"])
+    ends = [float(m["start"]) + float(m["duration"]) for m in entry.get("motions") or ()]
+    return max([arrival, *ends])
+
+
 def plan_gap(plan: dict, scenario, geometry=None) -> dict:
     """report.json's `lower_bound` block: per robot its bound and the plan's arrival
     (departure + travel time), the sums and their ratio (summed arrival / summed bound)."""
@@ -101,7 +124,7 @@ def plan_gap(plan: dict, scenario, geometry=None) -> dict:
     robots = []
     for b in bounds:
         e = entries[b.id]
-        arrival = float(e.get("departure") or 0.0) + float(e["travel_time"])
+        arrival = finish_time(e)
         robots.append({"id": b.id, "bound_s": b.bound_s, "arrival_s": arrival,
                        "dubins_s": b.dubins_s, "free_path_m": b.free_path_m})
     sum_bound = sum(r["bound_s"] for r in robots)

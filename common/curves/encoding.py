@@ -59,7 +59,8 @@ class PathEncoding:
         (eq. 4); 2 x the robot's radius (the paper's) unless given. `orientation`, if given,
         are the points themselves ((2, 2) for the start, inner one last; (2, 2) for the goal,
         inner one last) and the outward headings at the inner points (`common.planner.seeding.pose_ends`).
-        `departure_max` > 0 adds a departure time in [0, departure_max] after the speed."""
+        `departure_max` > 0 adds a departure time in [hold, hold + departure_max] after the
+        speed, hold being the robot's start turn (`PlannerConfig.hold_for`, 0 for most)."""
         k, n_free = config.degree, config.free_points_for(robot.id)
         self.robot = robot
         self.config = config
@@ -69,6 +70,8 @@ class PathEncoding:
         self.pose_copies = c
         self.n_control = config.n_control_for(robot.id)
         self.knots = knot_vector(self.n_control, k, config.clamped_knots)
+        # a robot that turns on the spot at its start stands there that long at least
+        self.hold = config.hold_for(robot.id)
         self.departure_max = float(departure_max)
         self.dimension = 3 * n_free + 1 + (1 if self.departs else 0)
         self.speed_index = 3 * n_free
@@ -98,13 +101,13 @@ class PathEncoding:
         # 4 rho (rho 0.4 m: 1.6 m), the paper's (rho 0.1075 m) keep displacement_bound.
         bound = max(config.displacement_bound, 4.0 * robot.safety_radius)
         self.displacement_bound = bound
-        wait = [0.0] if self.departs else []
+        wait = [self.hold] if self.departs else []
         self.lower = np.concatenate(
             [np.full(2 * n_free, -bound), np.full(n_free, config.weight_min), [robot.v_min], wait]
         )
         self.upper = np.concatenate(
             [np.full(2 * n_free, bound), np.full(n_free, config.weight_max), [robot.v_max],
-             [self.departure_max] if self.departs else []]
+             [self.hold + self.departure_max] if self.departs else []]
         )
 
     @property
@@ -115,7 +118,7 @@ class PathEncoding:
     def departures(self, x: np.ndarray) -> np.ndarray:
         """The departure times of decision vectors x (P, D): (P,), zeros without the variable."""
         x = np.atleast_2d(x)
-        return x[:, -1].copy() if self.departs else np.zeros(x.shape[0])
+        return x[:, -1].copy() if self.departs else np.full(x.shape[0], self.hold)
 
     def straight_reference(self) -> Curve:
         """Free points evenly on the segment between the two inner orientation points."""
@@ -124,7 +127,7 @@ class PathEncoding:
         points = self.fixed_points.copy()
         points[self.free_slice] = a + t[:, None] * (b - a)
         speed = float(np.clip(self.robot.v_pref, self.robot.v_min, self.robot.v_max))
-        return Curve(points, np.ones(self.n_control), speed)
+        return Curve(points, np.ones(self.n_control), speed, self.hold)
 
     def decode(self, x: np.ndarray, reference: Curve) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Decision vectors (P, D) -> control points (P, Np, 2), weights (P, Np), speeds (P,)."""
@@ -143,7 +146,8 @@ class PathEncoding:
 
     def encode_at_reference(self, curve: Curve) -> np.ndarray:
         """The decision vector of `curve` when `curve` itself is the reference (zero displacement)."""
-        wait = [min(curve.departure, self.departure_max)] if self.departs else []
+        wait = ([min(max(curve.departure, self.hold), self.hold + self.departure_max)]
+                if self.departs else [])
         return np.concatenate(
             [np.zeros(2 * self.n_free), curve.weights[self.free_slice], [curve.speed], wait]
         )

@@ -14,6 +14,7 @@ import numpy as np
 
 from common.blas import one_blas_thread
 from common.planner.agent import AgentCore
+from common.planner.definition import ProblemDefinition
 from common.planner.messages import EvolveRequest, EvolveResult, SharedCurve
 from common.planner.scenario_geometry import ScenarioGeometry, geometry_of
 from common.planner.seeding.free_points import with_enough_free_points
@@ -74,8 +75,10 @@ class Coevolution:
     """The coordinator's side of Algorithm 1: order, acceptance, explicit-memory bookkeeping."""
 
     def __init__(self, scenario: Scenario, schedule: str | None = None):
+        # the robots' motions, and the forward unicycles the search plans for them
+        self.definition = ProblemDefinition.of(scenario)
         # the paths' free points: the scenario's, more where its route seeds need them
-        scenario, self.grew_free_points = with_enough_free_points(scenario)
+        scenario, self.grew_free_points = with_enough_free_points(self.definition.planning)
         self.scenario = scenario
         self.schedule = schedule or scenario.planner.schedule
         if self.schedule not in ("ring", "parallel"):
@@ -185,9 +188,16 @@ class Coevolution:
         """The mapp-plan/1 document of the accepted complete solution, `feasible` as the
         planner's own (sampled) check says; `dense_violations` judges it."""
         curves = [s.curve for s in self.shared]
-        return make_plan(self.scenario, curves, self.solutions.lengths(curves),
+        plan = make_plan(self.scenario, curves, self.solutions.lengths(curves),
                          seed=self.scenario.planner.seed, feasible=self.feasible,
                          cost=self.cost, violation=self.violation)
+        return self.definition.lift(plan, self.scenario)
+
+    @property
+    def checked_scenario(self) -> Scenario:
+        """The scenario as planned with the user's robots (their motion models): what the
+        plan says and the dense check judges (`scenario` itself for unicycles)."""
+        return self.definition.checked(self.scenario)
 
     def dense_check(self, plan: dict | None = None) -> list:
         """The violations (common.plans.validate.Violation) the dense check of `mapp validate`
@@ -197,7 +207,7 @@ class Coevolution:
         key = tuple(s.version for s in self.shared)
         if self._dense is None or self._dense[0] != key:
             plan = plan or self.plan()
-            self._dense = (key, run_violations(plan, self.scenario))
+            self._dense = (key, run_violations(plan, self.checked_scenario))
         return self._dense[1]
 
     def dense_violations(self, plan: dict | None = None) -> list[str]:

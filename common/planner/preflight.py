@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from common.planner.definition import ProblemDefinition
 from common.planner.scenario_geometry import geometry_of
 from common.planner.seeding.seed_plan import seed_plan_skipped
 from common.world.model import Scenario
@@ -25,7 +26,8 @@ def tight_poses(scenario: Scenario) -> list[str]:
     if not scenario.planner.turning_ends:
         return []
     lines = []
-    for robot, ends in zip(scenario.robots, geometry_of(scenario).ends):
+    planning = ProblemDefinition.of(scenario).planning   # the curves' poses, as planned
+    for robot, ends in zip(planning.robots, geometry_of(planning).ends):
         for name in ends.tight:
             x, y, h = robot.start if name == "start" else robot.goal
             lines.append(f"{robot.id}'s {name} ({x:.3f}, {y:.3f}, heading "

@@ -31,7 +31,8 @@ def latest_departure(scenario: Scenario) -> float:
     cfg = scenario.planner
     if len(scenario.robots) < 2 or not cfg.departures:
         return 0.0
-    return max(_DEPARTURE_TRIPS * distance(r) / r.v_min for r in scenario.robots) + cfg.time_step
+    return (max(_DEPARTURE_TRIPS * distance(r) / r.v_min for r in scenario.robots)
+            + cfg.time_step + max((t for _, t in cfg.holds), default=0.0))
 
 
 def slowest_trip(scenario: Scenario) -> tuple[float, int]:

@@ -3,7 +3,7 @@
 `common.world.scenario` already refuses poses closer than rho to a wall or an obstacle and starts (or
 goals) closer than rho_i + rho_j to each other. This adds what needs the robot's motion model:
 
-* **no room to turn.** A robot drives forward at v >= v_min with curvature <= omega_max / v, so
+* **no room to turn** (a robot that cannot turn on the spot: common.world.motion). A robot drives forward at v >= v_min with curvature <= omega_max / v, so
   it never turns tighter than R = v_min / omega_max. A path leaving pose p with heading h cannot
   enter the two circles of radius R tangent to h at p before it has left the disk of radius 2R
   about p, so it first leaves the disk of radius r < 2R through the arc of bearings within
@@ -27,6 +27,7 @@ from shapely.geometry import LineString, Point, Polygon, box
 from shapely.ops import unary_union
 
 from common.world.model import Robot, Scenario
+from common.world.motion import model_of
 
 _ARC_POINTS = 64
 _RADII = np.linspace(0.2, 1.9, 10)  # exit-disk radii, in turning radii (below 2 R)
@@ -163,9 +164,11 @@ def check_plannable(scenario: Scenario) -> None:
         rho = robot.safety_radius
         free = spaces.get(rho) or spaces.setdefault(rho, kind(scenario, rho))
         R = robot.v_min / robot.omega_max
-        for name, pose, heading, other in (
+        # a robot that turns on the spot leaves (reaches) a pose along any heading
+        ends = () if model_of(robot).turns_in_place else (
                 ("start", robot.start, robot.start[2], robot.goal),
-                ("goal", robot.goal, robot.goal[2] + math.pi, robot.start)):
+                ("goal", robot.goal, robot.goal[2] + math.pi, robot.start))
+        for name, pose, heading, other in ends:
             r = _blocked_within(robot, pose, heading, free, other)
             if r is None:
                 continue

@@ -113,6 +113,9 @@ class PlannerConfig:
     fallback: bool = True            # a run whose plan fails the dense check ends with the
     #                                  certificate's one-robot-at-a-time plan, if it passes
     #                                  (common.planner.fallback.sequential_plan)
+    holds: tuple[tuple[str, float], ...] = ()   # (robot id, s) a robot stands at its start
+    #                                  before it may depart: its turn on the spot (the problem
+    #                                  definition's choice: common.planner.definition)
     clamped_knots: bool = True       # one copy of each pose and a clamped knot vector, so that a
     #                                  path can turn from its first point; false: the paper's
     #                                  k + 1 copies on fully uniform knots (common.curves.nurbs)
@@ -124,6 +127,10 @@ class PlannerConfig:
     def free_points_for(self, robot_id: str) -> int:
         """The free points of robot `robot_id`'s path: `free_points` unless it got more."""
         return dict(self.free_points_of).get(robot_id, self.free_points)
+
+    def hold_for(self, robot_id: str) -> float:
+        """The seconds robot `robot_id` stands at its start before its earliest departure."""
+        return dict(self.holds).get(robot_id, 0.0)
 
     def n_control_for(self, robot_id: str) -> int:
         return 2 * (self.pose_copies + 2) + self.free_points_for(robot_id)
@@ -154,6 +161,10 @@ class PlannerConfig:
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
         out["free_points_of"] = dict(self.free_points_of)
+        if self.holds:
+            out["holds"] = dict(self.holds)
+        else:   # absent unless a robot turns on the spot: plans of the paper's model unchanged
+            del out["holds"]
         return out
 
 

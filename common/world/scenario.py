@@ -420,7 +420,7 @@ def _planner(file: str, value: Any) -> PlannerConfig:
     table = doc.table(file, "planner", value, PLANNER_FIELDS)
     settings = {
         key: doc.read(file, f"planner.{key}", v, _planner_spec(key)) for key, v in table.items()
-        if key != "free_points_of"
+        if key not in ("free_points_of", "holds")
     }
     if "free_points_of" in table:
         counts = doc.table(file, "planner.free_points_of", table["free_points_of"],
@@ -429,6 +429,12 @@ def _planner(file: str, value: Any) -> PlannerConfig:
         settings["free_points_of"] = tuple(sorted(
             (str(rid), doc.read(file, f"planner.free_points_of.{rid}", n, doc.between(1, 64)))
             for rid, n in counts.items()))
+    if "holds" in table:
+        holds = doc.table(file, "planner.holds", table["holds"],
+                          table["holds"] if isinstance(table["holds"], dict) else ())
+        settings["holds"] = tuple(sorted(
+            (str(rid), doc.read(file, f"planner.holds.{rid}", t, doc.NON_NEGATIVE))
+            for rid, t in holds.items()))
     config = PlannerConfig(**settings)
     if config.weight_min > config.weight_max:
         field = "planner.weight_min" if "weight_min" in settings else "planner.weight_max"

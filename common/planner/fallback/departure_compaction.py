@@ -40,7 +40,7 @@ def compact_departures(scenario: Scenario, entries: list[dict], fixed: set[int])
     order = sorted((i for i in range(len(robots)) if i not in fixed),
                    key=lambda i: curves[i].departure)
     for k in order:
-        best = _earliest(k, curves, pos, t, robots)
+        best = _earliest(k, curves, pos, t, robots, scenario.planner.hold_for(robots[k].id))
         if best < curves[k].departure:
             curves[k] = dataclasses.replace(curves[k], departure=best)
             pos[k] = curves[k].position_at(t)
@@ -53,7 +53,7 @@ def compact_departures(scenario: Scenario, entries: list[dict], fixed: set[int])
     return out
 
 
-def _earliest(k: int, curves, pos, t: np.ndarray, robots) -> float:
+def _earliest(k: int, curves, pos, t: np.ndarray, robots, hold: float = 0.0) -> float:
     """Robot k's earliest departure on the grid at which it keeps clear of every other robot's
     current motion; its present departure if none earlier is."""
     ck = curves[k]
@@ -77,7 +77,8 @@ def _earliest(k: int, curves, pos, t: np.ndarray, robots) -> float:
             goal_ok_from = max(goal_ok_from, int(bad[-1]) + 1)
     stride = max(1, int(round(COMPACT_STEP / TIME_STEP)))
     latest = int(round(ck.departure / TIME_STEP))
-    for i0 in range(0, latest, stride):
+    first = int(np.ceil(hold / TIME_STEP - 1e-9))   # not before its turn on the spot ends
+    for i0 in range(first, latest, stride):
         if i0 > start_ok_until or i0 + n_move - 1 < goal_ok_from:
             continue
         window = slice(i0, i0 + n_move)

@@ -268,7 +268,8 @@ def _schedule(scenario, w, steps: list[Step], step_ends: list[int], pieces: dict
         j = step.robot
         R, v, segs, a = w.R[j], speed[j], pieces[j], at_vertex[j]
         if arrived_at[j] is None:           # first move: leave the start now
-            departure[j] = begin = clock
+            # (a robot that turns on the spot first stands for its turn)
+            departure[j] = begin = max(clock, scenario.planner.hold_for(robots[j].id))
             length = R * segs[a][1].sweep
         else:                               # leave the parking circle at the next chance
             earliest = arrived_at[j] + R * segs[a][1].sweep / v

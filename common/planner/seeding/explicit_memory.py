@@ -140,12 +140,12 @@ def departure_column(enc: PathEncoding, reference: Curve, rng: np.random.Generat
     and in most rows, a small change of it in the local rows, and a uniform draw over the
     whole range in a quarter of the rest (waiting long enough to let another robot by is
     not a small step from leaving at once)."""
-    dmax = enc.departure_max
-    column = np.full(size, min(reference.departure, dmax))
+    dmax, lo = enc.departure_max, enc.hold
+    column = np.full(size, min(max(reference.departure, lo), lo + dmax))
     scale = np.exp(rng.uniform(np.log(0.01), 0.0, size=n_local))
     column[1: 1 + n_local] += rng.normal(size=n_local) * 0.1 * dmax * scale
     far = 1 + n_local + np.flatnonzero(rng.random(size - 1 - n_local) < 0.25)
-    column[far] = rng.uniform(0.0, dmax, size=len(far))
+    column[far] = lo + rng.uniform(0.0, dmax, size=len(far))
     if planned is not None:
         column[-1] = planned.departure
     return column[:, None]

@@ -178,7 +178,8 @@ def _options(geometry: ScenarioGeometry, routes):
             x[rows, m: m + enc.n_free] = weights
             x[rows, enc.speed_index] = np.repeat(speeds, len(waits))
             if enc.departs:
-                x[rows, -1] = np.tile(np.minimum(waits, enc.departure_max), len(speeds))
+                x[rows, -1] = np.tile(enc.hold + np.minimum(waits, enc.departure_max),
+                                      len(speeds))
         ev = RobotProblem(geometry, i, ref, {}).evaluate(x)
         options.append([enc.curve(row, ref) for row in x])
         costs.append(ev.cost)
