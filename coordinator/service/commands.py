@@ -15,12 +15,6 @@ COMMANDS = ("serve", "submit", "jobs", "result", "cancel")
 EXIT_OK, EXIT_ERROR, EXIT_USAGE = 0, 1, 2
 
 
-def default_state(service: str) -> Path:
-    """The per-user state folder: $XDG_STATE_HOME/mapp/SERVICE (~/.local/state/mapp/SERVICE)."""
-    base = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
-    return Path(base) / "mapp" / service
-
-
 def _common(p: argparse.ArgumentParser, *, serve: bool = False) -> None:
     if not serve:
         p.add_argument("--connect", default=os.environ.get("MAPP_SERVICE_CONNECT")

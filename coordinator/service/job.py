@@ -161,7 +161,7 @@ class JobRunner:
 
     def _pipeline(self) -> tuple[int, dict[str, bytes]]:
         """Plan and track the job; (its exit code, its files)."""
-        from coordinator.cli import run_outcome
+        from coordinator.run_outcome import run_outcome
         from coordinator.pipeline import run_pipeline, write_figures
         from coordinator.planning import agent_pool, coordinator_presence, plan_over_zenoh
         from coordinator.tracker_pool import BusTrackerPool

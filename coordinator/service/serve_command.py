@@ -14,6 +14,11 @@ from common.wire.service_protocol import DEFAULT_ENDPOINT
 PROG = "mapp serve"
 
 
+def default_state(service: str) -> Path:
+    """The per-user state folder: $XDG_STATE_HOME/mapp/SERVICE (~/.local/state/mapp/SERVICE)."""
+    base = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(base) / "mapp" / service
+
 def _say(text: str) -> None:
     print(f"{PROG}: {text}", file=sys.stderr, flush=True)
 
@@ -44,7 +49,6 @@ def worker_endpoint(listen: list[str] | None, connect: list[str] | None) -> str:
 
 
 def cmd_serve(args) -> int:
-    from .commands import default_state
     for name in ("agents", "trackers"):
         value = getattr(args, name)
         if value is not None and value < 0:
