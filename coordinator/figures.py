@@ -114,6 +114,22 @@ def draw_failures(ax, failures: list[dict], scenario: Scenario) -> None:
                     zorder=9)
 
 
+def draw_turns(ax, robot, entry: dict, colour) -> None:
+    """Where a robot turns on the spot (a plan entry's turn motions): a ring around the pose
+    and the angle, in degrees, beside it."""
+    motions = entry.get("motions") or ()
+    for k, m in enumerate(motions):
+        if m.get("kind") != "turn":
+            continue
+        at_start = k == 0
+        x, y = (robot.start if at_start else robot.goal)[:2]
+        ax.add_patch(plt.Circle((x, y), 1.6 * robot.radius, fill=False, color=colour, lw=1.2,
+                                ls=(0, (2, 1))))
+        ax.annotate(f"turns {np.degrees(float(m['angle'])):+.0f} deg", (x, y),
+                    xytext=(6, 6 if at_start else -10), textcoords="offset points",
+                    fontsize=7, color=colour)
+
+
 def plot_paths(plan: dict, scenario: Scenario, path: Path, title: str | None = None,
                failures: list[dict] | None = None) -> None:
     ws = scenario.workspace
@@ -131,10 +147,13 @@ def plot_paths(plan: dict, scenario: Scenario, path: Path, title: str | None = N
         for geom in getattr(tube, "geoms", [tube]):
             ax.add_patch(PolygonPatch(np.asarray(geom.exterior.coords), closed=True,
                                       color=colour, alpha=0.15, lw=0))
-        ax.plot(pts[:, 0], pts[:, 1], "--", color=colour, lw=1.6,
-                label=f"{robot.id}  v={entry['speed']:.3f} m/s  L={entry['length']:.2f} m")
+        reverse = any(m.get("direction") == "reverse" for m in entry.get("motions") or ())
+        ax.plot(pts[:, 0], pts[:, 1], ":" if reverse else "--", color=colour, lw=1.6,
+                label=f"{robot.id}  v={entry['speed']:.3f} m/s  L={entry['length']:.2f} m"
+                      + ("  (reverse)" if reverse else ""))
         draw_pose(ax, robot.start, colour, "o")
         draw_pose(ax, robot.goal, colour, "s")
+        draw_turns(ax, robot, entry, colour)
     if failures:
         draw_failures(ax, failures, scenario)
     status = "feasible" if plan.get("feasible") else "NOT feasible"
