@@ -13,7 +13,7 @@ from common.world.model import Scenario
 from common.process import peak_rss_mb
 from common.world.scenario import ScenarioError
 from common.tracking.execution import Execution
-from common.tracking.from_plan import (TrackOptions, departure, margin_problems,
+from common.tracking.from_plan import (TrackOptions, finish_time, margin_problems,
                                        safe_disturbance)
 
 from .execution_report import execution_failure
@@ -117,12 +117,15 @@ def track_options(plan: dict, scenario: Scenario, disturbance: float | None, *,
     the largest Du they cover)."""
     entries = {r["id"]: r for r in plan["robots"]}
     speeds = [entries[r.id]["speed"] for r in scenario.robots]
-    safe = safe_disturbance(list(scenario.robots), speeds, shared_clock=shared_clock)
+    # the entries: a diff-drive robot's turns on the spot drift too (from_plan.turn_seconds)
+    safe = safe_disturbance(list(scenario.robots), speeds, shared_clock=shared_clock,
+                            entries=entries)
     du = safe if disturbance is None else disturbance
-    problems = margin_problems(list(scenario.robots), speeds, du, shared_clock=shared_clock)
+    problems = margin_problems(list(scenario.robots), speeds, du, shared_clock=shared_clock,
+                               entries=entries)
     if problems:
         raise MarginError("; ".join(problems) + f" (largest safe Du for this plan: {safe:.4f} m/s)")
-    horizon = max(r["travel_time"] + departure(r) for r in plan["robots"])
+    horizon = max(finish_time(r) for r in plan["robots"])   # arrivals, or goal turns' ends
     # trackers run a few per cent late under a disturbance: room for that on long plans
     t_max = horizon + max(10.0, 0.1 * horizon)
     problem = tracking_size_problem(len(scenario.robots), t_max)

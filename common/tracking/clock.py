@@ -5,7 +5,9 @@ proof docs/tracking.md, the messages docs/protocol.md).
 
 Progress of robot i: the plan time its position corresponds to,
 ``sigma_i = departure_i + s_body_i / v_i`` (``s_body`` the arc length of the body centre's nearest
-path point; ``inf`` once parked at the goal: the plan holds it there for every later s).
+path point; ``inf`` once parked at the goal: the plan holds it there for every later s). A
+diff-drive robot in its start turn is at its start (``departure_i``), in its goal turn parked
+(``inf``); its turns move while s advances (common.tracking.motions).
 
 The clock of one tracker, step k (``known_j`` = the newest progress sample of robot j this
 tracker has: j's running maximum at some past step, so never more than BACKSLIDE_S above j's
@@ -97,7 +99,10 @@ class ProgressMonitor:
     lagged: int = 0       # the steps it had not changed before that
 
     def update(self, sigma: float, pose, max_speed: float = math.inf,
-               ahead_of: float | None = None) -> float:
+               ahead_of: float | None = None, jump: float = 0.0) -> float:
+        """Check one progress sample; `jump` (plan s) more is allowed once, where the robot
+        says so (a diff-drive robot's drive begins up to its start turn's drift along its path:
+        common.tracking.motions)."""
         if not all(math.isfinite(float(c)) for c in pose):
             raise ProgressFault(f"pose is not finite: {tuple(float(c) for c in pose)}")
         # A late odometry sample may be followed at once by the next: that one covers the
@@ -119,13 +124,13 @@ class ProgressMonitor:
         if math.isnan(sigma):
             raise ProgressFault("progress is NaN")
         if math.isfinite(self.best) and math.isfinite(sigma):
-            if sigma > self.best + (STEP_FACTOR + burst) * self.dt + 1e-9:
+            if sigma > self.best + (STEP_FACTOR + burst) * self.dt + jump + 1e-9:
                 raise ProgressFault(f"progress jumped by {sigma - self.best:.3f} s of plan time "
                                     f"in one step (at most {(STEP_FACTOR + burst) * self.dt:.3f} s)")
             if sigma < self.best - BACKSLIDE_S:
                 raise ProgressFault(f"progress fell back by {self.best - sigma:.3f} s of plan "
                                     f"time (at most {BACKSLIDE_S:.3f} s)")
-        if ahead_of is not None and math.isfinite(sigma) and sigma > ahead_of + 1e-9:
+        if ahead_of is not None and math.isfinite(sigma) and sigma > ahead_of + jump + 1e-9:
             # a braking robot (a_max) that overran its clock by more than the lead booked
             raise ProgressFault(f"progress {sigma:.3f} s is ahead of the clock by more than its "
                                 f"braking lead allows (at most {ahead_of:.3f} s)")
@@ -190,7 +195,8 @@ def monitored_progress(tracker, monitor: ProgressMonitor) -> float:
             # (its progress is the departure time): the lead counts from then
             ahead_of = (max(tracker.plan_time, tracker.departure) + STEP_FACTOR * monitor.dt
                         + ramp_lead_s(tracker.v, a_max, du))
-        monitor.update(sigma, tracker.model.pose, top, ahead_of)
+        jump = getattr(tracker, "progress_jump_s", 0.0)
+        monitor.update(sigma, tracker.model.pose, top, ahead_of, jump)
     except ProgressFault as exc:
         raise ExecutionStop(tracker.name, f"robot {tracker.name}: {exc}") from None
     return sigma

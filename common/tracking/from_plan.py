@@ -1,5 +1,5 @@
 """From a plan to trackers: the options every tracker shares, the plan's margins, and one
-robot's `PathTracker` for its plan entry."""
+robot's `PathTracker` for its plan entry (a `DiffDriveTracker` for an entry with `motions`)."""
 from __future__ import annotations
 
 import importlib
@@ -14,7 +14,8 @@ from common.tracking.clock import clock_lag_m, lag_bound, robot_lag_bound
 from common.tracking.defaults import DEFAULT_DT, DEFAULT_KF, DEFAULT_LOOKAHEAD
 from common.tracking.disturbances import MODES, make_disturbance
 from common.tracking.margins import (check_margin, max_safe_disturbance, r_control,
-                                     ramp_allowance)
+                                     ramp_allowance, turn_allowance)
+from common.tracking.motions import DiffDriveTracker, motions_of
 from common.tracking.path import SampledPath
 from common.tracking.robot import RobotModel
 from common.tracking.tracker import PathTracker
@@ -65,18 +66,48 @@ def _ramp_terms(robot: Robot, v: float, du: float, dt: float, shared_clock: bool
     return lag, ramp
 
 
-def _safe_du(robot: Robot, v: float, k_f: float, dt: float, shared_clock: bool) -> float:
+def turn_seconds(entry: dict | None) -> tuple[float, float]:
+    """(start turn, goal turn) seconds of a plan entry's motions; (0, 0) without (or None)."""
+    motions = None if entry is None else motions_of(entry)
+    return (0.0, 0.0) if motions is None else motions.turn_seconds
+
+
+def finish_time(entry: dict) -> float:
+    """Plan time at which a plan entry's last motion ends: its arrival, or the end of its goal
+    turn."""
+    end = departure(entry) + float(entry["travel_time"])
+    motions = motions_of(entry)
+    g = None if motions is None else motions.goal_turn
+    return end if g is None else max(end, g.start + g.duration)
+
+
+def _entries_for(robots: list[Robot], entries) -> list:
+    """The plan entries aligned with `robots` (a list in robot order, or a plan's id -> entry
+    mapping); None for every robot when not given."""
+    if entries is None:
+        return [None] * len(robots)
+    if isinstance(entries, dict):
+        return [entries.get(r.id) for r in robots]
+    entries = list(entries)
+    if len(entries) != len(robots):
+        raise ValueError(f"{len(entries)} plan entries for {len(robots)} robots")
+    return entries
+
+
+def _safe_du(robot: Robot, v: float, k_f: float, dt: float, shared_clock: bool,
+             turns: tuple[float, float] = (0.0, 0.0)) -> float:
     """The largest Du robot's safety radius covers (docs/tracking.md)."""
     body = robot.radius + DEFAULT_LOOKAHEAD
-    if robot.a_max is None:
+    if robot.a_max is None and turns == (0.0, 0.0):
         return max_safe_disturbance(k_f, v, body + execution_lag_m(v, dt, shared_clock),
                                     robot.safety_radius)
 
-    # With a_max the lag and the ramps grow with Du: the largest Du that fits, by bisection
-    # (every term is increasing in Du), rounded down.
+    # With a_max or turns the lag, the ramps and the turns' drift grow with Du: the largest
+    # Du that fits, by bisection (every term is increasing in Du), rounded down.
     def fits(du: float) -> bool:
         lag, ramp = _ramp_terms(robot, v, du, dt, shared_clock)
-        return body + lag + ramp + r_control(k_f, du, v) <= robot.safety_radius
+        return (body + lag + ramp + turn_allowance(du, *turns) + r_control(k_f, du, v)
+                <= robot.safety_radius)
     lo, hi = 0.0, max_safe_disturbance(k_f, v, body, robot.safety_radius)
     if not fits(lo):
         return 0.0
@@ -87,23 +118,31 @@ def _safe_du(robot: Robot, v: float, k_f: float, dt: float, shared_clock: bool) 
 
 
 def safe_disturbance(robots: list[Robot], speeds: list[float], k_f: float = DEFAULT_KF, *,
-                     dt: float = DEFAULT_DT, shared_clock: bool = True) -> float:
+                     dt: float = DEFAULT_DT, shared_clock: bool = True,
+                     entries=None) -> float:
     """The largest Du that every robot's safety radius covers: radius + look-ahead d +
-    r_control + clock lag (+ the ramps' terms with a_max) <= rho (docs/tracking.md: then no
-    two bodies touch)."""
-    return min(_safe_du(r, v, k_f, dt, shared_clock) for r, v in zip(robots, speeds))
+    r_control + clock lag (+ the ramps' terms with a_max, + the turns' drift of a diff-drive
+    entry) <= rho (docs/tracking.md: then no two bodies touch). `entries`: the plan entries
+    (in robot order, or by id) whose turns on the spot count; without them, none do."""
+    return min(_safe_du(r, v, k_f, dt, shared_clock, turn_seconds(e))
+               for r, v, e in zip(robots, speeds, _entries_for(robots, entries)))
 
 
 def margin_problems(robots: list[Robot], speeds: list[float], du: float,
                     k_f: float = DEFAULT_KF, *, dt: float = DEFAULT_DT,
-                    shared_clock: bool = True) -> list[str]:
+                    shared_clock: bool = True, entries=None) -> list[str]:
+    """Why each robot's safety radius does not cover Du (empty: every one does); `entries`
+    as for safe_disturbance."""
     out = []
-    for r, v in zip(robots, speeds):
+    for r, v, e in zip(robots, speeds, _entries_for(robots, entries)):
         lag, ramp = _ramp_terms(r, v, du, dt, shared_clock)
+        turns = turn_seconds(e)
+        plain = r.a_max is None and turns == (0.0, 0.0)
         msg = check_margin(k_f, du, v, r.radius, r.safety_radius, robot=r.id,
                            lookahead=DEFAULT_LOOKAHEAD, lag=lag, ramp=ramp,
-                           safe_du=(None if r.a_max is None
-                                    else _safe_du(r, v, k_f, dt, shared_clock)))
+                           turn=turn_allowance(du, *turns),
+                           safe_du=None if plain else _safe_du(r, v, k_f, dt, shared_clock,
+                                                               turns))
         if msg:
             out.append(msg)
     return out
@@ -129,14 +168,20 @@ def make_tracker(robot: Robot, index: int, entry: dict, options: TrackOptions,
     dc = dense_curve(robot, entry, n=4000)
     path = SampledPath(dc.points, dc.arc)
     disturbance = make_disturbance(options.mode, options.disturbance, options.seed, index)
-    return PathTracker(path, float(entry["speed"]), k_f=options.k_f, omega_max=robot.omega_max,
-                       disturbance=disturbance, radius=robot.radius,
-                       safety_radius=robot.safety_radius, name=robot.id,
-                       schedule_keeping=options.schedule_keeping, v_min=robot.v_min
-                       if options.schedule_keeping else None,
-                       v_max=robot.v_max if options.schedule_keeping else None,
-                       model=model, departure=departure(entry), a_max=robot.a_max,
-                       alpha_max=robot.alpha_max)
+    kw = dict(k_f=options.k_f, omega_max=robot.omega_max,
+              disturbance=disturbance, radius=robot.radius,
+              safety_radius=robot.safety_radius, name=robot.id,
+              schedule_keeping=options.schedule_keeping, v_min=robot.v_min
+              if options.schedule_keeping else None,
+              v_max=robot.v_max if options.schedule_keeping else None,
+              model=model, departure=departure(entry), a_max=robot.a_max,
+              alpha_max=robot.alpha_max)
+    motions = motions_of(entry)
+    if motions is None:   # the paper's robot: forward from the path's own start heading
+        return PathTracker(path, float(entry["speed"]), **kw)
+    # a diff-drive robot starts at its start pose and turns onto its path (common.tracking.motions)
+    return DiffDriveTracker(path, float(entry["speed"]), motions=motions,
+                            start_pose=tuple(robot.start), goal_heading=robot.goal[2], **kw)
 
 
 def departure(entry: dict) -> float:

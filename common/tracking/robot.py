@@ -67,3 +67,21 @@ class Unicycle:
         self.psi = p
         self.last_v = v
         self.last_w = w
+
+
+class ReversedBody:
+    """A robot driven backwards, seen as the forward robot the field steers: its heading is the
+    robot's + pi and a linear command v reaches the robot as -v (the turn rate is the same).
+    The reference point a look-ahead 'ahead' of this virtual robot is behind the real body."""
+
+    def __init__(self, robot: RobotModel):
+        self.robot = robot
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        x, y, psi = self.robot.pose
+        p = psi + math.pi
+        return (x, y, p - 2.0 * math.pi if p > math.pi else p)
+
+    def apply(self, v_cmd: float, w_cmd: float, dt: float, disturbance: Sequence[float]) -> None:
+        self.robot.apply(-v_cmd, w_cmd, dt, disturbance)

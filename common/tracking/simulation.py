@@ -31,7 +31,9 @@ def simulate(trackers: Sequence[PathTracker], dt: float = DEFAULT_DT,
         raise ValueError("dt must be positive")
     trackers = list(trackers)
     if t_max is None:
-        t_max = max((tr.planned_time for tr in trackers), default=0.0) + 5.0
+        # a diff-drive robot's last motion may be a goal turn after its arrival
+        t_max = max((getattr(tr, "finish_time_planned", tr.planned_time) for tr in trackers),
+                    default=0.0) + 5.0
     K = int(math.ceil(t_max / dt - 1e-9))
     rec = _Record(len(trackers), K)
     fault = None

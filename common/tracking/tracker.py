@@ -152,6 +152,10 @@ class PathTracker:
             model = Unicycle(x0, y0, psi0, omega_max=self.omega_max, a_max=self.a_max,
                              alpha_max=self.alpha_max)
         self.model = model
+        # the model the field steers: the robot itself, or for a reversed drive its
+        # ReversedBody (DiffDriveTracker); commands sent are the robot's own (sign: -1 reversed)
+        self.drive_model: RobotModel = model
+        self.sign = 1.0
         self.departure = float(departure)   # plan time at which the robot leaves its start
         self.profile = SpeedProfile(self.path.length, self.v, self.a_max)
         if self.a_max is None:
@@ -169,6 +173,13 @@ class PathTracker:
         self.last_command: tuple[float, float, float] = (0.0, 0.0, 0.0)  # (t, v, w) sent last
         self.park_radius = (self.goal_tol + self.tube_radius if park_radius is None
                             else float(park_radius))
+
+    def _robot_pose(self, pose):
+        """The robot's own pose of a pose of the steered model (heading - pi reversed)."""
+        if self.sign > 0:
+            return pose
+        x, y, psi = pose
+        return (x, y, psi - math.pi if psi > 0.0 else psi + math.pi)
 
     def _body_nearest(self, x: float, y: float) -> tuple[int, float, float]:
         # The body centre is within d of the reference point, so its nearest point is a short
@@ -208,7 +219,7 @@ class PathTracker:
         it at its goal for every later plan time)."""
         if self.parked:
             return math.inf
-        x, y, _psi = self.model.pose
+        x, y, _psi = self.drive_model.pose
         ib, fb, _d2 = self._body_nearest(x, y)
         sl = self.path._sl
         if self.a_max is not None:
@@ -222,10 +233,10 @@ class PathTracker:
 
     def _hold(self, t, dt, pose, q, dev_ref, dev_body, s_body, s_plan):
         """Zero command for one step; stopped wheels do not drift (no disturbance)."""
-        self.last = Observation(t, pose, q, dev_ref, dev_body, s_body, s_plan, self.parked,
-                                0.0, False, True)
+        self.last = Observation(t, self._robot_pose(pose), q, dev_ref, dev_body, s_body,
+                                s_plan, self.parked, 0.0, False, True)
         self.last_command = (t, 0.0, 0.0)
-        self.model.apply(0.0, 0.0, dt, (0.0, 0.0))
+        self.drive_model.apply(0.0, 0.0, dt, (0.0, 0.0))
         return self.model.pose
 
     def step(self, t: float, dt: float, plan_time: float | None = None,
@@ -253,25 +264,25 @@ class PathTracker:
         self._check_park(qx, qy, s_ref)
         self.steps += 1
         if self.parked:
-            self.last = Observation(t, (x, y, psi), (qx, qy), D, dev_body, s_body, s_plan,
-                                    True, v_now, False)
+            self.last = Observation(t, self._robot_pose((x, y, psi)), (qx, qy), D, dev_body,
+                                    s_body, s_plan, True, v_now, False)
             self.last_command = (t, 0.0, 0.0)
-            self.model.apply(0.0, 0.0, dt, (0.0, 0.0))
+            self.drive_model.apply(0.0, 0.0, dt, (0.0, 0.0))
             return self.model.pose
         v_cmd, w_cmd, sat = self._command(ux, uy, c, sn)
-        self.last = Observation(t, (x, y, psi), (qx, qy), D, dev_body, s_body, s_plan,
-                                False, v_now, sat)
+        self.last = Observation(t, self._robot_pose((x, y, psi)), (qx, qy), D, dev_body, s_body,
+                                s_plan, False, v_now, sat)
         du = self.disturbance(DisturbanceContext(t, dt, (x, y), (qx, qy), (cx, cy), (nx, ny),
                                                  (tx, ty), D))
-        self.last_command = (t, v_cmd, w_cmd)
-        self.model.apply(v_cmd, w_cmd, dt, du)
+        self.last_command = (t, self.sign * v_cmd, w_cmd)
+        self.drive_model.apply(v_cmd, w_cmd, dt, du)
         return self.model.pose
 
     def _locate(self, plan_time: float):
         """Pose, heading's cosine and sine, the tracked point ahead of the body, and the body
         centre on the planned path (its deviation and arc length: metrics, schedule keeping)
         against where the plan stands."""
-        x, y, psi = self.model.pose
+        x, y, psi = self.drive_model.pose
         c, sn = math.cos(psi), math.sin(psi)
         qx, qy = x + self.d * c, y + self.d * sn
         ib, fb, d2b = self._body_nearest(x, y)
@@ -316,6 +327,7 @@ class PathTracker:
             u = target
         self._u = u
         _t, last_v, last_w = self.last_command
+        last_v = self.sign * last_v    # in the steered robot's frame
         self.steps += 1
         if u == 0.0 and last_v == 0.0 and last_w == 0.0:   # standing: as a plain hold
             ir, fr, d2r = self.ref_path._nearest_raw(qx, qy, self._hint_ref, self._prev_ref)
@@ -339,18 +351,18 @@ class PathTracker:
             w_cmd = 0.0
         moving = v_cmd != 0.0 or w_cmd != 0.0
         # a braking robot is not held: its command is not zero yet (held_fraction, last motion)
-        self.last = Observation(t, (x, y, psi), (qx, qy), D, dev_body, s_body, s_plan,
-                                self.parked, u, sat, not moving)
+        self.last = Observation(t, self._robot_pose((x, y, psi)), (qx, qy), D, dev_body, s_body,
+                                s_plan, self.parked, u, sat, not moving)
         du = (self.disturbance(DisturbanceContext(t, dt, (x, y), (qx, qy), (cx, cy), (nx, ny),
                                                   (tx, ty), D)) if moving else (0.0, 0.0))
-        self.last_command = (t, v_cmd, w_cmd)
-        self.model.apply(v_cmd, w_cmd, dt, du)
+        self.last_command = (t, self.sign * v_cmd, w_cmd)
+        self.drive_model.apply(v_cmd, w_cmd, dt, du)
         return self.model.pose
 
     def observe(self, t: float, plan_time: float | None = None) -> Observation:
         """Observation at ``t`` without moving (used for the last instant of a simulation)."""
         plan_time = t if plan_time is None else plan_time
-        x, y, psi = self.model.pose
+        x, y, psi = self.drive_model.pose
         qx, qy = x + self.d * math.cos(psi), y + self.d * math.sin(psi)
         ib, fb, d2b = self._body_nearest(x, y)
         i, f, d2 = self.ref_path._nearest_raw(qx, qy, self._hint_ref, self._prev_ref)
@@ -359,5 +371,5 @@ class PathTracker:
         rl = self.ref_path._sl
         self._check_park(qx, qy, rl[i] + f * (rl[i + 1] - rl[i]))
         v_now = self.last.v_now if self.last is not None else self.v
-        return Observation(t, (x, y, psi), (qx, qy), math.sqrt(d2), math.sqrt(d2b), s_body,
-                           self.s_plan(plan_time), self.parked, v_now)
+        return Observation(t, self._robot_pose((x, y, psi)), (qx, qy), math.sqrt(d2),
+                           math.sqrt(d2b), s_body, self.s_plan(plan_time), self.parked, v_now)
