@@ -42,6 +42,9 @@ class Execution:
     held: np.ndarray | None = None        # (N, T) bool: zero command for the step from that instant
     progress: np.ndarray | None = None    # (N, T) plan time of each position (inf parked; nan: no clock)
     fault: dict | None = None             # why the execution stopped early (None: it did not)
+    # (N,) when each robot's last motion ended (a diff-drive robot's goal turn after it parked;
+    # nan: not yet); None when no robot has motions after parking (the report as before)
+    finish_time: np.ndarray | None = None
     _sep: tuple | None = field(default=None, repr=False)
 
     def __post_init__(self):
@@ -183,5 +186,8 @@ class Execution:
                 "planned_time_s": float(self.planned_time[i]),
                 "timing_drift_m": float(drift[i]),
                 "saturated_fraction": float(self.saturated_fraction[i]),
+                **({} if self.finish_time is None else {
+                    "finish_time_s": (None if np.isnan(self.finish_time[i])
+                                      else float(self.finish_time[i]))}),
             } for i in range(self.n)],
         }

@@ -115,4 +115,16 @@ class _Record:
             saturated_fraction=np.array([tr.saturated_steps / max(tr.steps, 1)
                                          for tr in trackers]),
             plan_time=rec[:, keep, 5], held=self.held[:, keep], progress=rec[:, keep, 6],
-            fault=fault)
+            fault=fault, finish_time=_finish_times(trackers))
+
+
+def _finish_times(trackers) -> np.ndarray | None:
+    """When each robot's last motion ended (common.tracking.motions; nan: not ended, or a robot
+    without motions), None if no robot has motions: the arrival is then the end."""
+    if not any(hasattr(tr, "finished_at") for tr in trackers):
+        return None
+    out = []
+    for tr in trackers:
+        at = getattr(tr, "finished_at", None)
+        out.append(np.nan if at is None else float(at))
+    return np.array(out)
