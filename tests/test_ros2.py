@@ -47,6 +47,9 @@ def test_payloads_are_the_cdr_rosbags_writes_and_reads():
     msg = STORE.deserialize_cdr(payload, "geometry_msgs/msg/Twist")
     assert (msg.linear.x, msg.linear.y, msg.angular.z) == (0.25, 0.0, -0.5)
     assert bytes(STORE.serialize_cdr(msg, "geometry_msgs/msg/Twist")) == payload
+    # a diff-drive robot's reversed drive goes out as a negative linear speed, as sent
+    back = STORE.deserialize_cdr(messages.twist(-0.08, 0.0), "geometry_msgs/msg/Twist")
+    assert (back.linear.x, back.angular.z) == (-0.08, 0.0)
 
     payload = messages.twist_stamped(0.1, 0.2, 1700000000.25, "base_link")
     msg = STORE.deserialize_cdr(payload, "geometry_msgs/msg/TwistStamped")
