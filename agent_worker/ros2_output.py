@@ -204,6 +204,8 @@ class Ros2Output:
         stride = max(1, int(round(1.0 / (self.settings.rate_hz * dt))))
         plan_stride = max(1, int(round(PLAN_PERIOD_S / dt)))
         poses = plan_poses(tracker.path.points)
+        if getattr(tracker, "sign", 1.0) < 0:   # a reversed drive: the robot faces backwards
+            poses = [(x, y, math.atan2(-math.sin(h), -math.cos(h))) for x, y, h in poses]
         old = self.robots.get(robot.id)
         if old is not None and old.cmd_vel.topic == f"{namespace}/cmd_vel":
             old.plan_poses, old.stride, old.plan_stride = poses, stride, plan_stride

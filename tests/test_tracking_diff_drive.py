@@ -13,6 +13,7 @@ from common.tracking.clock import LockstepClock
 from common.tracking.from_plan import (TrackOptions, make_tracker, margin_problems,
                                        safe_disturbance, turn_seconds)
 from common.tracking.margins import turn_allowance
+from common.tracking.records import merge_records, record_to_wire
 from common.tracking.motions import TURN_TOL, DiffDriveTracker
 from common.tracking.robot import Unicycle
 from common.tracking.simulation import simulate
@@ -105,6 +106,8 @@ def test_a_robot_turns_on_the_spot_then_drives_and_ends_on_its_goal_pose(alpha_m
     assert ex.arrival_time[0] == pytest.approx(e["departure"] + e["travel_time"], abs=0.1)
     assert ex.finish_time[0] >= ex.arrival_time[0] + model_of(r).turn_time(math.pi / 2) - DT
     assert ex.summary()["robots"][0]["finish_time_s"] == ex.finish_time[0]
+    # and so does the record a tracker process sends
+    assert merge_records([record_to_wire(ex)]).finish_time[0] == ex.finish_time[0]
 
 
 @pytest.mark.parametrize("a_max", [None, 0.5])

@@ -27,6 +27,8 @@ def record_to_wire(execution: Execution, wall: list[float] | None = None) -> dic
     out["name"] = execution.names[0]
     if wall is not None:
         out["wall"] = list(wall[:len(out["times"])])
+    if execution.finish_time is not None:   # a diff-drive robot's goal turn's end (nan: none)
+        out["finish_time"] = float(execution.finish_time[0])
     return out
 
 
@@ -75,8 +77,10 @@ def merge_records(records: list[dict], fault: dict | None = None) -> Execution:
     for name in ("parked", "saturated", "held"):
         arrays[name] = arrays[name].astype(bool)
     scalars = {name: np.array([float(r[name]) for r in records]) for name in _SCALARS}
+    finish = (np.array([float(r.get("finish_time", np.nan)) for r in records])
+              if any("finish_time" in r for r in records) else None)
     return Execution(names=[r["name"] for r in records], times=times, **arrays, **scalars,
-                     fault=fault)
+                     fault=fault, finish_time=finish)
 
 
 def record_from_progress(samples: list[dict], robot, entry: dict, options) -> dict:
