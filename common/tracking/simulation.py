@@ -31,7 +31,9 @@ def simulate(trackers: Sequence[PathTracker], dt: float = DEFAULT_DT,
         raise ValueError("dt must be positive")
     trackers = list(trackers)
     if t_max is None:
-        t_max = max((tr.planned_time for tr in trackers), default=0.0) + 5.0
+        # a diff-drive robot's last motion may be a goal turn after its arrival
+        t_max = max((getattr(tr, "finish_time_planned", tr.planned_time) for tr in trackers),
+                    default=0.0) + 5.0
     K = int(math.ceil(t_max / dt - 1e-9))
     rec = _Record(len(trackers), K)
     fault = None
@@ -113,4 +115,16 @@ class _Record:
             saturated_fraction=np.array([tr.saturated_steps / max(tr.steps, 1)
                                          for tr in trackers]),
             plan_time=rec[:, keep, 5], held=self.held[:, keep], progress=rec[:, keep, 6],
-            fault=fault)
+            fault=fault, finish_time=_finish_times(trackers))
+
+
+def _finish_times(trackers) -> np.ndarray | None:
+    """When each robot's last motion ended (common.tracking.motions; nan: not ended, or a robot
+    without motions), None if no robot has motions: the arrival is then the end."""
+    if not any(hasattr(tr, "finished_at") for tr in trackers):
+        return None
+    out = []
+    for tr in trackers:
+        at = getattr(tr, "finished_at", None)
+        out.append(np.nan if at is None else float(at))
+    return np.array(out)
