@@ -13,11 +13,14 @@ import numpy as np
 from common.curves.encoding import Curve
 from common.world import limits
 from common.world.document import shown
-from common.world.model import Scenario
+from common.world.model import MOTION_MODELS, Scenario
 from common.curves.nurbs import knot_vector
 from common.plans.ramp import SpeedProfile
 
 PLAN_FORMAT = "mapp-plan/1"
+DIFF_DRIVE = "diff-drive"            # the one model whose entries have motions
+TURN, DRIVE = "turn", "drive"        # the kinds of a motion
+DIRECTIONS = ("forward", "reverse")  # of a drive
 REPORT_FORMAT = "mapp-report/1"
 
 
@@ -75,7 +78,10 @@ def write_json(path: str | os.PathLike, data: dict) -> None:
 
 
 def robot_entry(robot_id: str, degree: int, curve: Curve, length: float,
-                clamped: bool, a_max: float | None = None) -> dict:
+                clamped: bool, a_max: float | None = None,
+                motions: list[dict] | None = None) -> dict:
+    """A plan's entry of one robot; with `motions` (a diff-drive robot's turns on the spot and
+    its drive, docs/formats.md) it also names the model, without them it is the paper's."""
     return {
         "id": robot_id,
         "degree": degree,
@@ -89,6 +95,8 @@ def robot_entry(robot_id: str, degree: int, curve: Curve, length: float,
         **({"departure": float(curve.departure)} if curve.departs_late else {}),
         # optional, absent means constant speed (docs/formats.md: the ramped timing)
         **({"a_max": float(a_max)} if a_max is not None else {}),
+        # optional, absent means the paper's unicycle driving its curve forward
+        **({"model": DIFF_DRIVE, "motions": motions} if motions is not None else {}),
     }
 
 
@@ -233,6 +241,7 @@ def check_plan(data: Any, path: str = "<plan>") -> dict:
             except ValueError as exc:
                 raise PlanError(f"{where}.departure: must be a finite number >= 0 (seconds): "
                                 f"{exc}") from None
+        _check_model(where, r)
         n = len(weights)
         if (weights.ndim != 1 or points.shape != (n, 2) or knots.shape != (n + degree + 1,)
                 or degree >= n or not np.all(np.isfinite(points))
@@ -244,3 +253,57 @@ def check_plan(data: Any, path: str = "<plan>") -> dict:
     if duplicates:
         raise PlanError(f"{path}: robots: duplicate id {', '.join(duplicates)}")
     return data
+
+
+def _model_name(value) -> str:
+    if value not in MOTION_MODELS:
+        raise ValueError(f"unknown motion model {shown(value)}; expected one of "
+                         f"{', '.join(MOTION_MODELS)}")
+    return value
+
+
+def _direction(value) -> str:
+    if value not in DIRECTIONS:
+        raise ValueError(f"unknown direction {shown(value)}; expected forward or reverse")
+    return value
+
+
+_MOTION_FIELDS = {TURN: (("angle", _number), ("start", _non_negative),
+                         ("duration", _non_negative)),
+                  DRIVE: (("direction", _direction), ("start", _non_negative),
+                          ("duration", _non_negative), ("speed", _speed))}
+
+
+def _check_model(where: str, entry: dict) -> None:
+    """An entry's `model` and `motions`: at most a start turn, exactly one drive, at most a
+    goal turn, in that order, each field of its type and range (what they must agree with,
+    the robot and the curve, is the dense check's: common.plans.validate)."""
+    model = _field(where, entry, "model", _model_name) if "model" in entry else None
+    if "motions" not in entry:
+        return
+    if model != DIFF_DRIVE:
+        named = f"its model is {shown(model)}" if model else "it names no model: a unicycle"
+        raise PlanError(f"{where}.motions: only a {DIFF_DRIVE} entry has motions ({named})")
+    motions = entry["motions"]
+    if not isinstance(motions, list):
+        raise PlanError(f"{where}.motions: expected a list of motions, got {shown(motions)}")
+    # No size limit of its own: the order below ends a list at its fourth motion.
+    drives = 0
+    for j, motion in enumerate(motions):
+        at = f"{where}.motions[{j}]"
+        if not isinstance(motion, dict):
+            raise PlanError(f"{at}: expected an object (a turn or a drive)")
+        kind = motion.get("kind")
+        if kind not in _MOTION_FIELDS:
+            raise PlanError(f"{at}.kind: expected \"turn\" or \"drive\", got {shown(kind)}")
+        for name, convert in _MOTION_FIELDS[kind]:
+            _field(at, motion, name, convert)
+        if kind == DRIVE:
+            drives += 1
+            if drives > 1:
+                raise PlanError(f"{at}: a second drive (an entry drives its curve once)")
+        elif j > 0 and motions[j - 1].get("kind") == TURN:
+            raise PlanError(f"{at}: a turn right after a turn (at most one turn before the "
+                            f"drive, the start turn, and one after it, the goal turn)")
+    if drives == 0:
+        raise PlanError(f"{where}.motions: no drive (exactly one drive of the curve)")

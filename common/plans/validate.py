@@ -10,7 +10,11 @@ guarantees: docs/formats.md, `mapp validate`.
 The motion checked is the plan's promise (docs/formats.md): robot i stands at its start until
 its `departure` (absent: 0), drives its curve at its constant speed (with the robot's `a_max`:
 ramped at a_max from rest and to rest, common.plans.ramp), and stands at its goal once it
-arrives; the separation check covers every instant until the last robot arrives.
+arrives; the separation check covers every instant until the last robot arrives. A diff-drive
+robot's entry may add `motions` (docs/formats.md): a turn on the spot before its departure and
+one after its arrival, and its curve driven in reverse; it stands as a disk while it turns, so
+the separation check is the same, and the checks of its headings, speed and turn windows follow
+its motions (`motions_of`).
 """
 from __future__ import annotations
 
@@ -19,8 +23,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from common.plans.plan import PlanError
+from common.plans.plan import DRIVE, PlanError, TURN
 from common.world import limits
+from common.world.motion import FORWARD, REVERSE, TURN_TOLERANCE, model_of
 
 from common.world.obstacle_field import ObstacleField
 from common.world.model import Robot, Scenario
@@ -34,6 +39,7 @@ POSITION_TOL = 1e-6      # m, start/goal position
 HEADING_TOL = 1e-3       # rad
 DISTANCE_TOL = 1e-9      # m, below the required clearance / separation
 TIME_STEP_MOTION = 1e-3  # m: the relative motion of two robots between checked instants
+TIME_TOL = 1e-6          # s, a motion's start or end against the departure or arrival
 
 
 class PlanUncheckable(PlanError):
@@ -44,7 +50,8 @@ class PlanUncheckable(PlanError):
 
 @dataclass(frozen=True)
 class Violation:
-    kind: str       # curve, pose, heading, reversal, speed, clearance, curvature, timing, separation
+    kind: str       # curve, pose, heading, reversal, speed, clearance, curvature, timing,
+    #                 separation, model, motion
     robots: tuple[str, ...]
     message: str
     # where it is worst (x, y), when along the plan (s), and by how much the bound is missed,
@@ -67,12 +74,74 @@ class ValidationReport:
 
 
 @dataclass(frozen=True)
+class Turn:
+    """A turn on the spot by `angle` rad (counter-clockwise positive) in [start, end] s."""
+    angle: float
+    start: float
+    duration: float
+
+    @property
+    def end(self) -> float:
+        return self.start + self.duration
+
+
+@dataclass(frozen=True)
+class Drive:
+    direction: str
+    start: float
+    duration: float
+    speed: float
+
+
+@dataclass(frozen=True)
+class EntryMotions:
+    """A plan entry's motions (docs/formats.md). An entry without them (the paper's) drives
+    its curve forward and turns nowhere."""
+    model: str | None = None        # the entry's `model`; None: it names none
+    start_turn: Turn | None = None
+    drive: Drive | None = None
+    goal_turn: Turn | None = None
+
+    @property
+    def direction(self) -> str:
+        return self.drive.direction if self.drive else FORWARD
+
+    @property
+    def heading_offset(self) -> float:
+        """The robot's heading less the curve's tangent while it drives."""
+        return math.pi if self.direction == REVERSE else 0.0
+
+    @property
+    def turns(self) -> tuple[tuple[str, Turn], ...]:
+        return tuple((name, t) for name, t in (("start", self.start_turn),
+                                               ("goal", self.goal_turn)) if t is not None)
+
+
+def motions_of(entry: dict) -> EntryMotions:
+    """The motions of a plan entry whose fields plan.check_plan accepted: the turn before the
+    drive is the start turn, the one after it the goal turn."""
+    start_turn = drive = goal_turn = None
+    for m in entry.get("motions") or ():
+        if m["kind"] == DRIVE:
+            drive = Drive(m["direction"], float(m["start"]), float(m["duration"]),
+                          float(m["speed"]))
+        elif m["kind"] == TURN:
+            turn = Turn(float(m["angle"]), float(m["start"]), float(m["duration"]))
+            if drive is None:
+                start_turn = turn
+            else:
+                goal_turn = turn
+    return EntryMotions(entry.get("model"), start_turn, drive, goal_turn)
+
+
+@dataclass(frozen=True)
 class DenseCurve:
     robot: Robot
     samples: CurveSamples  # one curve
     arc: np.ndarray
     speed: float
     departure: float = 0.0   # s standing at the start before moving
+    direction: str = FORWARD  # the way the robot drives its curve (reverse: back first)
 
     @property
     def points(self) -> np.ndarray:
@@ -122,7 +191,8 @@ def dense_curve(robot: Robot, entry: dict, n: int = DENSE_SAMPLES) -> DenseCurve
     # Chord lengths of a dense polyline: no assumption on the parametrisation.
     chord = np.hypot(*np.diff(cs.points[0], axis=0).T)
     arc = np.concatenate([[0.0], np.cumsum(chord)])
-    return DenseCurve(robot, cs, arc, float(entry["speed"]), float(entry.get("departure") or 0.0))
+    return DenseCurve(robot, cs, arc, float(entry["speed"]), float(entry.get("departure") or 0.0),
+                      motions_of(entry).direction)
 
 
 def _angle_error(direction: np.ndarray, heading: float) -> float:
@@ -130,18 +200,29 @@ def _angle_error(direction: np.ndarray, heading: float) -> float:
     return float(abs((ang + np.pi) % (2 * np.pi) - np.pi))
 
 
+def _speed_bounds(dc: DenseCurve) -> tuple[float, float]:
+    """The robot's speeds in the direction it drives (forward's where it cannot drive that
+    way: that is a violation of its own, kind "motion")."""
+    model = model_of(dc.robot)
+    return model.speeds(dc.direction if dc.direction in model.directions else FORWARD)
+
+
 def _speed_in_bounds(dc: DenseCurve) -> bool:
-    return dc.robot.v_min - 1e-12 <= dc.speed <= dc.robot.v_max + 1e-12
+    lo, hi = _speed_bounds(dc)
+    return lo - 1e-12 <= dc.speed <= hi + 1e-12
 
 
 def _add(rep: ValidationReport, dc: DenseCurve, kind: str, msg: str, k: int | None = None,
-         amount: float | None = None) -> None:
-    """Record one violation of robot `dc`, at its dense sample k if given."""
+         amount: float | None = None, at: float | None = None) -> None:
+    """Record one violation of robot `dc`, at its dense sample k if given (and at plan time
+    `at` if given, else when the robot passes sample k)."""
     rid, pts = dc.robot.id, dc.points
     where = time = None
     if k is not None:
         where = (float(pts[k, 0]), float(pts[k, 1]))
         time = float(dc.time_at_arc(float(dc.arc[k]))) if dc.speed > 0 else None
+    if at is not None:
+        time = float(at)
     rep.violations.append(Violation(kind, (rid,), f"{rid}: {msg}", where, time, amount))
 
 
@@ -158,10 +239,13 @@ def _check_robot(rep: ValidationReport, dc: DenseCurve, entry: dict,
     if moving.size < 2 or dc.length <= 1e-9:
         _add(rep, dc, "curve", "the curve does not move: every control point is the same")
         return False
-    _check_ends(rep, dc, moving)
+    motions = motions_of(entry)
+    _check_ends(rep, dc, moving, motions)
     if not _speed_in_bounds(dc):
-        _add(rep, dc, "speed", f"speed {dc.speed:.4g} m/s outside [{r.v_min}, {r.v_max}]",
-             amount=float(max(r.v_min - dc.speed, dc.speed - r.v_max)))
+        lo, hi = _speed_bounds(dc)
+        way = "reverse speed" if dc.direction == REVERSE else "speed"
+        _add(rep, dc, "speed", f"{way} {dc.speed:.4g} m/s outside [{lo}, {hi}]",
+             amount=float(max(lo - dc.speed, dc.speed - hi)))
     _check_clearance_and_curvature(rep, dc, field_)
     if not any(v.kind == "curvature" and v.robots == (r.id,) for v in rep.violations):
         _check_curvature_between_samples(rep, dc, entry)
@@ -173,7 +257,52 @@ def _check_robot(rep: ValidationReport, dc: DenseCurve, entry: dict,
         _add(rep, dc, "timing", f"travel_time {float(claimed):.4f} s but {how} = "
                                 f"{actual:.4f} s", amount=float(abs(float(claimed) - actual)))
     _check_ramp(rep, dc, entry)
+    _check_motions(rep, dc, motions)
     return True
+
+
+def _check_motions(rep: ValidationReport, dc: DenseCurve, motions: EntryMotions) -> None:
+    """The entry's model is the robot's, it drives only the ways the robot can, its drive is
+    the entry's timing, and each turn on the spot fits its window and lasts at least as long
+    as the robot takes to turn that far (common.world.motion)."""
+    r, model = dc.robot, model_of(dc.robot)
+    if motions.model is not None and motions.model != r.model:
+        _add(rep, dc, "model", f"the plan's entry is a {motions.model} robot's but the robot's "
+                               f"model is {r.model}")
+    if dc.direction not in model.directions:
+        why = "reverse = false" if model.turns_in_place else f"a {model.name} drives forward only"
+        _add(rep, dc, "motion", f"drives its curve in {dc.direction}, which it cannot ({why})", 0)
+    drive, arrival = motions.drive, dc.arrival
+    travel = arrival - dc.departure
+    if drive is not None:
+        if abs(drive.start - dc.departure) > TIME_TOL:
+            _add(rep, dc, "timing", f"the drive starts at {drive.start:.4f} s but the departure is "
+                                    f"{dc.departure:.4f} s", amount=abs(drive.start - dc.departure))
+        if abs(drive.duration - travel) > 1e-3 * travel + 1e-6:
+            _add(rep, dc, "timing", f"the drive lasts {drive.duration:.4f} s but the curve takes "
+                                    f"{travel:.4f} s", amount=abs(drive.duration - travel))
+        if abs(drive.speed - dc.speed) > 1e-9 * dc.speed:
+            _add(rep, dc, "timing", f"the drive's speed {drive.speed:.6g} m/s is not the entry's "
+                                    f"{dc.speed:.6g} m/s", amount=abs(drive.speed - dc.speed))
+    last = len(dc.points) - 1
+    for name, turn in motions.turns:
+        k = 0 if name == "start" else last
+        deg = math.degrees(turn.angle)
+        window = f"{name} turn of {deg:.4g} deg in [{turn.start:.4f}, {turn.end:.4f}] s"
+        need = model.turn_time(turn.angle)
+        if math.isinf(need):
+            _add(rep, dc, "motion", f"{window}: a {model.name} cannot turn on the spot", k,
+                 at=turn.start)
+        elif turn.duration < need * (1.0 - TURN_TOLERANCE):
+            _add(rep, dc, "motion", f"{window} lasts {turn.duration:.4f} s, less than the "
+                                    f"{need:.4f} s the robot takes to turn that far", k,
+                 need - turn.duration, at=turn.start)
+        if name == "start" and turn.end > dc.departure + TIME_TOL:
+            _add(rep, dc, "motion", f"{window} ends after the departure at {dc.departure:.4f} s",
+                 k, turn.end - dc.departure, at=dc.departure)
+        if name == "goal" and turn.start < arrival - (1e-3 * travel + 1e-6):
+            _add(rep, dc, "motion", f"{window} starts before the arrival at {arrival:.4f} s", k,
+                 arrival - turn.start, at=turn.start)
 
 
 def _check_ramp(rep: ValidationReport, dc: DenseCurve, entry: dict) -> None:
@@ -190,8 +319,12 @@ def _check_ramp(rep: ValidationReport, dc: DenseCurve, entry: dict) -> None:
                                 f"{robot}")
 
 
-def _check_ends(rep: ValidationReport, dc: DenseCurve, moving: np.ndarray) -> None:
-    """The curve's ends on the poses, its headings there, and no reversal in between."""
+def _check_ends(rep: ValidationReport, dc: DenseCurve, moving: np.ndarray,
+                motions: EntryMotions = EntryMotions()) -> None:
+    """The curve's ends on the poses, its headings there, and no reversal in between. With
+    motions, the robot's heading along the curve is its tangent (+ pi in reverse): at the
+    start the start heading turned by the start turn, at the goal the goal heading less the
+    goal turn."""
     r, pts = dc.robot, dc.points
     for name, pose, p in (("start", r.start, pts[0]), ("goal", r.goal, pts[-1])):
         err = float(np.hypot(p[0] - pose[0], p[1] - pose[1]))
@@ -199,11 +332,17 @@ def _check_ends(rep: ValidationReport, dc: DenseCurve, moving: np.ndarray) -> No
             _add(rep, dc, "pose", f"curve {name} {p.round(4).tolist()} is {err:.3g} m from the "
                                   f"{name} pose", 0 if name == "start" else len(pts) - 1, err)
     d1 = dc.samples.d1[0]
-    for name, idx, heading in (("start", moving[0], r.start[2]), ("goal", moving[-1], r.goal[2])):
-        err = _angle_error(d1[idx], heading)
+    offset = motions.heading_offset
+    turned = {name: t.angle for name, t in motions.turns}
+    for name, idx, heading in (("start", moving[0], r.start[2] + turned.get("start", 0.0)),
+                               ("goal", moving[-1], r.goal[2] - turned.get("goal", 0.0))):
+        err = _angle_error(d1[idx], heading - offset)
         if err > HEADING_TOL:
-            _add(rep, dc, "heading", f"{name} heading off by {np.degrees(err):.3g} deg", idx,
-                 float(np.degrees(err)))
+            side = "after" if name == "start" else "before"
+            how = "".join([f" {side} the {name} turn of {np.degrees(turned[name]):.4g} deg"
+                           if name in turned else "", " (driving in reverse)" if offset else ""])
+            _add(rep, dc, "heading", f"{name} heading off by {np.degrees(err):.3g} deg{how}",
+                 idx, float(np.degrees(err)))
     # A cusp (the path doubling back) has zero parametric speed at a point, where curvature is
     # undefined and the stationary mask above hides it: but the tangent flips across it.
     speed = dc.samples.speed[0]
