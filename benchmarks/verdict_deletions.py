@@ -18,8 +18,19 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-TESTS = ["tests/test_dense_check.py", "tests/test_execution_verdict.py", "tests/test_edges.py"]
+TESTS = ["tests/test_dense_check.py", "tests/test_dense_check_diff_drive.py",
+         "tests/test_execution_verdict.py", "tests/test_edges.py"]
 NOOP = "(lambda *a, **k: None)("
+# Parts of a check that record nothing themselves: (file, name, the code, the code without it).
+PARTS = [
+    ("common/plans/validate.py", "reverse heading offset",
+     "err = _angle_error(d1[idx], heading - offset)", "err = _angle_error(d1[idx], heading)"),
+    ("common/plans/validate.py", "turns in the headings",
+     "turned = {name: t.angle for name, t in motions.turns}", "turned = {}"),
+    ("common/plans/validate.py", "reverse speed bound",
+     "return model.speeds(dc.direction if dc.direction in model.directions else FORWARD)",
+     "return model.speeds(FORWARD)"),
+]
 
 
 def deletions() -> list[tuple[str, str, int, str]]:
@@ -31,7 +42,7 @@ def deletions() -> list[tuple[str, str, int, str]]:
         m = re.search(r'_add\(rep, dc, "([a-z_]+)"', line)
         if m:
             out.append((f"{rel}:{i + 1} {m.group(1)}", rel, i, line.replace("_add(", NOOP, 1)))
-        inside_add = any("def _add(" in earlier for earlier in v[max(0, i - 8):i])
+        inside_add = _function_at(v, i) == "_add"
         if "rep.violations.append(Violation(" in line and not inside_add:
             kind = re.search(r'Violation\(\s*"([a-z_]+)"', line + v[i + 1])
             out.append((f"{rel}:{i + 1} {kind.group(1) if kind else 'violation'}", rel, i,
@@ -42,12 +53,27 @@ def deletions() -> list[tuple[str, str, int, str]]:
         if line.strip() == "reason = clearance_work(scenario)":
             out.append((f"{rel}:{i + 1} clearance-work refusal", rel, i,
                         line.replace("clearance_work(scenario)", "None")))
+    for rel, name, code, without in PARTS:
+        lines = (ROOT / rel).read_text().splitlines(keepends=True)
+        found = [i for i, line in enumerate(lines) if code in line]
+        assert len(found) == 1, f"{rel}: {code!r} found {len(found)} times"
+        out.append((f"{rel}:{found[0] + 1} {name}", rel, found[0],
+                    lines[found[0]].replace(code, without)))
     rel = "common/tracking/execution.py"
     for i, line in enumerate((ROOT / rel).read_text().splitlines(keepends=True)):
         if "hit = dist < self.radii[i] + self.radii[j]" in line:
             out.append((f"{rel}:{i + 1} overlap", rel, i, line.replace(
                 "dist < self.radii[i] + self.radii[j]", "dist < -1.0")))
     return out
+
+
+def _function_at(lines: list[str], index: int) -> str | None:
+    """The name of the top-level function line `index` is in."""
+    for line in reversed(lines[:index]):
+        m = re.match(r"def (\w+)\(", line)
+        if m:
+            return m.group(1)
+    return None
 
 
 def caught_by(rel: str, index: int, new: str, tests: list[str]) -> str | None:

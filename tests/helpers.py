@@ -41,6 +41,23 @@ def reference_plan(name: str, seed: int, schedule: str, epochs: int = 3,
     return build_plan(run_coevolution(Coevolution(scenario), InProcessPool(scenario)))
 
 
+def plan_with_motions(plan: dict) -> dict:
+    """`plan` with its first robot a diff-drive one whose entry has motions: turns of 0 at its
+    start and goal around its drive (so the plan means what it meant)."""
+    plan = json.loads(json.dumps(plan))
+    plan["scenario"]["robots"][0]["model"] = "diff-drive"
+    entry = plan["robots"][0]
+    departure = entry.get("departure", 0.0)
+    entry["model"] = "diff-drive"
+    entry["motions"] = [
+        {"kind": "turn", "angle": 0.0, "start": 0.0, "duration": 0.0},
+        {"kind": "drive", "direction": "forward", "start": departure,
+         "duration": entry["travel_time"], "speed": entry["speed"]},
+        {"kind": "turn", "angle": 0.0, "start": departure + entry["travel_time"],
+         "duration": 0.0}]
+    return plan
+
+
 def read_json(path: Path) -> dict:
     return json.loads(Path(path).read_text())
 

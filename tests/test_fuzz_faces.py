@@ -25,7 +25,7 @@ from benchmarks.fuzz import Faces
 from common.importers.pgm import write_pgm
 from common.importers.toml_out import toml_text
 from common.world.scenario import builtin_names, builtin_path
-from helpers import base_scenario_dict
+from helpers import base_scenario_dict, plan_with_motions
 
 pytestmark = pytest.mark.timeout(900)
 
@@ -216,7 +216,9 @@ def plan(faces, room):
 @FUZZ
 @given(data=st.data())
 def test_validate_ends_in_a_verdict_or_a_refusal(faces, room, plan, data):
-    doc = mutate(data, copy.deepcopy(plan), rounds=4)
+    # half the cases with a diff-drive robot's motions to mutate
+    doc = plan_with_motions(plan) if data.draw(st.booleans(), label="motions") else plan
+    doc = mutate(data, copy.deepcopy(doc), rounds=4)
     path = room / "plan.json"
     path.write_text(_json(doc))
     extra = data.draw(st.sampled_from([[], ["--scenario", "scenario1-2"]]))

@@ -15,7 +15,7 @@ from benchmarks.fuzz import Faces
 from common.importers.pgm import write_pgm
 from common.world.scenario import builtin_path
 from coordinator.cli import EXIT_VALIDATE_INTERNAL, main
-from helpers import reference_plan
+from helpers import plan_with_motions, reference_plan
 
 pytestmark = pytest.mark.timeout(600)
 RUN = ["--transport", "inprocess", "--no-track", "--no-figures", "--epochs", "1",
@@ -284,6 +284,51 @@ def test_plan_fields_are_checked_for_range_and_type(capsys, tmp_path, plan, fiel
     path = tmp_path / "edited.json"
     path.write_text(json.dumps(plan))
     refused_here(capsys, ["validate", str(path)], "edited.json", *words)
+
+
+def _edited(plan: dict, tmp_path, edit) -> str:
+    plan = plan_with_motions(plan)
+    edit(plan["robots"][0])
+    path = tmp_path / "edited.json"
+    path.write_text(json.dumps(plan))
+    return str(path)
+
+
+def _motion(index, name, value):
+    def edit(entry):
+        entry["motions"][index][name] = value
+    return edit
+
+
+@pytest.mark.parametrize("edit, words", [
+    (_motion(0, "angle", "1.5"), ("robots[0].motions[0].angle", "must be a number")),
+    (_motion(0, "start", -1.0), ("robots[0].motions[0].start", ">= 0")),
+    (_motion(2, "duration", None), ("robots[0].motions[2].duration", "must be a number")),
+    (_motion(1, "direction", "backwards"), ("robots[0].motions[1].direction", "unknown")),
+    (_motion(1, "speed", 1e9), ("robots[0].motions[1].speed", "m/s")),
+    (_motion(1, "kind", "teleport"), ("robots[0].motions[1].kind", "turn")),
+    (lambda e: e["motions"].extend([e["motions"][1]] * 100_000), ("motions[3]", "second drive")),
+    (lambda e: e.update(motions={"kind": "drive"}), ("robots[0].motions", "a list")),
+    (lambda e: e.update(model=["diff-drive"]), ("robots[0].model", "unknown motion model")),
+    (lambda e: e.pop("model"), ("robots[0].motions", "only a diff-drive entry")),
+])
+def test_plan_motions_are_checked_for_shape_type_and_range(capsys, tmp_path, plan, edit, words):
+    refused_here(capsys, ["validate", _edited(plan, tmp_path, edit)], "edited.json", *words)
+
+
+@pytest.mark.parametrize("edit, code", [
+    (_motion(0, "start", 1e308), 1), (_motion(0, "duration", 1e308), 1),
+    (_motion(0, "angle", 1e308), 1), (_motion(2, "angle", -1e308), 1),
+    (_motion(1, "start", 1e308), 1),
+    (_motion(2, "duration", 1e308), 0),   # a long turn of 0 at the goal: nothing wrong
+])
+def test_huge_motion_times_and_angles_get_a_verdict(capsys, tmp_path, plan, edit, code):
+    assert main(["validate", _edited(plan, tmp_path, lambda e: None)]) == 0
+    capsys.readouterr()
+    assert main(["validate", _edited(plan, tmp_path, edit)]) == code
+    out = capsys.readouterr().out
+    assert ("violation [" in out) == bool(code)
+    assert out.splitlines()[-1] == ("NOT feasible" if code else "feasible")
 
 
 @pytest.mark.parametrize("flag", ["--agent-wait", "--disturbance", "--time-scale"])
