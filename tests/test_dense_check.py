@@ -236,6 +236,20 @@ def test_travel_time():
         assert kinds(*one(e)) == expected, factor
 
 
+@pytest.mark.parametrize("robot_a_max, entry_a_max, expected", [
+    (0.5, 0.5, []), (0.5, None, ["timing"]), (0.5, 1.0, ["timing"]), (None, 0.5, ["timing"]),
+])
+def test_an_entry_s_a_max_must_be_its_robot_s(robot_a_max, entry_a_max, expected):
+    """The ramps a plan's timing assumes are the robot's, present exactly when it has them
+    (the travel time is right for the robot's, so only that rule is broken)."""
+    from common.plans.ramp import SpeedProfile
+    e = line("a", (-1.0, 0.0), (1.0, 0.0))
+    e["travel_time"] = SpeedProfile(2.0, V, robot_a_max).travel_time
+    if entry_a_max is not None:
+        e["a_max"] = entry_a_max
+    assert kinds(*one(e, robot_for(e, a_max=robot_a_max))) == expected
+
+
 def crossing_pair(departure_b: float) -> tuple[dict, Scenario]:
     """a along y = 0 from x = -1, b along x = 0 from y = -1, both at 0.1 m/s; b leaves late.
     Their distance is smallest, v d / sqrt(2), when a is v d / 2 past the crossing."""
