@@ -13,7 +13,8 @@ from common.world.model import Scenario
 from common.process import peak_rss_mb
 from common.world.scenario import ScenarioError
 from common.tracking.execution import Execution
-from common.tracking.from_plan import (TrackOptions, finish_time, margin_problems,
+from common.plans.motions import finish_time
+from common.tracking.from_plan import (TrackOptions, margin_problems,
                                        safe_disturbance)
 
 from .execution_report import execution_failure

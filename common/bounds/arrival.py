@@ -26,6 +26,7 @@ import numpy as np
 
 from common.bounds.dubins import shortest
 from common.bounds.free_path import free_path_bound
+from common.plans.motions import finish_time
 from common.world.motion import model_of
 
 SPEED_TOLERANCE = 1e-4   # the bound is at most this fraction below the model's true minimum
@@ -106,14 +107,6 @@ def _straight_is_clear(geometry, robot) -> bool:
     spacing = np.hypot(*(b - a)) / (n - 1)
     clearance = geometry.field.clearance(points[None])[0]
     return bool(np.all(clearance - 0.5 * spacing >= robot.safety_radius))
-
-
-def finish_time(entry: dict) -> float:
-    """When a plan entry's robot is done: its arrival (departure + travel time), or the end of
-    its last motion (a turn on the spot at the goal, docs/formats.md)."""
-    arrival = float(entry.get("departure") or 0.0) + float(entry["travel_time"])
-    ends = [float(m["start"]) + float(m["duration"]) for m in entry.get("motions") or ()]
-    return max([arrival, *ends])
 
 
 def plan_gap(plan: dict, scenario, geometry=None) -> dict:

@@ -241,7 +241,7 @@ def check_plan(data: Any, path: str = "<plan>") -> dict:
             except ValueError as exc:
                 raise PlanError(f"{where}.departure: must be a finite number >= 0 (seconds): "
                                 f"{exc}") from None
-        _check_model(where, r)
+        check_entry_motions(where, r)
         n = len(weights)
         if (weights.ndim != 1 or points.shape != (n, 2) or knots.shape != (n + degree + 1,)
                 or degree >= n or not np.all(np.isfinite(points))
@@ -274,7 +274,7 @@ _MOTION_FIELDS = {TURN: (("angle", _number), ("start", _non_negative),
                           ("duration", _non_negative), ("speed", _speed))}
 
 
-def _check_model(where: str, entry: dict) -> None:
+def check_entry_motions(where: str, entry: dict) -> None:
     """An entry's `model` and `motions`: at most a start turn, exactly one drive, at most a
     goal turn, in that order, each field of its type and range (what they must agree with,
     the robot and the curve, is the dense check's: common.plans.validate)."""

@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from common.plans.plan import DRIVE, PlanError, TURN
+from common.plans.plan import PlanError
+from common.plans.motions import EntryMotions, motions_of  # noqa: F401 (also read from here)
 from common.world import limits
 from common.world.motion import FORWARD, REVERSE, TURN_TOLERANCE, model_of
 
@@ -71,67 +72,6 @@ class ValidationReport:
     @property
     def feasible(self) -> bool:
         return not self.violations
-
-
-@dataclass(frozen=True)
-class Turn:
-    """A turn on the spot by `angle` rad (counter-clockwise positive) in [start, end] s."""
-    angle: float
-    start: float
-    duration: float
-
-    @property
-    def end(self) -> float:
-        return self.start + self.duration
-
-
-@dataclass(frozen=True)
-class Drive:
-    direction: str
-    start: float
-    duration: float
-    speed: float
-
-
-@dataclass(frozen=True)
-class EntryMotions:
-    """A plan entry's motions (docs/formats.md). An entry without them (the paper's) drives
-    its curve forward and turns nowhere."""
-    model: str | None = None        # the entry's `model`; None: it names none
-    start_turn: Turn | None = None
-    drive: Drive | None = None
-    goal_turn: Turn | None = None
-
-    @property
-    def direction(self) -> str:
-        return self.drive.direction if self.drive else FORWARD
-
-    @property
-    def heading_offset(self) -> float:
-        """The robot's heading less the curve's tangent while it drives."""
-        return math.pi if self.direction == REVERSE else 0.0
-
-    @property
-    def turns(self) -> tuple[tuple[str, Turn], ...]:
-        return tuple((name, t) for name, t in (("start", self.start_turn),
-                                               ("goal", self.goal_turn)) if t is not None)
-
-
-def motions_of(entry: dict) -> EntryMotions:
-    """The motions of a plan entry whose fields plan.check_plan accepted: the turn before the
-    drive is the start turn, the one after it the goal turn."""
-    start_turn = drive = goal_turn = None
-    for m in entry.get("motions") or ():
-        if m["kind"] == DRIVE:
-            drive = Drive(m["direction"], float(m["start"]), float(m["duration"]),
-                          float(m["speed"]))
-        elif m["kind"] == TURN:
-            turn = Turn(float(m["angle"]), float(m["start"]), float(m["duration"]))
-            if drive is None:
-                start_turn = turn
-            else:
-                goal_turn = turn
-    return EntryMotions(entry.get("model"), start_turn, drive, goal_turn)
 
 
 @dataclass(frozen=True)

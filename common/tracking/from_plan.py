@@ -72,15 +72,6 @@ def turn_seconds(entry: dict | None) -> tuple[float, float]:
     return (0.0, 0.0) if motions is None else motions.turn_seconds
 
 
-def finish_time(entry: dict) -> float:
-    """Plan time at which a plan entry's last motion ends: its arrival, or the end of its goal
-    turn."""
-    end = departure(entry) + float(entry["travel_time"])
-    motions = motions_of(entry)
-    g = None if motions is None else motions.goal_turn
-    return end if g is None else max(end, g.start + g.duration)
-
-
 def _entries_for(robots: list[Robot], entries) -> list:
     """The plan entries aligned with `robots` (a list in robot order, or a plan's id -> entry
     mapping); None for every robot when not given."""

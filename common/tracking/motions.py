@@ -12,9 +12,9 @@ turn_allowance) and not while the robot stands.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Sequence
 
+from common.plans.motions import EntryMotions, checked_motions
 from common.tracking.disturbances import DisturbanceContext
 from common.tracking.margins import turn_allowance
 from common.tracking.path import SampledPath
@@ -25,69 +25,9 @@ TURN_TOL = 1e-3   # rad: a turn is done within this of its heading (and its rate
 START, DRIVE, GOAL, DONE = "start turn", "drive", "goal turn", "done"
 
 
-@dataclass(frozen=True)
-class Turn:
-    """A turn on the spot by `angle` rad (counter-clockwise positive) planned for
-    [start, start + duration] of plan time."""
-    angle: float
-    start: float
-    duration: float
-
-
-@dataclass(frozen=True)
-class Motions:
-    """A plan entry's motions: the optional turns around the one drive, and its direction."""
-    start_turn: Turn | None = None
-    goal_turn: Turn | None = None
-    reverse: bool = False
-
-    @property
-    def turn_seconds(self) -> tuple[float, float]:
-        """(start turn, goal turn) durations in seconds, 0 for a turn that is not there."""
-        return (self.start_turn.duration if self.start_turn else 0.0,
-                self.goal_turn.duration if self.goal_turn else 0.0)
-
-
-def motions_of(entry: dict) -> Motions | None:
-    """The motions of a plan entry; None for an entry without `motions` (the paper's robot:
-    forward, no turn). ValueError naming the robot and the field for a malformed list."""
-    raw = entry.get("motions")
-    if raw is None:
-        return None
-    rid = entry.get("id")
-
-    def bad(i: int, why: str) -> ValueError:
-        return ValueError(f"robot {rid!r}: motions[{i}] {why}")
-    if not isinstance(raw, list):
-        raise ValueError(f"robot {rid!r}: motions must be a list")
-    drives = [i for i, m in enumerate(raw) if isinstance(m, dict) and m.get("kind") == "drive"]
-    if len(drives) != 1:
-        raise ValueError(f"robot {rid!r}: motions must hold exactly one drive "
-                         f"(found {len(drives)})")
-    at = drives[0]
-    if at > 1 or len(raw) - at > 2:
-        raise ValueError(f"robot {rid!r}: motions: at most one turn before the drive and one "
-                         "after it")
-    turns: list[Turn | None] = []
-    for i, m in enumerate(raw):
-        if i == at:
-            continue
-        if not isinstance(m, dict) or m.get("kind") != "turn":
-            raise bad(i, "must be a turn ({'kind': 'turn', ...}) or the drive")
-        try:
-            turn = Turn(float(m["angle"]), float(m["start"]), float(m["duration"]))
-        except (KeyError, TypeError, ValueError):
-            raise bad(i, "needs numbers angle, start and duration") from None
-        if not (all(math.isfinite(x) for x in (turn.angle, turn.start, turn.duration))
-                and turn.start >= 0.0 and turn.duration >= 0.0):
-            raise bad(i, "needs a finite angle, start >= 0 and duration >= 0")
-        turns.append(turn)
-    start_turn = turns[0] if at == 1 else None
-    goal_turn = turns[-1] if len(raw) - at == 2 else None
-    direction = raw[at].get("direction", "forward")
-    if direction not in ("forward", "reverse"):
-        raise bad(at, f"direction {direction!r} must be 'forward' or 'reverse'")
-    return Motions(start_turn, goal_turn, direction == "reverse")
+# a plan entry's motions, as the dense check reads them (None: none, the paper's robot)
+Motions = EntryMotions
+motions_of = checked_motions
 
 
 def turn_rate(remaining: float, last_w: float, omega_max: float, alpha_max: float | None,
