@@ -21,7 +21,7 @@ def add_import_parser(sub) -> None:
     db = kinds.add_parser("dbcbs", help="a db-CBS instance (environment + robots YAML)")
     db.add_argument("file", help="the instance's YAML file")
     db.add_argument("--margin", type=finite, default=None, metavar="M",
-                    help="safety radius = body radius + M metres (default 0.05)")
+                    help="safety radius = body radius + M metres (default 0.1)")
     ros = kinds.add_parser("rosmap", help="a nav2 map_server map (YAML + PGM) and a team")
     ros.add_argument("file", help="the map's YAML file")
     ros.add_argument("--robots", required=True, metavar="ROBOTS.toml",

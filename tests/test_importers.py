@@ -55,9 +55,30 @@ def test_dbcbs_instance_imports_to_a_scenario_that_plans_feasibly(tmp_path, caps
     for r in s.robots:
         assert (r.v_max, r.omega_max) == (0.5, 0.5) and 0 < r.v_min < r.v_max
         assert r.safety_radius == pytest.approx(r.radius + 0.1)
+        # db-CBS's first-order unicycles turn on the spot and reverse at their own limits
+        assert (r.model, r.reverse, r.v_reverse_max) == ("diff-drive", True, 0.5)
     assert Polygon(s.obstacles[0]).equals(box(1.7, 1.3, 2.3, 1.7))
     assert (s.workspace.xmax, s.workspace.ymax) == (4, 3)
     assert plan_is_feasible(s)
+
+
+def test_dbcbs_robot_facing_a_wall_turns_on_the_spot_or_backs_off(tmp_path):
+    """A db-CBS unicycle turns on the spot and reverses: one parked facing the wall 2 cm
+    beyond its safety radius (no room to drive off forward) imports, and its problem
+    definition turns it on the spot or drives it backwards instead of refusing it."""
+    from common.planner.definition import ProblemDefinition
+    from common.world.feasibility import check_plannable
+
+    src = tmp_path / "wall.yaml"
+    src.write_text(DBCBS.replace("start: [0.6, 2.4, 0]", "start: [0.52, 2.4, 3.14159]"))
+    out = tmp_path / "wall.toml"
+    assert main(["import", "dbcbs", str(src), "-o", str(out)]) == 0
+    s = load_scenario(out)
+    assert all(r.model == "diff-drive" and r.reverse and r.v_reverse_max == 0.5
+               for r in s.robots)
+    check_plannable(s)   # a forward-only unicycle there would be refused
+    wall = ProblemDefinition.of(s).motions[1]
+    assert wall.start_turn != 0.0 or wall.direction == "reverse"
 
 
 @pytest.mark.parametrize("edit, field, words", [

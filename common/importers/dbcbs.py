@@ -2,8 +2,12 @@
 
 An instance is ``environment: {min: [x, y], max: [x, y], obstacles: [{type: box, center,
 size}]}`` and ``robots: [{type, start: [x, y, theta], goal: [x, y, theta]}]``. Only the
-first-order unicycles map onto this planner's robots (constant-speed, forward-only unicycles
-with a disk body); every other type is refused, naming the robot and its type.
+first-order unicycles map onto this planner's robots; every other type is refused, naming the
+robot and its type. db-CBS's first-order unicycles (|v| <= 0.5 m/s, |omega| <= 0.5 rad/s) may
+stop, turn on the spot and drive backwards, so they become `model = "diff-drive"` robots with
+`reverse = true` and their own limits (v_max = v_reverse_max = 0.5 m/s, omega_max = 0.5 rad/s;
+common.world.motion): the planner may turn them on the spot at their start and goal and
+drive a path backwards, with a disk body.
 """
 from __future__ import annotations
 
@@ -39,10 +43,14 @@ TYPES = {
 # Metres kept beyond the body in the planner's checks: the tracker needs 0.02 m of look-ahead,
 # v x 0.09 s of shared-clock lag (0.045 m at 0.5 m/s) and room for its disturbance tube.
 DEFAULT_MARGIN = 0.1
-# The planner drives every robot forward at one constant speed in [v_min, v_max]; db-CBS's
-# unicycles may stop and reverse (v in [-0.5, 0.5]). A tenth of v_max keeps the curvature
+# The planner drives each robot's path at one constant speed in [v_min, v_max] (backwards at
+# most v_reverse_max), turning on the spot only at its start and goal; db-CBS's unicycles may
+# also stop and change speed anywhere (v in [-0.5, 0.5]). A tenth of v_max keeps the curvature
 # bound omega_max / v usable at the slowest speed the planner may choose.
 V_MIN_FRACTION = 0.1
+# db-CBS's first-order unicycles turn on the spot and reverse (v in [-v_max, v_max]): the
+# diff-drive model with reverse, at the same limit backwards (v_reverse_max = v_max).
+MODEL = "diff-drive"
 
 
 def import_dbcbs(path: str | Path, *, margin: float = DEFAULT_MARGIN):
@@ -66,13 +74,15 @@ def import_dbcbs(path: str | Path, *, margin: float = DEFAULT_MARGIN):
         radius = math.ceil(t.radius * 1e6) / 1e6   # rounded up: the disk still contains the box
         return {"radius": radius, "safety_radius": round(radius + margin, 6),
                 "omega_max": t.omega_max, "v_pref": t.v_max,
-                "v_min": V_MIN_FRACTION * t.v_max, "v_max": t.v_max}
+                "v_min": V_MIN_FRACTION * t.v_max, "v_max": t.v_max,
+                "model": MODEL, "reverse": True, "v_reverse_max": t.v_max}
 
     kinds = list(used)
     defaults = params(TYPES[kinds[0]])
     for kind in kinds[1:]:   # a mixed team: the other types' parameters on their robots
+        own = {k: v for k, v in params(TYPES[kind]).items() if defaults.get(k) != v}
         for k in used[kind]:
-            robots[k].update(params(TYPES[kind]))
+            robots[k].update(own)
     doc = {
         "name": path.stem,
         "workspace": {"xmin": low[0], "ymin": low[1], "xmax": high[0], "ymax": high[1]},
@@ -88,9 +98,11 @@ def import_dbcbs(path: str | Path, *, margin: float = DEFAULT_MARGIN):
             f"{kind} ({', '.join(f'r{k}' for k in used[kind])}): {t.body}, |v| <= {t.v_max:g} m/s, "
             f"|omega| <= {t.omega_max:g} rad/s. Assumed here: body radius {t.radius:.6g} m"
             + (" (the circumscribed disk of the box)" if "box" in t.body else "")
-            + f", safety radius = body + {margin:g} m, v_min = {V_MIN_FRACTION * t.v_max:g} m/s "
-            f"(this planner drives forward at a constant speed; db-CBS may stop and reverse), "
-            f"v_pref = v_max (db-CBS minimises time).")
+            + f", safety radius = body + {margin:g} m, model = {MODEL} with reverse (it turns "
+            f"on the spot at its start and goal and may drive its path backwards at up to "
+            f"v_reverse_max = {t.v_max:g} m/s), v_min = {V_MIN_FRACTION * t.v_max:g} m/s "
+            f"(this planner drives each path at a constant speed; db-CBS may also stop and "
+            f"change speed on the way), v_pref = v_max (db-CBS minimises time).")
     return doc, header
 
 

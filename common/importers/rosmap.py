@@ -19,6 +19,10 @@ into simple polygons by vertical lines through its holes: a free region enclosed
 obstacle stays free (the scenario format has no holes). The image's row 0 is the top, so
 `origin` is the lower-left corner of the lower-left cell; the map's extent is the workspace.
 A non-zero origin yaw is refused: the workspace is an axis-aligned box.
+
+The robots are the team file's as given (`[robot_defaults]`, `[[robots]]`): without a `model`
+field they are the paper's forward-only unicycles; a team of robots that turn on the spot sets
+`model = "diff-drive"` (and `reverse`) there, like every other robot field.
 """
 from __future__ import annotations
 
