@@ -3,6 +3,7 @@ order, and the hand-written profile findings kept from the previous page."""
 from __future__ import annotations
 
 from .acceptance import WHERE_THE_TIME_GOES, targets
+from .diff_drive_section import diff_drive_section
 from .markdown import num, table
 from .planning_sections import generality_section, maps_section, paper_section, spread_section
 from .service_section import service_section
@@ -67,7 +68,7 @@ def _head(results: dict) -> list[str]:
         "",
         "One command reproduces every number and figure here: `python -m benchmarks` "
         "(options: `--repeats K`, `--only throughput|e2e|quality|scaling|profile|paper|spread|"
-        "generality|maps|service`, "
+        "generality|maps|service|diff_drive`, "
         "`--quick`). "
         "It measures on the machine it runs on; the machine is shared, so every figure is the "
         "median (min–max) of several runs where it says so. The full run takes about 15 "
@@ -134,5 +135,9 @@ def _sections(results: dict, previous: str | None) -> list[str]:
         "## 10. The planning service: `mapp serve` with a warm pool",
         "",
         service_section(results),
+        "",
+        "## 11. Diff-drive robots in tight spots",
+        "",
+        diff_drive_section(results),
         "",
     ]
