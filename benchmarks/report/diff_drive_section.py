@@ -15,6 +15,41 @@ def _why(row: dict) -> str:
     return words.replace("|", "/")
 
 
+LAYOUT_HEADER = ["layout", "robots", "solved", "rate", "by co-evolution", "wall s", "CPU s",
+                 "arrival / bound: median / p90 / worst",
+                 "start turns / goal turns / reverse", "redraws"]
+
+
+def _layout_rows(g: dict) -> list[list]:
+    redraws = {}
+    for rec in g["manifest"]:
+        redraws[rec["family"]] = redraws.get(rec["family"], 0) + rec["attempts"] - 1
+    return [[name, ", ".join(str(n) for n in v["robots"]),
+             f"{v['solved']}/{v['instances']}", f"{100 * v['rate']:.0f} %",
+             v["by_coevolution"], med(v["wall_s"]), med(v["cpu_s"]),
+             gap(v.get("arrival_over_bound")),
+             f"{v['start_turns']} / {v['goal_turns']} / {v['reverse_drives']} of "
+             f"{v['robots_total']}", redraws.get(name, 0)]
+            for name, v in g["summary"].items()]
+
+
+def _merged(results: dict) -> str:
+    """The same instances measured on another tree (results key `diff_drive_merged`, its
+    meta `note` saying which), per layout."""
+    g = results.get("diff_drive_merged")
+    if not g:
+        return ""
+    meta = g.get("meta") or {}
+    total = sum(v["instances"] for v in g["summary"].values())
+    solved = sum(v["solved"] for v in g["summary"].values())
+    failed = [f"{r['name']} ({_why(r)})" for r in g["rows"] if not r["solved"]]
+    return (f"\n\nThe same instances measured {meta.get('date', '?')} at commit "
+            f"{meta.get('commit', '?')}: {meta.get('note', '')}; "
+            f"{meta['duration_s'] / 60:.1f} min in all: {solved}/{total} solved"
+            + (f"; not solved: {', '.join(failed)}" if failed else "") + ".\n\n"
+            + table(LAYOUT_HEADER, _layout_rows(g)))
+
+
 def diff_drive_section(results: dict) -> str:
     g = results.get("diff_drive")
     if not g:
@@ -22,16 +57,6 @@ def diff_drive_section(results: dict) -> str:
     meta = g.get("meta") or {}
     commit = meta.get("commit") or (results.get("machine") or {}).get("commit", "?")
     manifest = {r["name"]: r for r in g["manifest"]}
-    redraws = {}
-    for rec in g["manifest"]:
-        redraws[rec["family"]] = redraws.get(rec["family"], 0) + rec["attempts"] - 1
-    layout_rows = [[name, ", ".join(str(n) for n in v["robots"]),
-                    f"{v['solved']}/{v['instances']}", f"{100 * v['rate']:.0f} %",
-                    v["by_coevolution"], med(v["wall_s"]), med(v["cpu_s"]),
-                    gap(v.get("arrival_over_bound")),
-                    f"{v['start_turns']} / {v['goal_turns']} / {v['reverse_drives']} of "
-                    f"{v['robots_total']}", redraws.get(name, 0)]
-                   for name, v in g["summary"].items()]
     rows = [[r["name"], r["robots"], yes(r["solved"]).strip("*"),
              r["method"] if r["solved"] else "-",
              r["epochs_to_feasible"] if r["epochs_to_feasible"] is not None else "-",
@@ -64,9 +89,7 @@ def diff_drive_section(results: dict) -> str:
             "time; *solved*: the run reported a feasible plan and `mapp validate` agreed. "
             "*Turns / reverse*: robots the problem definition turns on the spot at the start / "
             "at the goal / drives backwards. " + GAP_WORDS + "\n\n"
-            + table(["layout", "robots", "solved", "rate", "by co-evolution", "wall s",
-                     "CPU s", "arrival / bound: median / p90 / worst",
-                     "start turns / goal turns / reverse", "redraws"], layout_rows)
+            + table(LAYOUT_HEADER, _layout_rows(g)) + _merged(results)
             + "\n\n" + table(["instance", "robots", "solved", "plan", "epoch",
                                "arrival / bound", "wall s", "turns / reverse", "attempts",
                                "why not solved (report.json)"], rows))
