@@ -32,18 +32,22 @@ def test_a_unicycle_facing_a_wall_is_refused_a_diff_drive_is_not():
     check_plannable(scenario_from_dict(_scenario({"model": "diff-drive"})))
 
 
-def test_a_diff_drive_robot_facing_a_wall_turns_towards_its_goal_on_the_spot():
+def test_a_diff_drive_robot_facing_a_wall_turns_on_the_spot_to_a_heading_that_certifies():
     scenario = scenario_from_dict(_scenario({"model": "diff-drive"}))
     definition = ProblemDefinition.of(scenario)
     a, b = definition.motions
-    assert abs(abs(a.start_turn) - math.pi) < 1e-9 and a.goal_turn == 0.0
+    # it turns away from the wall, towards its goal (behind it), as far as a turning circle
+    # stays free there (the certificate's test)
+    assert math.pi / 2 < abs(a.start_turn) <= math.pi and a.goal_turn == 0.0
     assert b.plain                         # b has room: it drives off as the paper's robot
     planning = definition.planning
     assert planning.robots[0].model == "unicycle"
-    assert abs(wrap(planning.robots[0].start[2] - math.pi)) < 1e-9
-    # it stands for its turn first: pi / omega_max
-    assert planning.planner.hold_for("a") == pytest.approx(math.pi / 0.8)
+    assert math.cos(planning.robots[0].start[2]) < 0.0
+    # it stands for its turn first: |turn| / omega_max
+    assert planning.planner.hold_for("a") == pytest.approx(abs(a.start_turn) / 0.8)
     check_plannable(planning)              # the curve's poses have room
+    from common.planner.fallback.certificate import certify
+    assert certify(planning).ok
 
 
 def test_a_unicycle_scenario_is_its_own_planning_scenario():

@@ -10,9 +10,10 @@ robot*, and its plan says what the robot does around that curve:
   not leave along the start's heading nor arrive along the goal's. Where the pose's own heading
   has room to drive off (the turning-room test of common.world.feasibility), the curve keeps it
   (turning while driving costs no more time than turning on the spot first, and moves the
-  robot); where it has none, the curve leaves along the heading with room that points most
-  towards the other pose (a turn on the spot needs no room, a turn while driving does). The
-  goal the same way, backwards in time.
+  robot); where it has none, the curve leaves along the heading with room (and a free
+  turning circle at v_min, where one has: the certificate's test) that points most towards
+  the other pose (a turn on the spot needs no room, a turn while driving does). The goal the
+  same way, backwards in time.
 * with `reverse`, the curve may be driven backwards: the robot's heading is then the curve's
   tangent plus pi, its speed at most v_reverse_max. Reverse is chosen where it saves turning
   time on the spot more than the slower speed costs over the straight distance.
@@ -33,7 +34,9 @@ from functools import cached_property
 
 import numpy as np
 
+from common.planner.fallback import certificate as cert
 from common.world import feasibility
+from common.world.obstacle_field import ObstacleField
 from common.world.model import Robot, Scenario
 from common.world.motion import FORWARD, REVERSE, model_of, wrap
 
@@ -126,6 +129,7 @@ class ProblemDefinition:
         if all(r.model == "unicycle" for r in scenario.robots):
             return cls(scenario, tuple(RobotMotion(r) for r in scenario.robots))
         spaces: dict = {}
+        field = ObstacleField.of(scenario)
         kind = (feasibility._GridFreeSpace if scenario.grid is not None
                 else feasibility._FreeSpace)
         motions = []
@@ -135,7 +139,7 @@ class ProblemDefinition:
                 continue
             free = spaces.get(r.safety_radius) or spaces.setdefault(
                 r.safety_radius, kind(scenario, r.safety_radius))
-            motions.append(choose_motion(r, free))
+            motions.append(choose_motion(r, free, field.clearance))
         return cls(scenario, tuple(motions))
 
     @property
@@ -205,11 +209,21 @@ def _ray_room(robot: Robot, pose, heading: float, free) -> float:
     return float(reach if bad.size == 0 else u[bad[0]])
 
 
-def _end_heading(robot: Robot, pose, outward: float, free, other, toward: float):
+def _circle_free(robot: Robot, pose, heading: float, clearance) -> bool:
+    """Whether a turning circle at v_min tangent to the heading, on either side, keeps clear
+    (the solvability certificate's test: common.planner.fallback.certificate)."""
+    radius = cert.TURN_FACTOR * cert.turning_radius(robot)
+    need = radius + robot.safety_radius + cert.CLEARANCE_MARGIN + cert.SLACK
+    centres = cert.circle_centres((pose[0], pose[1], heading), radius)
+    return bool(np.any(clearance(np.array(list(centres.values()))) >= need))
+
+
+def _end_heading(robot: Robot, pose, outward: float, free, other, toward: float, clearance):
     """The tangent heading (pointing away from the pose: the start's way out, the goal's way
     in reversed) a curve uses at one end, as (heading, turn on the spot from `outward`): the
-    pose's `outward` heading where it has room, else the heading with room that points most
-    towards `toward` (the other pose's bearing), reached by the shorter turn."""
+    pose's `outward` heading where it has room to drive off, else the heading with room (and
+    a free turning circle, where one has) that points most towards `toward` (the other
+    pose's bearing), reached by the shorter turn."""
     if _has_room(robot, pose, outward, free, other):
         return outward, 0.0
     model = model_of(robot)
@@ -221,8 +235,10 @@ def _end_heading(robot: Robot, pose, outward: float, free, other, toward: float)
         turn = wrap(h - outward)
         # every heading between the pose's and the other pose's bearing costs the same time
         # (turning on the spot or while driving), but a turn on the spot needs no room: turn
-        # as far towards the bearing as has room, then by the shorter turn
-        score = (abs(wrap(toward - h)), model.turn_time(turn))
+        # as far towards the bearing as has room, then by the shorter turn; a heading whose
+        # turning circle is free first (a curve can bend off it, and it can be certified)
+        score = (not _circle_free(robot, pose, h, clearance), abs(wrap(toward - h)),
+                 model.turn_time(turn))
         if best is None or score < best[0]:
             best = (score, h, turn)
     if best is None:   # no heading has room: the one with the longest straight run
@@ -234,8 +250,9 @@ def _end_heading(robot: Robot, pose, outward: float, free, other, toward: float)
     return best[1], best[2]
 
 
-def choose_motion(robot: Robot, free) -> RobotMotion:
-    """A turning robot's direction and turns on the spot (module docstring)."""
+def choose_motion(robot: Robot, free, clearance) -> RobotMotion:
+    """A turning robot's direction and turns on the spot (module docstring); `clearance`:
+    the scenario's distance to walls and obstacles (ObstacleField.clearance)."""
     model = model_of(robot)
     sx, sy, sh = robot.start
     gx, gy, gh = robot.goal
@@ -246,9 +263,10 @@ def choose_motion(robot: Robot, free) -> RobotMotion:
         flip = math.pi if direction == REVERSE else 0.0
         # the curve's tangent at the start points away from it; at the goal, read backwards
         # in time, the way out of the goal is the tangent reversed
-        hs, ts = _end_heading(robot, robot.start, wrap(sh + flip), free, robot.goal, bearing)
+        hs, ts = _end_heading(robot, robot.start, wrap(sh + flip), free, robot.goal, bearing,
+                              clearance)
         hg_out, tg = _end_heading(robot, robot.goal, wrap(gh + flip + math.pi), free,
-                                  robot.start, wrap(bearing + math.pi))
+                                  robot.start, wrap(bearing + math.pi), clearance)
         start_turn = ts
         goal_turn = -tg   # the robot arrives on heading hg_out - pi - flip, then turns to gh
         cost = (model.turn_time(start_turn) + model.turn_time(goal_turn)
