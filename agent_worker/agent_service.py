@@ -79,8 +79,10 @@ class AgentService(Worker):
             return
         if self.core is not None and (self.core.robot, self.core.scenario) == (robot, scenario):
             # the coordinator re-sent it while this agent was loading, or a service's next
-            # job plans the same robot of the same scenario
+            # job plans the same robot of the same scenario (a new AgentService: what the
+            # messages are read with is set here too)
             self.robot_ids = scenario.robot_ids
+            self.n_control_of = P.n_control_of(scenario)
             self._ready(robot)
             return
         try:

@@ -114,6 +114,48 @@ def test_the_service_runs_on_the_in_process_bus_too(tmp_path):
     assert lines[0].startswith("mapp submit scenario1-2: 2 robots, seed 5")
 
 
+def test_a_warm_agent_given_its_robot_again_plans_it_without_being_replaced(tmp_path):
+    """A service's next job of the same scenario: the agent keeps its robot's core and
+    answers the seeded epoch-0 request (it used to fail there and be replaced, about 0.9 s
+    per job on two cores)."""
+    import json
+    from common.world.scenario import scenario_from_dict
+    from coordinator.service.client import Client
+    from coordinator.service.server import Service
+    two = load_scenario("scenario1-2").with_planner(seed=5, epochs=2, evaluations=100)
+    doc = two.to_dict()
+    doc["robots"] = doc["robots"][:1]   # one robot, one agent: it is given the same robot
+    scenario = scenario_from_dict(doc, file="<test>")
+    hub, service_id = Hub(), "hubservice"
+    service = Service(hub.bus(), service_id, tmp_path / "state", agent_wait=10.0)
+    lobby = Lobby(hub.bus(), service_id, "agent", "w0",
+                  lambda bus, run, worker_id, previous: AgentService(
+                      bus, run, worker_id, core=getattr(previous, "core", None)),
+                  idle_timeout=2.0)
+    threads = [threading.Thread(target=x.serve, daemon=True) for x in (service, lobby)]
+    for t in threads:
+        t.start()
+    outcomes = []
+    try:
+        with Client(hub.bus(), service_id) as client:
+            assert client.wait_service(10)
+            for _ in range(2):
+                answer, _ = client.ask("submit", scenario=scenario.to_dict(),
+                                       options={"figures": False, "track": None})
+                state = client.follow(answer["job"], lambda m: None, timeout=120)
+                outcomes.append((state, client.result(answer["job"])[1]))
+    finally:
+        service.stopping = True
+        for t in threads:
+            t.join(timeout=15)
+    reference = build_plan(run_coevolution(Coevolution(scenario), InProcessPool(scenario)))
+    for state, files in outcomes:
+        assert state == "done"
+        assert json.loads(files["plan.json"]) == reference
+        assert not json.loads(files["report.json"])["events"]   # no agent lost
+    assert lobby.jobs_served == 2
+
+
 def test_mapp_run_with_the_in_process_transport_imports_no_zenoh(tmp_path):
     code = ("import sys; from coordinator.cli import main; "
             f"rc = main(['run', 'scenario1-2', '--transport', 'inprocess', '--no-figures', "
