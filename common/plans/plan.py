@@ -70,6 +70,13 @@ def json_text(data: dict) -> str:
     return json.dumps(_finite(data), indent=2) + "\n"
 
 
+def compact_json_text(data: dict) -> str:
+    """`json_text` without the indentation, for a document only a program reads (json's C
+    encoder does not indent: a service's checkpoint of scenario1-8 in 0.8 ms instead of 3.3,
+    once per epoch while the next epoch waits)."""
+    return json.dumps(_finite(data), separators=(",", ":"))
+
+
 def write_json(path: str | os.PathLike, data: dict) -> None:
     atomic_write_text(path, json_text(data))
 

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Callable
 
 from common.planner import checkpoint
-from common.plans.plan import json_text
+from common.plans.plan import compact_json_text
 from common.wire import service_protocol as S
 from common.wire.bus import Bus
 from common.wire.endpoint import Endpoint
@@ -80,7 +80,7 @@ class StoreCheckpoints:
 
     def save(self, coevo) -> None:
         self.store.epoch_done(self.job, coevo.epoch, coevo.cost, coevo.violation,
-                              json_text(checkpoint.to_dict(coevo)))
+                              compact_json_text(checkpoint.to_dict(coevo)))
 
     def close(self) -> None:
         pass
