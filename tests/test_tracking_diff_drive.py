@@ -15,27 +15,15 @@ from common.tracking.from_plan import (TrackOptions, make_tracker, margin_proble
 from common.tracking.margins import turn_allowance
 from common.tracking.records import merge_records, record_to_wire
 from common.tracking.motions import TURN_TOL, DiffDriveTracker
-from common.tracking.robot import Unicycle
 from common.tracking.simulation import simulate
 from common.tracking.tracker import PathTracker
 from common.world.model import Robot
 from common.world.motion import model_of, wrap
+from test_acceleration_limits import Recording
 from test_dense_check import line
 
 DT = 0.01
 OMEGA_MAX, ALPHA_MAX = 0.8, 2.0
-
-
-class Recording(Unicycle):
-    """The built-in unicycle, with every command it was sent."""
-
-    def __init__(self, *args, **kw):
-        super().__init__(*args, **kw)
-        self.sent: list[tuple[float, float]] = []
-
-    def apply(self, v_cmd, w_cmd, dt, disturbance):
-        self.sent.append((v_cmd, w_cmd))
-        super().apply(v_cmd, w_cmd, dt, disturbance)
 
 
 def robot(rid, start, goal, reverse=False, alpha_max=ALPHA_MAX, a_max=None) -> Robot:

@@ -3,12 +3,8 @@ the default settings (in-process, no tracking) and judged by `mapp validate`; fa
 reasons of their report.json."""
 from __future__ import annotations
 
-import shutil
-import subprocess
-
-from ..runner import mapp_command, run_measured
 from .config import BenchConfig, arrival_gap, gap_stats, stats
-from .mapp_runs import two_at_a_time
+from .mapp_runs import run_and_validate, two_at_a_time
 
 DIFF_DRIVE_SEED = 1
 DIFF_DRIVE_TIMEOUT_S = 1800.0
@@ -42,18 +38,8 @@ def failure_reasons(report: dict) -> list[str]:
 
 
 def _case(cfg: BenchConfig, record: dict) -> dict:
-    out = cfg.workdir / "runs" / f"diff-drive-{record['name']}"
-    shutil.rmtree(out, ignore_errors=True)
-    argv = [*mapp_command(), "run", record["file"], "--transport", "inprocess", "--no-track",
-            "--no-figures", "--seed", str(DIFF_DRIVE_SEED), "--out", str(out)]
-    m = run_measured(argv, out, timeout_s=DIFF_DRIVE_TIMEOUT_S)
-    rep = m.report or {}
-    valid, verdict = False, []
-    if (out / "plan.json").exists():
-        check = subprocess.run([*mapp_command(), "validate", str(out / "plan.json")],
-                               capture_output=True, text=True, timeout=600)
-        valid = check.returncode == 0
-        verdict = (check.stdout + check.stderr).strip().splitlines()
+    m, rep, valid, verdict = run_and_validate(cfg, "diff-drive", record, DIFF_DRIVE_SEED,
+                                              DIFF_DRIVE_TIMEOUT_S)
     row = {"name": record["name"], "layout": record["family"], "robots": record["robots"],
            "motions": record["motions"], "returncode": m.returncode,
            "feasible": rep.get("feasible"), "valid": valid,

@@ -1,11 +1,8 @@
 """The generality suite: every certified instance planned at the default settings and validated."""
 from __future__ import annotations
 
-import shutil
-
-from ..runner import mapp_command, run_measured
 from .config import BenchConfig, arrival_gap, gap_stats, stats
-from .mapp_runs import two_at_a_time
+from .mapp_runs import run_and_validate, two_at_a_time
 
 GENERALITY_SEED = 1
 GENERALITY_TIMEOUT_S = 3600.0
@@ -13,20 +10,8 @@ GENERALITY_TIMEOUT_S = 3600.0
 
 def _generality_case(cfg: BenchConfig, record: dict) -> dict:
     """`mapp run FILE` in-process at the default settings, then `mapp validate` on its plan."""
-    import subprocess
-
-    out = cfg.workdir / "runs" / f"generality-{record['name']}"
-    shutil.rmtree(out, ignore_errors=True)
-    argv = [*mapp_command(), "run", record["file"], "--transport", "inprocess", "--no-track",
-            "--no-figures", "--seed", str(GENERALITY_SEED), "--out", str(out)]
-    m = run_measured(argv, out, timeout_s=GENERALITY_TIMEOUT_S)
-    rep = m.report or {}
-    valid, verdict = False, []
-    if (out / "plan.json").exists():
-        check = subprocess.run([*mapp_command(), "validate", str(out / "plan.json")],
-                               capture_output=True, text=True, timeout=600)
-        valid = check.returncode == 0
-        verdict = (check.stdout + check.stderr).strip().splitlines()
+    m, rep, valid, verdict = run_and_validate(cfg, "generality", record, GENERALITY_SEED,
+                                              GENERALITY_TIMEOUT_S)
     row = {"name": record["name"], "family": record["family"], "robots": record["robots"],
            "obstacles": record["obstacles"], "arena_m": record["arena_m"],
            "returncode": m.returncode, "feasible": rep.get("feasible"),

@@ -158,3 +158,23 @@ def two_at_a_time(case, cases: list) -> list:
 
 def sum_length_cm(report: dict) -> float | None:
     return 100.0 * report["sum_length_m"] if report.get("sum_length_m") else None
+
+
+def run_and_validate(cfg: BenchConfig, tag: str, record: dict, seed: int, timeout_s: float):
+    """`mapp run FILE` in-process at the default settings (no tracking, no figures), then
+    `mapp validate` on its plan: (the measured run, its report or {}, whether mapp validate
+    passed the plan, its output lines)."""
+    import subprocess
+
+    out = cfg.workdir / "runs" / f"{tag}-{record['name']}"
+    shutil.rmtree(out, ignore_errors=True)
+    argv = [*mapp_command(), "run", record["file"], "--transport", "inprocess", "--no-track",
+            "--no-figures", "--seed", str(seed), "--out", str(out)]
+    m = run_measured(argv, out, timeout_s=timeout_s)
+    valid, verdict = False, []
+    if (out / "plan.json").exists():
+        check = subprocess.run([*mapp_command(), "validate", str(out / "plan.json")],
+                               capture_output=True, text=True, timeout=600)
+        valid = check.returncode == 0
+        verdict = (check.stdout + check.stderr).strip().splitlines()
+    return m, m.report or {}, valid, verdict
