@@ -21,7 +21,8 @@ def add_import_parser(sub) -> None:
     db = kinds.add_parser("dbcbs", help="a db-CBS instance (environment + robots YAML)")
     db.add_argument("file", help="the instance's YAML file")
     db.add_argument("--margin", type=finite, default=None, metavar="M",
-                    help="safety radius = body radius + M metres (default 0.1)")
+                    help="safety radius = body radius + M metres (default 0.1, or less where "
+                         "the instance's poses leave less room, down to 0.02; the output says)")
     ros = kinds.add_parser("rosmap", help="a nav2 map_server map (YAML + PGM) and a team")
     ros.add_argument("file", help="the map's YAML file")
     ros.add_argument("--robots", required=True, metavar="ROBOTS.toml",
@@ -41,7 +42,7 @@ def add_import_parser(sub) -> None:
 
 
 def cmd_import(args) -> int:
-    from common.importers.dbcbs import DEFAULT_MARGIN, import_dbcbs
+    from common.importers.dbcbs import import_dbcbs
     from common.importers.rosmap import import_rosmap
     source = Path(args.file)
     out = Path(args.out) if args.out else Path(source.stem + ".toml")
@@ -50,8 +51,8 @@ def cmd_import(args) -> int:
         return EXIT_USAGE
     try:
         if args.source == "dbcbs":
-            margin = DEFAULT_MARGIN if args.margin is None else args.margin
-            if not margin >= 0:
+            margin = args.margin   # None: the default, or what the poses leave (the header says)
+            if margin is not None and not margin >= 0:
                 raise ImportFormatError("<command line>", "--margin", "must be >= 0")
             doc, header = import_dbcbs(source, margin=margin)
             blame = str(source)

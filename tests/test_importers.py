@@ -106,6 +106,24 @@ def test_dbcbs_start_too_close_for_the_assumed_disk_is_refused_with_the_assumpti
     assert "robots[0].start" in err and "obstacles[0]" in err and "circumscribed" in err
 
 
+def test_dbcbs_margin_shrinks_to_the_room_the_poses_leave_unless_given(tmp_path, capsys):
+    # the disk robot (radius 0.4) starts 0.45 m from the box: 0.05 m of room, less than the
+    # default margin of 0.1 m (db-CBS places its robots that close)
+    src = tmp_path / "close.yaml"
+    src.write_text(DBCBS.replace("start: [0.6, 2.4, 0]", "start: [1.25, 1.5, 0]"))
+    out = tmp_path / "close.toml"
+    assert main(["import", "dbcbs", str(src), "-o", str(out)]) == 0
+    text = " ".join(line.lstrip("# ") for line in out.read_text().splitlines())
+    assert "safety margin is 0.049 m, not the default 0.1 m" in text
+    assert "r1's start lies 0.050 m beyond its body from obstacles[0]" in text
+    s = load_scenario(out)
+    assert all(r.safety_radius == pytest.approx(r.radius + 0.049, abs=1e-6) for r in s.robots)
+    # a margin asked for is kept, and the pose that does not allow it is named
+    assert main(["import", "dbcbs", str(src), "-o", str(tmp_path / "asked.toml"),
+                 "--margin", "0.1"]) == 2
+    assert "robots[1].start" in capsys.readouterr().err
+
+
 def test_default_output_never_replaces_an_existing_file(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "two.yaml").write_text(DBCBS)

@@ -43,6 +43,11 @@ TYPES = {
 # Metres kept beyond the body in the planner's checks: the tracker needs 0.02 m of look-ahead,
 # v x 0.09 s of shared-clock lag (0.045 m at 0.5 m/s) and room for its disturbance tube.
 DEFAULT_MARGIN = 0.1
+# Where an instance's poses leave less room than that (db-CBS places robots a few centimetres
+# from boxes and from each other), the default margin shrinks to what they leave, 1 mm kept,
+# but never below the tracker's look-ahead: below that the instance is refused, naming the pose.
+MIN_MARGIN = 0.02
+_ROOM_SLACK = 0.001
 # The planner drives each robot's path at one constant speed in [v_min, v_max] (backwards at
 # most v_reverse_max), turning on the spot only at its start and goal; db-CBS's unicycles may
 # also stop and change speed anywhere (v in [-0.5, 0.5]). A tenth of v_max keeps the curvature
@@ -53,8 +58,9 @@ V_MIN_FRACTION = 0.1
 MODEL = "diff-drive"
 
 
-def import_dbcbs(path: str | Path, *, margin: float = DEFAULT_MARGIN):
-    """The scenario document of a db-CBS instance and the assumptions made (comment lines)."""
+def import_dbcbs(path: str | Path, *, margin: float | None = None):
+    """The scenario document of a db-CBS instance and the assumptions made (comment lines).
+    `margin` None: DEFAULT_MARGIN, or less where the instance's poses leave less room."""
     path = Path(path)
     file = str(path)
     data = read_yaml(path)
@@ -69,6 +75,14 @@ def import_dbcbs(path: str | Path, *, margin: float = DEFAULT_MARGIN):
                  for i, ob in enumerate(items(file, "environment.obstacles", env.get("obstacles")))]
 
     robots, used = _robots(file, data)
+    radius_of = {k: TYPES[kind].radius for kind, ks in used.items() for k in ks}
+    reduced = None
+    if margin is None:
+        margin = DEFAULT_MARGIN
+        room, why = _room(robots, radius_of, obstacles, low, high)
+        fitted = math.floor((room - _ROOM_SLACK) * 1000.0 + 1e-6) / 1000.0   # whole mm
+        if MIN_MARGIN <= fitted < DEFAULT_MARGIN:
+            margin, reduced = fitted, why
 
     def params(t: RobotType) -> dict:
         radius = math.ceil(t.radius * 1e6) / 1e6   # rounded up: the disk still contains the box
@@ -103,7 +117,39 @@ def import_dbcbs(path: str | Path, *, margin: float = DEFAULT_MARGIN):
             f"v_reverse_max = {t.v_max:g} m/s), v_min = {V_MIN_FRACTION * t.v_max:g} m/s "
             f"(this planner drives each path at a constant speed; db-CBS may also stop and "
             f"change speed on the way), v_pref = v_max (db-CBS minimises time).")
+    if reduced is not None:
+        header.append(f"The safety margin is {margin:g} m, not the default {DEFAULT_MARGIN:g} m: "
+                      f"{reduced} (--margin sets it; the trackers' tube is narrower with it).")
     return doc, header
+
+
+def _room(robots: list[dict], radius_of: dict[int, float], obstacles: list[dict], low, high
+          ) -> tuple[float, str]:
+    """The largest margin the instance's poses allow (each pose's distance to the boxes and the
+    walls less its body, half of each pair of starts' or goals' distance less their bodies),
+    and what sets it."""
+    best, why = math.inf, ""
+    for k, r in enumerate(robots):
+        for end in ("start", "goal"):
+            x, y = r[end][:2]
+            gaps = [(x - low[0], "the wall xmin"), (high[0] - x, "the wall xmax"),
+                    (y - low[1], "the wall ymin"), (high[1] - y, "the wall ymax")]
+            for j, ob in enumerate(obstacles):
+                (x0, y0), _, (x1, y1), _ = ob["polygon"]
+                dx, dy = max(x0 - x, 0.0, x - x1), max(y0 - y, 0.0, y - y1)
+                gaps.append((math.hypot(dx, dy), f"obstacles[{j}]"))
+            gap, what = min(gaps)
+            if gap - radius_of[k] < best:
+                best = gap - radius_of[k]
+                why = f"r{k}'s {end} lies {best:.3f} m beyond its body from {what}"
+            for m in range(k + 1, len(robots)):
+                d = math.hypot(robots[m][end][0] - x, robots[m][end][1] - y)
+                room = 0.5 * (d - radius_of[k] - radius_of[m])
+                if room < best:
+                    best = room
+                    why = (f"the {end}s of r{k} and r{m} leave {room:.3f} m each beyond their "
+                           "bodies")
+    return best, why
 
 
 
