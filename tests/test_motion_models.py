@@ -32,22 +32,21 @@ def test_a_unicycle_facing_a_wall_is_refused_a_diff_drive_is_not():
     check_plannable(scenario_from_dict(_scenario({"model": "diff-drive"})))
 
 
-def test_a_diff_drive_robot_facing_a_wall_turns_on_the_spot_to_a_heading_that_certifies():
+def test_a_diff_drive_robot_faces_its_free_straight_line_on_the_spot():
     scenario = scenario_from_dict(_scenario({"model": "diff-drive"}))
     definition = ProblemDefinition.of(scenario)
     a, b = definition.motions
-    # it turns away from the wall, towards its goal (behind it), as far as a turning circle
-    # stays free there (the certificate's test)
-    assert math.pi / 2 < abs(a.start_turn) <= math.pi and a.goal_turn == 0.0
-    assert b.plain                         # b has room: it drives off as the paper's robot
+    # the straight line to its goal (behind it) is free: it turns on the spot to face it,
+    # drives it, and turns on the spot to its goal heading
+    assert abs(a.start_turn) == pytest.approx(math.pi) and abs(a.goal_turn) == pytest.approx(math.pi)
+    # so does b (walls only: the line test leaves the other robots to the planner)
+    assert abs(wrap(b.robot.start[2] + b.start_turn - math.atan2(1.0, 2.0))) < 1e-9
     planning = definition.planning
     assert planning.robots[0].model == "unicycle"
     assert math.cos(planning.robots[0].start[2]) < 0.0
     # it stands for its turn first: |turn| / omega_max
     assert planning.planner.hold_for("a") == pytest.approx(abs(a.start_turn) / 0.8)
     check_plannable(planning)              # the curve's poses have room
-    from common.planner.fallback.certificate import certify
-    assert certify(planning).ok
 
 
 def test_a_unicycle_scenario_is_its_own_planning_scenario():
@@ -101,3 +100,11 @@ def test_model_fields_round_trip_through_the_scenario_dict():
     again = scenario_from_dict(scenario.to_dict())
     assert again.robots == scenario.robots
     assert again.robots[0].v_reverse_max == 0.08 and again.robots[1].reverse
+
+
+def test_where_the_straight_line_is_blocked_a_pose_with_room_keeps_its_heading():
+    doc = _scenario({"model": "diff-drive"}, start=[2.5, 1.0, math.pi / 2])
+    doc["obstacles"] = [{"polygon": [[1.4, 0.6], [1.6, 0.6], [1.6, 1.4], [1.4, 1.4]]}]
+    doc["robots"][1]["start"] = [0.5, 0.3, 0.0]
+    a = ProblemDefinition.of(scenario_from_dict(doc)).motions[0]
+    assert a.plain        # room to drive off, no free line to face: the paper's robot

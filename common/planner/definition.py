@@ -7,10 +7,13 @@ robot of another model (common.world.motion) is planned as such a unicycle, its 
 robot*, and its plan says what the robot does around that curve:
 
 * a `diff-drive` robot may turn on the spot at its start and at its goal, so its curve need
-  not leave along the start's heading nor arrive along the goal's. Where the pose's own heading
-  has room to drive off (the turning-room test of common.world.feasibility), the curve keeps it
-  (turning while driving costs no more time than turning on the spot first, and moves the
-  robot); where it has none, the curve leaves along the heading with room (and a free
+  not leave along the start's heading nor arrive along the goal's. Where the straight line from
+  start to goal keeps rho, the robot faces it on the spot at both ends: the curve can then be
+  that line at the robot's top speed, where a curve that keeps the poses' headings bends, and a
+  constant-speed curve is as slow over its whole length as its tightest bend allows (measured
+  on the diff-drive family: docs/benchmarks.md, section 11). Elsewhere, where the pose's own
+  heading has room to drive off (the turning-room test of common.world.feasibility), the curve
+  keeps it; where it has none, the curve leaves along the heading with room (and a free
   turning circle at v_min, where one has: the certificate's test) that points most towards
   the other pose (a turn on the spot needs no room, a turn while driving does). The goal the
   same way, backwards in time.
@@ -218,12 +221,27 @@ def _circle_free(robot: Robot, pose, heading: float, clearance) -> bool:
     return bool(np.any(clearance(np.array(list(centres.values()))) >= need))
 
 
-def _end_heading(robot: Robot, pose, outward: float, free, other, toward: float, clearance):
+def _straight_is_free(robot: Robot, clearance) -> bool:
+    """Whether the straight line from start to goal keeps rho plus 5 mm (samples a quarter of
+    rho apart, each clear by half the gap more)."""
+    a, b = np.asarray(robot.start[:2], float), np.asarray(robot.goal[:2], float)
+    gap = 0.25 * robot.safety_radius
+    n = max(2, int(np.ceil(np.hypot(*(b - a)) / gap)) + 1)
+    points = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+    spacing = float(np.hypot(*(b - a))) / (n - 1)
+    return bool(np.all(clearance(points) - 0.5 * spacing >= robot.safety_radius + 0.005))
+
+
+def _end_heading(robot: Robot, pose, outward: float, free, other, toward: float, clearance,
+                 face: bool = False):
     """The tangent heading (pointing away from the pose: the start's way out, the goal's way
-    in reversed) a curve uses at one end, as (heading, turn on the spot from `outward`): the
+    in reversed) a curve uses at one end, as (heading, turn on the spot from `outward`):
+    `toward` itself if `face` (the straight line is free) and it has room, else the
     pose's `outward` heading where it has room to drive off, else the heading with room (and
     a free turning circle, where one has) that points most towards `toward` (the other
     pose's bearing), reached by the shorter turn."""
+    if face and _has_room(robot, pose, toward, free, other):
+        return toward, wrap(toward - outward)
     if _has_room(robot, pose, outward, free, other):
         return outward, 0.0
     model = model_of(robot)
@@ -259,14 +277,18 @@ def choose_motion(robot: Robot, free, clearance) -> RobotMotion:
     bearing = math.atan2(gy - sy, gx - sx)
     distance = math.hypot(gx - sx, gy - sy)
     options = []
+    # where the straight line to the goal is free, the fastest path is that line: the robot
+    # faces it on the spot (a constant-speed curve that bends away and back would be slower
+    # over its whole length, at the lower speed its bends allow)
+    face = _straight_is_free(robot, clearance)
     for direction in model.directions:
         flip = math.pi if direction == REVERSE else 0.0
         # the curve's tangent at the start points away from it; at the goal, read backwards
         # in time, the way out of the goal is the tangent reversed
         hs, ts = _end_heading(robot, robot.start, wrap(sh + flip), free, robot.goal, bearing,
-                              clearance)
+                              clearance, face)
         hg_out, tg = _end_heading(robot, robot.goal, wrap(gh + flip + math.pi), free,
-                                  robot.start, wrap(bearing + math.pi), clearance)
+                                  robot.start, wrap(bearing + math.pi), clearance, face)
         start_turn = ts
         goal_turn = -tg   # the robot arrives on heading hg_out - pi - flip, then turns to gh
         cost = (model.turn_time(start_turn) + model.turn_time(goal_turn)
