@@ -277,6 +277,10 @@ def test_magnitudes_no_robot_has_are_refused(capsys, tmp_path, edit, words):
     ("degree", 40, ("robots[0].degree", "the limit is 10")),
     ("speed", 1e9, ("robots[0].speed", "m/s")),
     ("departure", -1.0, ("robots[0].departure", ">= 0")),
+    # a bare number where a list belongs (the fuzzer found len() of a 0-d array, exit 5)
+    ("weights", 0, ("robots[0]", "inconsistent")),
+    ("knots", 0.5, ("robots[0]", "inconsistent")),
+    ("control_points", 1, ("robots[0]", "inconsistent")),
 ])
 def test_plan_fields_are_checked_for_range_and_type(capsys, tmp_path, plan, field, value, words):
     plan = json.loads(json.dumps(plan))

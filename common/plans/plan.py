@@ -249,7 +249,7 @@ def check_plan(data: Any, path: str = "<plan>") -> dict:
                 raise PlanError(f"{where}.departure: must be a finite number >= 0 (seconds): "
                                 f"{exc}") from None
         check_entry_motions(where, r)
-        n = len(weights)
+        n = len(weights) if weights.ndim == 1 else -1   # a bare number has no length
         if (weights.ndim != 1 or points.shape != (n, 2) or knots.shape != (n + degree + 1,)
                 or degree >= n or not np.all(np.isfinite(points))
                 or not np.all(np.isfinite(knots)) or not np.all(np.isfinite(weights))
