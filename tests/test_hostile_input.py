@@ -13,7 +13,7 @@ import pytest
 
 from benchmarks.fuzz import Faces
 from common.importers.pgm import write_pgm
-from common.world.scenario import builtin_path
+from common.world.scenario import builtin_path, scenario_from_dict
 from coordinator.cli import EXIT_VALIDATE_INTERNAL, main
 from helpers import plan_with_motions, reference_plan
 
@@ -427,3 +427,18 @@ def test_a_map_image_of_400_digit_size_is_refused(capsys, tmp_path):
     refused_here(capsys, ["import", "rosmap", str(tmp_path / "huge.yaml"), "--robots",
                           str(tmp_path / "team.toml"), "-o", str(tmp_path / "h.toml")],
                  "huge.pgm", "2e400", "the limit is")
+
+
+def test_a_map_of_huge_cells_against_a_small_rho_checks_on_a_bounded_lattice():
+    # found by the fuzzer: 30 m cells and rho 0.1075 m asked the turning-room check for a
+    # clearance lattice of 100 million points (762 MiB in one array, an out-of-memory crash)
+    from common.world import feasibility
+    rows = ["." * 32] * 8 + ["." * 14 + "####" + "." * 14] * 4 + ["." * 32] * 8
+    scenario = scenario_from_dict({
+        "workspace": {"xmin": -480, "ymin": -300, "xmax": 480, "ymax": 300},
+        "obstacles": [{"grid": {"origin": [-480, -300], "resolution": 30, "rows": rows}}],
+        "robots": [{"id": "a", "start": [-300, -150, 0], "goal": [300, 150, 0]},
+                   {"id": "b", "start": [-300, 150, 0], "goal": [300, -150, 0]}]})
+    space = feasibility._GridFreeSpace(scenario, 0.1075)
+    assert space.labels.size <= 1.01 * feasibility._LATTICE_MAX
+    feasibility.check_plannable(scenario)   # a necessary-condition test: it may only lean to room

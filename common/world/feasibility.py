@@ -33,6 +33,7 @@ _ARC_POINTS = 64
 _RADII = np.linspace(0.2, 1.9, 10)  # exit-disk radii, in turning radii (below 2 R)
 _BEARING_SLACK = 0.02               # rad added to each side of the exit arc: refuse only surely
 _QUAD_SEGS = 16
+_LATTICE_MAX = 4_000_000            # corner points of a grid's refined clearance lattice
 
 
 class Unplannable(ValueError):
@@ -106,6 +107,11 @@ class _GridFreeSpace:
         # rho - step / sqrt(2) should keep most of rho)
         res = self.field.occupancy.resolution
         refine = max(1, math.ceil(2.0 * res / (math.sqrt(2.0) * rho)))
+        # ... but never to more lattice points than _LATTICE_MAX (cells of tens of metres
+        # against a rho of centimetres): a coarser lattice's threshold keeps less of rho, so
+        # the test leans further towards room, as it may
+        cells = self.field.occupancy.cells.size
+        refine = max(1, min(refine, math.isqrt(max(1, _LATTICE_MAX // max(cells, 1)))))
         xs, ys, values = self.field.corner_clearance(refine)
         self.x0, self.y0, self.h = xs[0], ys[0], res / refine
         open_ = values >= rho - self.h / math.sqrt(2.0)
