@@ -27,6 +27,7 @@ import numpy as np
 from common.bounds.dubins import shortest
 from common.bounds.free_path import free_path_bound
 from common.plans.motions import finish_time
+from common.world.obstacle_field import segment_keeps
 from common.world.motion import model_of
 
 SPEED_TOLERANCE = 1e-4   # the bound is at most this fraction below the model's true minimum
@@ -99,14 +100,9 @@ def robot_bounds(scenario, geometry=None) -> list[RobotBound]:
 def _straight_is_clear(geometry, robot) -> bool:
     """Whether the straight line from start to goal keeps clearance rho (then no free path is
     shorter than it, and the Dubins bound is already at least as long): samples a quarter of a
-    grid step apart, each clear by more than half the gap."""
-    a, b = np.asarray(robot.start[:2], float), np.asarray(robot.goal[:2], float)
-    gap = _CLEAR_SAMPLES * geometry.grid_step
-    n = max(2, int(np.ceil(np.hypot(*(b - a)) / gap)) + 1)
-    points = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
-    spacing = np.hypot(*(b - a)) / (n - 1)
-    clearance = geometry.field.clearance(points[None])[0]
-    return bool(np.all(clearance - 0.5 * spacing >= robot.safety_radius))
+    grid step apart."""
+    return segment_keeps(lambda p: geometry.field.clearance(p[None])[0], robot.start,
+                         robot.goal, robot.safety_radius, _CLEAR_SAMPLES * geometry.grid_step)
 
 
 def plan_gap(plan: dict, scenario, geometry=None) -> dict:

@@ -39,7 +39,7 @@ import numpy as np
 
 from common.planner.fallback import certificate as cert
 from common.world import feasibility
-from common.world.obstacle_field import ObstacleField
+from common.world.obstacle_field import ObstacleField, segment_keeps
 from common.world.model import Robot, Scenario
 from common.world.motion import FORWARD, REVERSE, model_of, wrap
 
@@ -133,15 +133,12 @@ class ProblemDefinition:
             return cls(scenario, tuple(RobotMotion(r) for r in scenario.robots))
         spaces: dict = {}
         field = ObstacleField.of(scenario)
-        kind = (feasibility._GridFreeSpace if scenario.grid is not None
-                else feasibility._FreeSpace)
         motions = []
         for r in scenario.robots:
             if not model_of(r).turns_in_place:
                 motions.append(RobotMotion(r))
                 continue
-            free = spaces.get(r.safety_radius) or spaces.setdefault(
-                r.safety_radius, kind(scenario, r.safety_radius))
+            free = feasibility.free_space(scenario, r.safety_radius, spaces)
             motions.append(choose_motion(r, free, field.clearance))
         return cls(scenario, tuple(motions))
 
@@ -223,13 +220,9 @@ def _circle_free(robot: Robot, pose, heading: float, clearance) -> bool:
 
 def _straight_is_free(robot: Robot, clearance) -> bool:
     """Whether the straight line from start to goal keeps rho plus 5 mm (samples a quarter of
-    rho apart, each clear by half the gap more)."""
-    a, b = np.asarray(robot.start[:2], float), np.asarray(robot.goal[:2], float)
-    gap = 0.25 * robot.safety_radius
-    n = max(2, int(np.ceil(np.hypot(*(b - a)) / gap)) + 1)
-    points = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
-    spacing = float(np.hypot(*(b - a))) / (n - 1)
-    return bool(np.all(clearance(points) - 0.5 * spacing >= robot.safety_radius + 0.005))
+    rho apart)."""
+    return segment_keeps(clearance, robot.start, robot.goal, robot.safety_radius + 0.005,
+                         0.25 * robot.safety_radius)
 
 
 def _end_heading(robot: Robot, pose, outward: float, free, other, toward: float, clearance,

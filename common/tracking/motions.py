@@ -15,6 +15,7 @@ import math
 from typing import Sequence
 
 from common.plans.motions import EntryMotions, checked_motions
+from common.world.motion import wrap
 from common.tracking.disturbances import DisturbanceContext
 from common.tracking.margins import turn_allowance
 from common.tracking.path import SampledPath
@@ -44,10 +45,6 @@ def turn_rate(remaining: float, last_w: float, omega_max: float, alpha_max: floa
     if alpha_max is not None:
         w = min(max(w, last_w - alpha_max * dt), last_w + alpha_max * dt)
     return w
-
-
-def _wrap(angle: float) -> float:
-    return math.atan2(math.sin(angle), math.cos(angle))
 
 
 class DiffDriveTracker(PathTracker):
@@ -86,7 +83,7 @@ class DiffDriveTracker(PathTracker):
     def _drive_heading(self, end: int) -> float:
         """The robot's own heading along its drive at the path's start (0) or end (-1)."""
         tangent = self.path.start_heading if end == 0 else self._end_heading()
-        return _wrap(tangent + (math.pi if self.motions.reverse else 0.0))
+        return wrap(tangent + (math.pi if self.motions.reverse else 0.0))
 
     def _end_heading(self) -> float:
         p = self.path.points
@@ -96,7 +93,7 @@ class DiffDriveTracker(PathTracker):
         """Turn by `angle` as planned, corrected to end exactly on `target` (the heading the
         robot has may differ a little from the one the plan assumed)."""
         psi = float(self.model.pose[2])
-        self._turn_angle = angle + _wrap(target - (psi + angle))
+        self._turn_angle = angle + wrap(target - (psi + angle))
         self._turned = 0.0
         self._last_psi = psi
 
@@ -186,7 +183,7 @@ class DiffDriveTracker(PathTracker):
         self.last_command = (t, 0.0, w)
         self.model.apply(0.0, w, dt, du)
         psi = float(self.model.pose[2])
-        self._turned += _wrap(psi - self._last_psi)
+        self._turned += wrap(psi - self._last_psi)
         self._last_psi = psi
         return self.model.pose
 

@@ -162,13 +162,20 @@ def _blocked_within(robot: Robot, pose, heading: float, free: _FreeSpace,
     return None
 
 
+def free_space(scenario: Scenario, rho: float, spaces: dict) -> "_FreeSpace | _GridFreeSpace":
+    """Where the centre of a robot of safety radius rho may be, one per rho in `spaces`."""
+    if rho not in spaces:
+        kind = _GridFreeSpace if scenario.grid is not None else _FreeSpace
+        spaces[rho] = kind(scenario, rho)
+    return spaces[rho]
+
+
 def check_plannable(scenario: Scenario) -> None:
     """Raise `Unplannable` for the first robot that no plan can move (module docstring)."""
     spaces: dict[float, _FreeSpace | _GridFreeSpace] = {}
-    kind = _GridFreeSpace if scenario.grid is not None else _FreeSpace
     for i, robot in enumerate(scenario.robots):
         rho = robot.safety_radius
-        free = spaces.get(rho) or spaces.setdefault(rho, kind(scenario, rho))
+        free = free_space(scenario, rho, spaces)
         R = robot.v_min / robot.omega_max
         # a robot that turns on the spot leaves (reaches) a pose along any heading
         ends = () if model_of(robot).turns_in_place else (

@@ -281,3 +281,16 @@ class ObstacleField:
         v01, v11 = grid[ix, iy + 1], grid[ix + 1, iy + 1]
         approx = ((1 - ax) * ((1 - ay) * v00 + ay * v01) + ax * ((1 - ay) * v10 + ay * v11))
         return approx, known
+
+
+def segment_keeps(clearance, a, b, need: float, gap: float) -> bool:
+    """Whether the segment from a to b keeps clearance `need` everywhere: samples at most `gap`
+    apart, each clear by half their spacing more (clearance is 1-Lipschitz). `clearance`:
+    points (M, 2) -> (M,), e.g. ObstacleField.clearance."""
+    a, b = np.asarray(a[:2], float), np.asarray(b[:2], float)
+    length = float(np.hypot(*(b - a)))
+    n = max(2, int(np.ceil(length / gap)) + 1)
+    points = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+    spacing = length / (n - 1)
+    return bool(np.all(clearance(points) - 0.5 * spacing >= need))
+

@@ -262,11 +262,14 @@ def _workspace(file: str, value: Any) -> Workspace:
 def _robot_defaults(file: str, value: Any) -> dict[str, Any]:
     table = doc.table(file, "robot_defaults", value,
                       (*ROBOT_DEFAULT_FIELDS, *ROBOT_OPTIONAL_FIELDS, *ROBOT_MODEL_FIELDS))
-    return {
-        key: _model_field(file, f"robot_defaults.{key}", key, v) if key in ROBOT_MODEL_FIELDS
-        else doc.read(file, f"robot_defaults.{key}", v, _ROBOT_SPECS[key])
-        for key, v in table.items()
-    }
+    return {key: _robot_field(file, f"robot_defaults.{key}", key, v) for key, v in table.items()}
+
+
+def _robot_field(file: str, field: str, key: str, value: Any) -> Any:
+    """One robot field, as given in [robot_defaults] or on a robot."""
+    if key in ROBOT_MODEL_FIELDS:
+        return _model_field(file, field, key, value)
+    return doc.read(file, field, value, _ROBOT_SPECS[key])
 
 
 def _model_field(file: str, field: str, key: str, value: Any) -> Any:
@@ -359,16 +362,10 @@ def _robot(file: str, i: int, value: Any, defaults: dict[str, float]) -> Robot:
         else:
             params[key] = next(f.default for f in fields(Robot) if f.name == key)
             source[key] = f"{where}.{key}"
-    for key in ROBOT_OPTIONAL_FIELDS:   # absent: None (no limit)
+    # absent: the Robot's default (no limit, the paper's model)
+    for key in (*ROBOT_OPTIONAL_FIELDS, *ROBOT_MODEL_FIELDS):
         if key in table:
-            params[key] = doc.read(file, f"{where}.{key}", table[key], _ROBOT_SPECS[key])
-            source[key] = f"{where}.{key}"
-        elif key in defaults:
-            params[key] = defaults[key]
-            source[key] = f"robot_defaults.{key}"
-    for key in ROBOT_MODEL_FIELDS:
-        if key in table:
-            params[key] = _model_field(file, f"{where}.{key}", key, table[key])
+            params[key] = _robot_field(file, f"{where}.{key}", key, table[key])
             source[key] = f"{where}.{key}"
         elif key in defaults:
             params[key] = defaults[key]
