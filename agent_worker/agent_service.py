@@ -16,6 +16,7 @@ import time
 from dataclasses import replace
 
 from common import compiled
+from common.planner import threads
 from common.planner.agent import AgentCore
 from common.planner.warmup import CompiledUnavailable, warm
 from common.curves.encoding import Curve
@@ -45,6 +46,7 @@ class AgentService(Worker):
         self.robot_ids: tuple[str, ...] = ()
         self.cache: dict[int, dict[int, Curve]] = {}   # robot -> version -> curve
         self.candidates: dict[int, Curve] = {}          # request id -> candidate curve
+        self.published = False   # whether this agent published its curve since the last epoch
 
     def inbox_key(self) -> str:
         return P.agent_inbox(self.run, self.id)
@@ -77,6 +79,9 @@ class AgentService(Worker):
         if not 0 <= robot < len(scenario.robots):
             self.to_coordinator("error", reason=f"robot index {robot} out of range")
             return
+        # Under the ring one agent computes while the others wait: its population may take
+        # every core. Under the parallel schedule all agents compute at once: one thread each.
+        threads.use(None if scenario.planner.schedule == "ring" else 1)
         if self.core is not None and (self.core.robot, self.core.scenario) == (robot, scenario):
             # the coordinator re-sent it while this agent was loading, or a service's next
             # job plans the same robot of the same scenario (a new AgentService: what the
@@ -176,12 +181,17 @@ class AgentService(Worker):
             self._publish_own(msg["version"])
 
     def _on_epoch(self, msg: dict) -> None:
-        if self.core is not None:
+        # Every agent publishes its best once per epoch: an accepted candidate went out with
+        # its decision, the others re-publish their latest here (publishing every curve
+        # twice cost scenario1-8 about 0.05 s of its 3 s over zenoh on two cores, 2026-12-22).
+        if self.core is not None and not self.published:
             versions = self.cache.get(self.core.robot)
             if versions:
                 self._publish_own(max(versions))
+        self.published = False
 
     def _publish_own(self, version: int) -> None:
+        self.published = True
         curve = self.cache[self.core.robot][version]
         self.send(P.shared(self.run, self.robot_ids[self.core.robot]), "shared",
                   robot=self.core.robot, version=version, curve=curve.to_wire())

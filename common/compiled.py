@@ -20,8 +20,10 @@ try:
     import numba
 except Exception as exc:  # ImportError, or a broken llvmlite
     _IMPORT_ERROR: Exception | None = exc
+    prange = range
 else:
     _IMPORT_ERROR = None
+    prange = numba.prange   # a parallel=True kernel's shared loop (range in a serial one)
 
 
 def njit(**options):

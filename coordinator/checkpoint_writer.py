@@ -1,14 +1,18 @@
 """Checkpoints written off the coordinator's critical path.
 
-The coordinator serialises its state after every epoch; a writer thread does the atomic write
-and its fsync (about 13 ms each on this project's CI machines, 21 times a run: 0.3 s of a ring
-run's wall time), so the next epoch does not wait for the disk. Only the newest pending
-checkpoint is written: an older one is never needed once a newer exists.
+After every epoch the coordinator captures its state (`checkpoint.capture`: references to
+immutable pieces, a few microseconds); a writer thread turns it into JSON and writes it: a
+file's atomic write and fsync (about 13 ms each on this project's CI machines, 21 times a run:
+0.3 s of a ring run's wall time), or the service store's transaction (about 4 ms with its
+JSON), so the next epoch waits for neither. Only the newest pending checkpoint is written: an
+older one is never needed once a newer exists, and a run resumed from either gives the same
+plan.
 """
 from __future__ import annotations
 
 import threading
 from pathlib import Path
+from typing import Callable
 
 from common.planner import checkpoint
 from common.planner.coevolution import Coevolution
@@ -16,20 +20,27 @@ from common.plans.plan import atomic_write_text, json_text
 
 
 class CheckpointWriter:
-    def __init__(self, path: Path):
-        self.path = Path(path)
-        self._pending: str | None = None
+    """`target`: a file (written atomically), or a function that stores a checkpoint document
+    (`checkpoint.to_dict`'s)."""
+
+    def __init__(self, target: Path | Callable[[dict], None]):
+        if callable(target):
+            self.path, self._store = None, target
+        else:
+            self.path = Path(target)
+            self._store = lambda doc: atomic_write_text(self.path, json_text(doc))
+        self._pending: checkpoint.State | None = None
         self._closed = False
-        self._error: OSError | None = None
+        self._error: Exception | None = None
         self._cond = threading.Condition()
         self._thread = threading.Thread(target=self._run, name="checkpoint-writer", daemon=True)
         self._thread.start()
 
     def save(self, coevo: Coevolution) -> None:
-        """Queue the state as it is now (serialised here, so later changes do not leak in)."""
-        text = json_text(checkpoint.to_dict(coevo))
+        """Queue the state as it is now (captured here, so later changes do not leak in)."""
+        state = checkpoint.capture(coevo)
         with self._cond:
-            self._pending = text
+            self._pending = state
             self._cond.notify()
 
     def close(self, timeout: float = 60.0) -> None:
@@ -39,7 +50,8 @@ class CheckpointWriter:
             self._cond.notify()
         self._thread.join(timeout)
         if self._thread.is_alive():
-            raise OSError(f"{self.path}: checkpoint still not written after {timeout:.0f} s")
+            raise OSError(f"{self.path or 'store'}: checkpoint still not written after "
+                          f"{timeout:.0f} s")
         if self._error is not None:
             raise self._error
 
@@ -61,9 +73,9 @@ class CheckpointWriter:
                     self._cond.wait(timeout=1.0)
                 if self._pending is None:
                     return                      # closed, nothing left to write
-                text, self._pending = self._pending, None
+                state, self._pending = self._pending, None
             try:
-                atomic_write_text(self.path, text)
-            except OSError as exc:
+                self._store(checkpoint.to_dict(state))
+            except Exception as exc:   # OSError from a file, sqlite3.Error from the store
                 if self._error is None:
                     self._error = exc

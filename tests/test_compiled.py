@@ -139,15 +139,16 @@ def test_warm_module_compiles_into_the_given_cache(tmp_path):
     assert "compiled evaluator ready" in done.stdout
     assert any((tmp_path / "cache").rglob("*.nbi"))   # numba's cache index files
     # An agent loads what it needs from that cache: its runs (epsilon and Deb epochs, an
-    # obstacle field) compile nothing more.
+    # obstacle field, on threads where this machine has them) compile nothing more.
     script = """
 import numpy as np
-from common.planner import kernels, temporal_kernels, warmup
+from common.planner import kernels, temporal_kernels, threads, warmup
 from common.planner.search import lshade_kernels, ranking
 from common.planner.agent import AgentCore
 from common.planner.messages import EvolveRequest, SharedCurve
 from common.world.scenario import load_scenario
 warmup.warm(route_seeds=False)
+threads.use()
 sc = load_scenario("scenario3")
 core = AgentCore(sc, 0)
 refs = [e.straight_reference() for e in core.geometry.encodings]

@@ -7,6 +7,7 @@ the running totals and the history are the whole state of a run. `to_dict` is wh
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 from common.world import limits
@@ -22,7 +23,29 @@ class CheckpointError(ValueError):
     pass
 
 
-def to_dict(coevo: Coevolution) -> dict:
+@dataclass(frozen=True)
+class State:
+    """What a checkpoint saves, as it was when captured (every piece immutable, or a copy)."""
+
+    scenario: Scenario
+    schedule: str
+    epoch: int
+    cost: float
+    violation: float
+    evaluations: int
+    shared: tuple[SharedCurve, ...]
+    history: tuple[dict, ...]
+
+
+def capture(coevo: Coevolution) -> State:
+    """The state to save, cheap enough for the coordinator's critical path: to_dict and its
+    JSON can follow on another thread."""
+    return State(coevo.scenario, coevo.schedule, coevo.epoch, coevo.cost, coevo.violation,
+                 coevo.evaluations, tuple(coevo.shared),
+                 tuple(dict(vars(h)) for h in coevo.history))
+
+
+def to_dict(coevo: Coevolution | State) -> dict:
     return {
         "format": CHECKPOINT_FORMAT,
         "scenario": coevo.scenario.to_dict(),
@@ -33,7 +56,7 @@ def to_dict(coevo: Coevolution) -> dict:
         "evaluations": coevo.evaluations,
         "shared": [{"robot": s.robot, "version": s.version, **s.curve.to_wire()}
                    for s in coevo.shared],
-        "history": [vars(h) for h in coevo.history],
+        "history": [dict(h) if isinstance(h, dict) else vars(h) for h in coevo.history],
     }
 
 

@@ -7,12 +7,14 @@ Results equal the numpy path's to rounding (tests/test_compiled.py): the basis s
 the nonzero columns in a fixed order instead of a matrix product, sums are sequential, and
 the temporal positions interpolate on the arc directly.
 
-Deterministic by construction: plain loops, no BLAS, no threads (no `parallel=True`) and no
-`fastmath`, so LLVM may not reorder or contract floating-point operations (on an FMA-capable
-x86-64 host the machine code of these kernels holds no fused multiply-add: checked with
-`inspect_asm`, 2026-12-16, numba 0.68.1); the result does not depend on the thread count or on
-which module loaded first. The arithmetic is +, -, *, /, sqrt and floor, which IEEE 754 rounds
-the same everywhere (hypot, from the C library, only for points outside the workspace).
+Deterministic by construction: plain loops, no BLAS and no `fastmath`, so LLVM may not
+reorder or contract floating-point operations (on an FMA-capable x86-64 host the machine code
+of these kernels holds no fused multiply-add: checked with `inspect_asm`, 2026-12-16, numba
+0.68.1). Threads appear only in the `*_threaded` drivers, which hand whole candidates to
+threads (common.planner.threads), each computed as the serial driver computes it. So the
+result does not depend on the thread count or on which module loaded first. The arithmetic is
++, -, *, /, sqrt and floor, which IEEE 754 rounds the same everywhere (hypot, from the C
+library, only for points outside the workspace).
 Compiled once per machine into numba's cache (`common._numba_cache` picks the folder);
 `common.planner.warmup.warm()` fills it.
 """
@@ -22,7 +24,7 @@ import math
 
 import numpy as np
 
-from common.compiled import njit
+from common.compiled import njit, prange
 
 # h1 is also refined around local minima of the parametric speed below this fraction of its
 # mean: a near-cusp whose curvature spike is narrower than a sample gap (problem._REFINE_SLOW)
@@ -211,33 +213,83 @@ def own_terms(points, weights, first, band, params, fine_first, fine_band, refin
     """
     pop, n_control = weights.shape
     n = band.shape[0]
-    xs = np.empty((pop, n))
-    ys = np.empty((pop, n))
-    arc = np.empty((pop, n))
-    h0 = np.zeros(pop)
-    h1 = np.zeros(pop)
+    xs, ys, arc = np.empty((pop, n)), np.empty((pop, n)), np.empty((pop, n))
+    h0, h1 = np.zeros(pop), np.zeros(pop)
+    # (a call of more than 30 arguments compiles to *args, which numba cannot inline)
+    field = (ws, grid, origin, step, grid_error, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes,
+             cells, cell_origin, cell_size)
+    out = (xs, ys, arc, h0, h1)
     hom = np.empty((n_control, 3))
-    speed = np.empty(n)
-    cross = np.empty(n)
-    kappa = np.empty(n)
-    tx = np.empty(n)
-    ty = np.empty(n)
+    speed, cross, kappa, tx, ty = (np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+                                   np.empty(n))
     for p in range(pop):
-        for i in range(n_control):
-            w = weights[p, i]
-            hom[i, 0] = points[p, i, 0] * w
-            hom[i, 1] = points[p, i, 1] * w
-            hom[i, 2] = w
-        total = _sample(first, band, hom, params, xs[p], ys[p], arc[p], speed, cross, tx, ty)
-        h0[p] = _clearance_term(xs[p], ys[p], arc[p], base_needed, ws, grid, origin, step,
-                                grid_error, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes,
-                                cells, cell_origin, cell_size)
-        stationary = stationary_fraction * max(total / n, 1e-300)
-        h1[p] = (_curvature_term(fine_first, fine_band, hom, refine, refine_from, speed, cross,
-                                 kappa, total, stationary, kappa_max[p])
-                 + _turning_term(speed, tx, ty, arc[p], stationary, kappa_max[p]))
+        _own_one_inlined(p, points, weights, first, band, params, fine_first, fine_band, refine,
+                 refine_from, stationary_fraction, kappa_max, base_needed, field, out,
+                 (hom, speed, cross, kappa, tx, ty))
     return xs, ys, arc, h0, h1
 
+
+@njit(cache=True, parallel=True)
+def own_terms_threaded(points, weights, first, band, params, fine_first, fine_band, refine,
+                       refine_from, stationary_fraction, kappa_max, base_needed,
+                       ws, grid, origin, step, grid_error, a, b, ab, inv_ab2, abx_per_dy,
+                       offsets, boxes, cells, cell_origin, cell_size, chunks):
+    """`own_terms` with the candidates shared among numba's threads (common.planner.threads)
+    in `chunks` shares: each candidate is computed by one thread with its own scratch, by the
+    same body (`_own_one`), so the result is bit for bit `own_terms`' whatever the thread
+    count (tests/test_compiled.py)."""
+    pop, n_control = weights.shape
+    n = band.shape[0]
+    xs, ys, arc = np.empty((pop, n)), np.empty((pop, n)), np.empty((pop, n))
+    h0, h1 = np.zeros(pop), np.zeros(pop)
+    # (a call of more than 30 arguments compiles to *args, which numba cannot inline)
+    field = (ws, grid, origin, step, grid_error, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes,
+             cells, cell_origin, cell_size)
+    out = (xs, ys, arc, h0, h1)
+    # `chunks` shares: share c takes candidates c, c + chunks, ... with scratch of its own
+    # (numba hoists a loop-invariant allocation out of a prange loop, so scratch allocated
+    # inside it would be shared by the threads)
+    hom = np.empty((chunks, n_control, 3))
+    work = np.empty((chunks, 5, n))
+    for c in prange(chunks):
+        for p in range(c, pop, chunks):
+            _own_one(p, points, weights, first, band, params, fine_first, fine_band, refine,
+                     refine_from, stationary_fraction, kappa_max, base_needed, field, out,
+                     (hom[c], work[c, 0], work[c, 1], work[c, 2], work[c, 3], work[c, 4]))
+    return xs, ys, arc, h0, h1
+
+
+@njit(cache=True)
+def _own_one(p, points, weights, first, band, params, fine_first, fine_band, refine,
+             refine_from, stationary_fraction, kappa_max, base_needed, field, out, scratch):
+    """Candidate p of own_terms into row p of `out` = (xs, ys, arc, h0, h1); `field` the
+    obstacle field's arguments, `scratch` = (hom, speed, cross, kappa, tx, ty) its work
+    arrays. The threaded driver calls it compiled on its own: inlined into a prange loop,
+    numba 0.68.1 miscompiled it (h1 came out 0). The serial driver inlines its twin
+    `_own_one_inlined` (about 3 % faster); both do the same arithmetic in the same order."""
+    (ws, grid, origin, step, grid_error, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes, cells,
+     cell_origin, cell_size) = field
+    xs, ys, arc, h0, h1 = out
+    hom, speed, cross, kappa, tx, ty = scratch
+    n_control = weights.shape[1]
+    n = band.shape[0]
+    for i in range(n_control):
+        w = weights[p, i]
+        hom[i, 0] = points[p, i, 0] * w
+        hom[i, 1] = points[p, i, 1] * w
+        hom[i, 2] = w
+    total = _sample(first, band, hom, params, xs[p], ys[p], arc[p], speed, cross, tx, ty)
+    h0[p] = _clearance_term(xs[p], ys[p], arc[p], base_needed, ws, grid, origin, step,
+                            grid_error, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes,
+                            cells, cell_origin, cell_size)
+    stationary = stationary_fraction * max(total / n, 1e-300)
+    h1[p] = (_curvature_term(fine_first, fine_band, hom, refine, refine_from, speed, cross,
+                             kappa, total, stationary, kappa_max[p])
+             + _turning_term(speed, tx, ty, arc[p], stationary, kappa_max[p]))
+
+
+
+_own_one_inlined = njit(cache=True, inline="always")(_own_one.py_func)
 
 @njit(cache=True, inline="always")
 def _sample(first, band, hom, params, x, y, arc, speed, cross, tx, ty):

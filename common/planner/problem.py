@@ -16,7 +16,7 @@ import numpy as np
 
 from common.curves.encoding import Curve
 from common.curves.nurbs import _STATIONARY_FRACTION
-from common.planner import constraints, kernels, temporal_kernels
+from common.planner import constraints, kernels, temporal_kernels, threads
 from common.planner.constraints import clearance_needed, separation_needed, violation
 from common.planner.scenario_geometry import REFINE as _REFINE
 from common.planner.scenario_geometry import ScenarioGeometry
@@ -138,10 +138,11 @@ class RobotProblem:
             x, self.reference.control_points, enc.free_slice.start, enc.n_free, enc.departs)
         kappa_max = (1.0 - cfg.curvature_margin) * robot.omega_max / speed
         pb = geo.path_basis(self.index)
-        xs, ys, arc, h0, h1 = kernels.own_terms(
-            points, weights, *pb.band, pb.basis.params, *pb.fine_band, _REFINE,
-            _REFINE_FROM, _STATIONARY_FRACTION, kappa_max,
-            clearance_needed(robot.safety_radius, cfg), *geo.compiled_field)
+        args = (points, weights, *pb.band, pb.basis.params, *pb.fine_band, _REFINE,
+                _REFINE_FROM, _STATIONARY_FRACTION, kappa_max,
+                clearance_needed(robot.safety_radius, cfg), *geo.compiled_field)
+        xs, ys, arc, h0, h1 = (kernels.own_terms_threaded(*args, threads.count())
+                               if threads.threaded(len(x)) else kernels.own_terms(*args))
         length, travel_time, arrival, cost = kernels.timing_and_cost(
             arc, speed, departure, cfg.alpha1, cfg.alpha2, robot.v_pref)
         return PopulationSample(self, points, weights, speed, departure, xs, ys, arc, length,
@@ -163,9 +164,11 @@ class RobotProblem:
         needed = separation_needed(self.others_radius, self.robot.safety_radius,
                                    s.speed[:, None], self.others_speed, cfg,       # (P, J)
                                    self.robot.a_max, self.others_a_max)
-        return temporal_kernels.temporal_pairs(
-            s.xs, s.ys, s.arc, s.speed, s.departure, arrival, self.others_x, self.others_y,
-            needed, self.others_reach, dt, horizon, _COARSE, _COARSE * _TOP)
+        args = (s.xs, s.ys, s.arc, s.speed, s.departure, arrival, self.others_x, self.others_y,
+                needed, self.others_reach, dt, horizon, _COARSE, _COARSE * _TOP)
+        if threads.threaded(len(s.speed)):
+            return temporal_kernels.temporal_pairs_threaded(*args, threads.count())
+        return temporal_kernels.temporal_pairs(*args)
 
     def extend_others(self, steps: int) -> None:
         """self.others_x / others_y (J, >= steps): the other robots' positions at

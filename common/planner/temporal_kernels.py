@@ -1,13 +1,13 @@
 """Compiled temporal separation (h2): what `RobotProblem.evaluate` computes for every
 candidate against every other robot, with the same determinism as common.planner.kernels
-(plain loops, no BLAS, no threads, no fastmath)."""
+(plain loops, no BLAS, no fastmath; the threaded variant shares whole candidates among threads)."""
 from __future__ import annotations
 
 import math
 
 import numpy as np
 
-from common.compiled import njit
+from common.compiled import njit, prange
 
 
 @njit(cache=True)
@@ -22,24 +22,52 @@ def temporal_pairs(xs, ys, arc, speed, departure, arrival, others_x, others_y, n
     `top` instants, inside an unsafe one windows of `coarse` instants, inside an unsafe one
     each instant. So the sum is the full one, in the order of the instants.
     """
-    pop, n = xs.shape
-    nj = others_x.shape[0]
-    out = np.zeros((pop, nj))
-    for p in range(pop):
-        v = speed[p]
-        steps = int(math.ceil(max(arrival[p], horizon) / dt)) + 1
-        px, py = _positions(xs[p], ys[p], arc[p], v, departure[p], dt, steps)
-        rate = 1.0
-        for s in range(n - 1):
-            dx, dy = xs[p, s + 1] - xs[p, s], ys[p, s + 1] - ys[p, s]
-            r = math.sqrt(dx * dx + dy * dy) / max(arc[p, s + 1] - arc[p, s], 1e-300)
-            if r > rate:
-                rate = r
-        for j in range(nj):
-            out[p, j] = _pair_excess(px, py, others_x[j], others_y[j], needed[p, j],
-                                     v * rate + others_reach[j], dt, steps, coarse, top)
+    out = np.zeros((xs.shape[0], others_x.shape[0]))
+    for p in range(xs.shape[0]):
+        _pairs_one_inlined(p, xs, ys, arc, speed, departure, arrival, others_x, others_y,
+                           needed, others_reach, dt, horizon, coarse, top, out)
     return out
 
+
+@njit(cache=True, parallel=True)
+def temporal_pairs_threaded(xs, ys, arc, speed, departure, arrival, others_x, others_y, needed,
+                            others_reach, dt, horizon, coarse, top, chunks):
+    """`temporal_pairs` with the candidates shared among numba's threads
+    (common.planner.threads) in `chunks` shares: each row by one thread, through the same
+    compiled body (`_pairs_one`), bit for bit the serial one's."""
+    pop = xs.shape[0]
+    out = np.zeros((pop, others_x.shape[0]))
+    for c in prange(chunks):
+        for p in range(c, pop, chunks):
+            _pairs_one(p, xs, ys, arc, speed, departure, arrival, others_x, others_y, needed,
+                       others_reach, dt, horizon, coarse, top, out)
+    return out
+
+
+@njit(cache=True)
+def _pairs_one(p, xs, ys, arc, speed, departure, arrival, others_x, others_y, needed,
+               others_reach, dt, horizon, coarse, top, out):
+    """Row p of temporal_pairs into out[p] (not inlined into the threaded driver, and inlined
+    into the serial one as `_pairs_one_inlined`, as kernels._own_one)."""
+    n = xs.shape[1]
+    v = speed[p]
+    steps = int(math.ceil(max(arrival[p], horizon) / dt)) + 1
+    px, py = _positions(xs[p], ys[p], arc[p], v, departure[p], dt, steps)
+    rate = 1.0
+    for s in range(n - 1):
+        dx, dy = xs[p, s + 1] - xs[p, s], ys[p, s + 1] - ys[p, s]
+        r = math.sqrt(dx * dx + dy * dy) / max(arc[p, s + 1] - arc[p, s], 1e-300)
+        if r > rate:
+            rate = r
+    for j in range(others_x.shape[0]):
+        out[p, j] = _pair_excess(px, py, others_x[j], others_y[j], needed[p, j],
+                                 v * rate + others_reach[j], dt, steps, coarse, top)
+
+
+
+
+
+_pairs_one_inlined = njit(cache=True, inline="always")(_pairs_one.py_func)
 
 @njit(cache=True, inline="always")
 def _positions(x, y, arc, v, wait, dt, steps):

@@ -5,7 +5,7 @@ Each kernel is called once with the argument types the planner passes, on a smal
 scenario, so that later processes load it instead of compiling it. On a cold cache the work is
 split between this process (the evaluation kernels and the route fit) and one helper
 interpreter (the search: LSHADE-COP's generation steps, whose random draws are numba's slowest
-code to compile, and the seed plan), so that compiling takes about as long as the larger half
+code to compile, the seed plan, and the threaded evaluation kernels), so that compiling takes about as long as the larger half
 on two cores.
 """
 from __future__ import annotations
@@ -101,8 +101,29 @@ def _warm_evaluation(route_seeds: bool = True) -> None:
         geometry.guide(0)   # route_fit.route_objective
 
 
+def _warm_threaded() -> None:
+    """The threaded variants of the own-terms and h2 kernels, where this process could use
+    them (common.planner.threads), on a batch as large as the threaded path takes."""
+    from common.planner import threads
+    from common.planner.problem import RobotProblem
+    from common.planner.scenario_geometry import ScenarioGeometry
+    if threads.available() <= 1:
+        return
+    geometry = ScenarioGeometry(_warm_up_scenario())
+    ref0 = geometry.encodings[0].straight_reference()
+    problem = RobotProblem(geometry, 0, ref0, {1: geometry.encodings[1].straight_reference()})
+    x = np.tile(geometry.encodings[0].encode_at_reference(ref0), (threads._MIN_ROWS, 1))
+    before = threads.count()
+    threads.use(2)
+    try:
+        problem.evaluate(x)
+    finally:
+        threads.use(before)
+
+
 def _warm_search() -> None:
-    """LSHADE-COP's generation steps and the seed plan's conflict table."""
+    """LSHADE-COP's generation steps, the seed plan's conflict table and the threaded
+    evaluation kernels (the slowest to compile after the random draws)."""
     from common.planner.search.lshade import LshadeCop
     from common.planner.seeding.seed_plan import pair_conflicts, window_boxes
     opt = LshadeCop(np.zeros(2), np.ones(2), max_nfe=16, rng=np.random.default_rng(0),
@@ -112,6 +133,7 @@ def _warm_search() -> None:
         opt.tell(trial.sum(axis=1), np.zeros(len(trial)))
     a = np.zeros((2, 3))
     pair_conflicts(a, a, a, a, np.ones((2, 2)), window_boxes(a, a), window_boxes(a, a), 16)
+    _warm_threaded()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -19,6 +19,7 @@ from common.wire import service_protocol as S
 from common.wire.bus import Bus
 from common.wire.endpoint import Endpoint
 
+from ..checkpoint_writer import CheckpointWriter
 from .store import Job, Store
 from .warm_pool import WarmPool
 
@@ -71,22 +72,11 @@ class JobLog:
                                                               {"epoch": epoch}))
 
 
-class StoreCheckpoints:
-    """The CheckpointWriter interface over the store: each epoch's state is committed with
-    the job's progress, before the next epoch starts."""
-
-    def __init__(self, store: Store, job: str):
-        self.store, self.job = store, job
-
-    def save(self, coevo) -> None:
-        self.store.epoch_done(self.job, coevo.epoch, coevo.cost, coevo.violation,
-                              compact_json_text(checkpoint.to_dict(coevo)))
-
-    def close(self) -> None:
-        pass
-
-    def abandon(self) -> None:
-        pass
+def store_checkpoints(store: Store, job: str) -> CheckpointWriter:
+    """Each epoch's state committed to the store with the job's progress, by a writer thread
+    while the next epoch runs (a restart resumes from the newest committed one)."""
+    return CheckpointWriter(lambda doc: store.epoch_done(
+        job, doc["epoch"], doc["cost"], doc["violation"], compact_json_text(doc)))
 
 
 class LentTrackers:
@@ -195,7 +185,7 @@ class JobRunner:
                 result = run_pipeline(
                     lambda: plan_over_zenoh(pool, scenario, progress=self.log, events=events,
                                             coevo=coevo,
-                                            checkpoints=StoreCheckpoints(ctx.store, job.id)),
+                                            checkpoints=store_checkpoints(ctx.store, job.id)),
                     scenario, out, settings=track, started=started, progress=self.log,
                     trackers=trackers, planned_hook=pool.close, figures=False)
         if figures:
