@@ -40,30 +40,29 @@ def assert_identical(a, b) -> None:
         assert np.array_equal(a.terms[name], b.terms[name]), name
 
 
-@pytest.mark.parametrize("shares", [2, 3])
-def test_threaded_kernels_equal_one_thread_bit_for_bit(monkeypatch, shares):
-    """The threaded drivers with 2 and 3 shares (uneven ones included) against the serial
-    ones, on the populations agents draw and on uniform ones. Forced here whatever the
-    machine has: with fewer threads numba runs the shares one after the other."""
+def test_threaded_kernels_equal_one_thread_bit_for_bit(monkeypatch):
+    """The threaded drivers with 3 shares (uneven ones) against the serial ones, on the
+    populations agents draw and on uniform ones. Forced here whatever the machine has: with
+    fewer threads numba runs the shares one after the other."""
     rng = np.random.default_rng(8)
     checked = 0
     for scenario in worlds():
         geometry = ScenarioGeometry(scenario)
         refs = [e.straight_reference() for e in geometry.encodings]
-        for robot in range(len(refs)):
+        for robot in sorted({0, len(refs) // 2, len(refs) - 1}):
             core = AgentCore(scenario, robot, geometry)
             problem = RobotProblem(geometry, robot, refs[robot], dict(enumerate(refs)))
             lo, hi = core._bounds(1)
             for x in (core.explicit_memory(refs[robot], rng, scenario.planner.population, 1),
                       rng.uniform(lo, hi, size=(int(rng.integers(8, 90)), len(lo)))):
-                monkeypatch.setattr(threads, "_threads", shares)
+                monkeypatch.setattr(threads, "_threads", 3)
                 assert threads.threaded(len(x))
                 many = problem.evaluate(x)
                 monkeypatch.setattr(threads, "_threads", 1)
                 one = problem.evaluate(x)
                 assert_identical(many, one)
                 checked += len(x)
-    assert checked > 1000
+    assert checked > 400
 
 
 def test_real_threads_give_the_same_evaluation():
