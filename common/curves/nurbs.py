@@ -6,6 +6,8 @@ control points and weights, is then evaluated at S samples with a handful of mat
 """
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -88,12 +90,38 @@ def _derivative(knots: np.ndarray, p: int, lower: np.ndarray) -> np.ndarray:
     return a * lower[:, :n] - b * lower[:, 1:n + 1]
 
 
+_BASIS_CACHE: "OrderedDict[tuple, np.ndarray]" = OrderedDict()
+_BASIS_CACHE_SIZE = 16   # a team's robots share a knot vector and their dense samples
+_BASIS_LOCK = threading.Lock()   # the service plans jobs on threads
+
+
 def basis_matrices(knots: np.ndarray, degree: int, params: np.ndarray) -> np.ndarray:
-    """B-spline basis values and first two derivatives: array (3, S, Np)."""
+    """B-spline basis values and first two derivatives: array (3, S, Np), read-only.
+
+    The last few are kept: the dense check and its curvature bound ask for the same knots and
+    samples once per robot (scenario1-8's dense check asks 18 times for 4 distinct bases; it
+    took 87 ms computing each, 48 ms with them kept, 2026-12-22)."""
     knots = np.asarray(knots, dtype=float)
+    params = np.asarray(params, dtype=float)
+    key = (int(degree), knots.tobytes(), params.tobytes())
+    with _BASIS_LOCK:
+        cached = _BASIS_CACHE.get(key)
+        if cached is not None:
+            _BASIS_CACHE.move_to_end(key)
+            return cached
+    stacked = _basis_matrices(knots, degree, params)
+    stacked.flags.writeable = False
+    with _BASIS_LOCK:
+        _BASIS_CACHE[key] = stacked
+        while len(_BASIS_CACHE) > _BASIS_CACHE_SIZE:
+            _BASIS_CACHE.popitem(last=False)
+    return stacked
+
+
+def _basis_matrices(knots: np.ndarray, degree: int, params: np.ndarray) -> np.ndarray:
     lo, hi = valid_domain(knots, degree)
     # Half-open spans: the right end of the domain belongs to the last span.
-    u = np.clip(np.asarray(params, dtype=float), lo, np.nextafter(hi, lo))
+    u = np.clip(params, lo, np.nextafter(hi, lo))
     by_degree = _basis_by_degree(knots, degree, u)
     b0 = by_degree[degree]
     b1 = _derivative(knots, degree, by_degree[degree - 1]) if degree >= 1 else np.zeros_like(b0)
