@@ -27,4 +27,15 @@ def service_section(results: dict) -> str:
         table(["job", "submit to plan s", "its epochs s", "target"], rows),
         "",
         *[f"- {line}" for line in summary_lines(s)],
+        "",
+        "Where the ring's time goes (measured 2026-12-22 at commits 49bf387 to 797eff6, "
+        "scenario1-8 over zenoh on two cores, timestamps in the coordinator and the agents): "
+        "160 agent runs of about 18 ms each on one thread, and per turn about 0.3 ms from the "
+        "coordinator to the agent, 0.4 ms back, 0.1 ms decoding and 0.3 ms encoding in the agent, "
+        "0.8 ms in the coordinator (acceptance rule, decision, progress). An agent under the ring "
+        "now evaluates its population on every core it may use (common/planner/threads.py; the "
+        "plans are the same bits): alternating runs on the same machine gave 3.40 s and 3.34 s on "
+        "one thread, 2.68 s and 2.88 s on two (medians of 5). The checkpoint's JSON and the "
+        "store's transaction (about 4 ms an epoch) moved to a writer thread, and the dense check "
+        "at the end reuses its NURBS bases (87 ms to 48 ms).",
     ])
