@@ -442,7 +442,7 @@ def write_instances(folder: Path, quick: bool = False, log=None) -> list[dict]:
     """Draw every instance, write FOLDER/NAME.toml and FOLDER/manifest.json; the records."""
     from common.plans.plan import atomic_write_text
 
-    from .generality import to_toml
+    from .generality_families import to_toml
 
     folder.mkdir(parents=True, exist_ok=True)
     records = []

@@ -40,7 +40,7 @@ import numpy as np
 from common.world.scenario import ScenarioError, scenario_from_dict
 
 from common.planner.fallback.certificate import certify, turning_radius
-from .generality_families import DRAW, MODELS
+from .generality_families import DRAW, MODELS, to_toml
 
 __all__ = ["MODELS", "FAMILIES", "Instance", "instances", "draw", "NoCertifiedDraw", "to_toml",
            "write_instances", "gallery", "main"]
@@ -150,30 +150,6 @@ def draw(inst: Instance) -> tuple[dict, dict]:
     top = sorted(reasons.items(), key=lambda kv: -kv[1])[:3]
     raise NoCertifiedDraw(f"{inst.name}: no certified draw in {MAX_ATTEMPTS} attempts "
                           f"(most rejections: {dict(top)})")
-
-
-# --------------------------------------------------------------------------- TOML
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(float(v)) if isinstance(v, float) else str(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {type(v).__name__} as TOML")
-
-
-def to_toml(doc: dict, header: str = "") -> str:
-    lines = [f"# {line}" for line in header.splitlines()]
-    lines.append(f"name = {_toml_value(doc['name'])}")
-    lines += ["", "[workspace]"] + [f"{k} = {_toml_value(v)}" for k, v in doc["workspace"].items()]
-    for ob in doc.get("obstacles", []):
-        lines += ["", "[[obstacles]]", f"polygon = {_toml_value(ob['polygon'])}"]
-    for r in doc["robots"]:
-        lines += ["", "[[robots]]"] + [f"{k} = {_toml_value(v)}" for k, v in r.items()]
-    return "\n".join(lines) + "\n"
 
 
 def write_instances(folder: Path, quick: bool = False, log=None, draw_set: int = 0) -> list[dict]:

@@ -2,6 +2,7 @@
 models, room and pose helpers, one draw function per family (the families: benchmarks.generality)."""
 from __future__ import annotations
 
+import json
 import math
 from typing import Callable
 
@@ -284,3 +285,27 @@ def near_walls(rng, n: int, model: str, width: float, height: float, count: int)
 DRAW: dict[str, Callable] = {"swap-line": swap_line, "swap-circle": swap_circle,
                              "corridor": corridor, "boxes": boxes, "convex": convex,
                              "near-walls": near_walls}
+
+
+# --------------------------------------------------------------------------- TOML
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} as TOML")
+
+
+def to_toml(doc: dict, header: str = "") -> str:
+    lines = [f"# {line}" for line in header.splitlines()]
+    lines.append(f"name = {_toml_value(doc['name'])}")
+    lines += ["", "[workspace]"] + [f"{k} = {_toml_value(v)}" for k, v in doc["workspace"].items()]
+    for ob in doc.get("obstacles", []):
+        lines += ["", "[[obstacles]]", f"polygon = {_toml_value(ob['polygon'])}"]
+    for r in doc["robots"]:
+        lines += ["", "[[robots]]"] + [f"{k} = {_toml_value(v)}" for k, v in r.items()]
+    return "\n".join(lines) + "\n"

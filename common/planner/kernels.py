@@ -213,20 +213,19 @@ def own_terms(points, weights, first, band, params, fine_first, fine_band, refin
     """
     pop, n_control = weights.shape
     n = band.shape[0]
-    xs, ys, arc = np.empty((pop, n)), np.empty((pop, n)), np.empty((pop, n))
-    h0, h1 = np.zeros(pop), np.zeros(pop)
-    # (a call of more than 30 arguments compiles to *args, which numba cannot inline)
+    out = _own_outputs(pop, n)
+    # one argument for the field: a call of more than 30 arguments compiles to *args, which
+    # numba cannot inline
     field = (ws, grid, origin, step, grid_error, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes,
              cells, cell_origin, cell_size)
-    out = (xs, ys, arc, h0, h1)
     hom = np.empty((n_control, 3))
     speed, cross, kappa, tx, ty = (np.empty(n), np.empty(n), np.empty(n), np.empty(n),
                                    np.empty(n))
     for p in range(pop):
-        _own_one_inlined(p, points, weights, first, band, params, fine_first, fine_band, refine,
-                 refine_from, stationary_fraction, kappa_max, base_needed, field, out,
-                 (hom, speed, cross, kappa, tx, ty))
-    return xs, ys, arc, h0, h1
+        _own_one_inlined(p, points, weights, first, band, params, fine_first, fine_band,
+                         refine, refine_from, stationary_fraction, kappa_max, base_needed, field,
+                         out, (hom, speed, cross, kappa, tx, ty))
+    return out
 
 
 @njit(cache=True, parallel=True)
@@ -237,15 +236,14 @@ def own_terms_threaded(points, weights, first, band, params, fine_first, fine_ba
     """`own_terms` with the candidates shared among numba's threads (common.planner.threads)
     in `chunks` shares: each candidate is computed by one thread with its own scratch, by the
     same body (`_own_one`), so the result is bit for bit `own_terms`' whatever the thread
-    count (tests/test_compiled.py)."""
+    count (tests/test_threads.py)."""
     pop, n_control = weights.shape
     n = band.shape[0]
-    xs, ys, arc = np.empty((pop, n)), np.empty((pop, n)), np.empty((pop, n))
-    h0, h1 = np.zeros(pop), np.zeros(pop)
-    # (a call of more than 30 arguments compiles to *args, which numba cannot inline)
+    out = _own_outputs(pop, n)
+    # one argument for the field: a call of more than 30 arguments compiles to *args, which
+    # numba cannot inline
     field = (ws, grid, origin, step, grid_error, a, b, ab, inv_ab2, abx_per_dy, offsets, boxes,
              cells, cell_origin, cell_size)
-    out = (xs, ys, arc, h0, h1)
     # `chunks` shares: share c takes candidates c, c + chunks, ... with scratch of its own
     # (numba hoists a loop-invariant allocation out of a prange loop, so scratch allocated
     # inside it would be shared by the threads)
@@ -256,7 +254,14 @@ def own_terms_threaded(points, weights, first, band, params, fine_first, fine_ba
             _own_one(p, points, weights, first, band, params, fine_first, fine_band, refine,
                      refine_from, stationary_fraction, kappa_max, base_needed, field, out,
                      (hom[c], work[c, 0], work[c, 1], work[c, 2], work[c, 3], work[c, 4]))
-    return xs, ys, arc, h0, h1
+    return out
+
+
+@njit(cache=True, inline="always")
+def _own_outputs(pop, n):
+    """own_terms' results, to be filled: xs, ys, arc (P, S), h0, h1 (P,)."""
+    return (np.empty((pop, n)), np.empty((pop, n)), np.empty((pop, n)), np.zeros(pop),
+            np.zeros(pop))
 
 
 @njit(cache=True)
