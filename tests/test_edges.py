@@ -264,8 +264,10 @@ def test_a_path_that_doubles_back_is_not_reported_feasible(tmp_path):
         "goal = [1.3, 0.7, 0.4939413689195812]", "goal = [-1.3, -0.7, 0.4939413689195812]")
         + "\n[planner]\nturning_ends = false\nfallback = false\n")
     out = tmp_path / "o"
+    # (no extra epochs: what is judged is the verdict on a doubling-back plan, not the search
+    # for a better one)
     proc = mapp("run", str(path), "--transport", "inprocess", "--no-track", "--no-figures",
-                "--out", str(out), "--epochs", "1", "--evaluations", "100")
+                "--out", str(out), "--epochs", "1", "--evaluations", "100", "--extra-epochs", "0")
     assert proc.returncode == 3, proc.stderr
     assert "doubles back" in proc.stderr or "reversal" in proc.stderr
     plan = read_json(out / "plan.json")
@@ -277,7 +279,8 @@ def test_a_path_that_doubles_back_is_not_reported_feasible(tmp_path):
     looped = scenario_file(tmp_path, "loop", lambda t: t.replace(
         "goal = [1.3, 0.7, 0.4939413689195812]", "goal = [-1.3, -0.7, 0.4939413689195812]"))
     proc = mapp("run", str(looped), "--transport", "inprocess", "--no-track", "--no-figures",
-                "--out", str(tmp_path / "l"), "--epochs", "1", "--evaluations", "100")
+                "--out", str(tmp_path / "l"), "--epochs", "1", "--evaluations", "100",
+                "--extra-epochs", "0")
     assert proc.returncode in (0, 3), proc.stderr            # planned (feasible or not)
     check = mapp("validate", str(tmp_path / "l" / "plan.json"))
     assert check.returncode == (0 if proc.returncode == 0 else 1), check.stdout + check.stderr

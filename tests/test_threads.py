@@ -54,7 +54,7 @@ def test_threaded_kernels_equal_one_thread_bit_for_bit(monkeypatch):
             problem = RobotProblem(geometry, robot, refs[robot], dict(enumerate(refs)))
             lo, hi = core._bounds(1)
             for x in (core.explicit_memory(refs[robot], rng, scenario.planner.population, 1),
-                      rng.uniform(lo, hi, size=(int(rng.integers(8, 90)), len(lo)))):
+                      rng.uniform(lo, hi, size=(int(rng.integers(16, 90)), len(lo)))):
                 monkeypatch.setattr(threads, "_threads", 3)
                 assert threads.threaded(len(x))
                 many = problem.evaluate(x)
@@ -93,4 +93,27 @@ def test_threads_only_where_asked_and_within_the_cap(monkeypatch):
     monkeypatch.setenv("MAPP_THREADS", "lots")     # malformed: ignored
     assert threads.available() >= 1
     monkeypatch.setattr(threads, "_threads", 2)
-    assert threads.threaded(threads._MIN_ROWS) and not threads.threaded(threads._MIN_ROWS - 1)
+    rows = 2 * threads._MIN_ROWS     # the smallest batch that makes two shares
+    assert threads.threaded(rows) and not threads.threaded(rows - 1)
+    # shares of at least _MIN_ROWS candidates, at most one per thread
+    monkeypatch.setattr(threads, "_threads", 64)
+    assert threads.shares(threads._MIN_ROWS) == 1 and threads.shares(100) == 100 // 8
+    assert threads.shares(10_000) == 64
+
+
+def test_a_container_cpu_quota_caps_the_threads(monkeypatch):
+    """A container limited to 1.5 CPUs on a larger host: its affinity shows every core, its
+    cgroup's quota does not."""
+    monkeypatch.delenv("MAPP_THREADS", raising=False)
+    monkeypatch.setattr(threads, "_cpu_quota", lambda: 1)
+    assert threads.available() == 1
+    real = open
+
+    def fake_open(path, *args, **kwargs):
+        if str(path) == "/sys/fs/cgroup/cpu.max":
+            import io
+            return io.StringIO("150000 100000\n")
+        return real(path, *args, **kwargs)
+    monkeypatch.undo()
+    monkeypatch.setattr("builtins.open", fake_open)
+    assert threads._cpu_quota() == 2

@@ -141,7 +141,7 @@ class RobotProblem:
         args = (points, weights, *pb.band, pb.basis.params, *pb.fine_band, _REFINE,
                 _REFINE_FROM, _STATIONARY_FRACTION, kappa_max,
                 clearance_needed(robot.safety_radius, cfg), *geo.compiled_field)
-        xs, ys, arc, h0, h1 = (kernels.own_terms_threaded(*args, threads.count())
+        xs, ys, arc, h0, h1 = (kernels.own_terms_threaded(*args, threads.shares(len(x)))
                                if threads.threaded(len(x)) else kernels.own_terms(*args))
         length, travel_time, arrival, cost = kernels.timing_and_cost(
             arc, speed, departure, cfg.alpha1, cfg.alpha2, robot.v_pref)
@@ -167,7 +167,7 @@ class RobotProblem:
         args = (s.xs, s.ys, s.arc, s.speed, s.departure, arrival, self.others_x, self.others_y,
                 needed, self.others_reach, dt, horizon, _COARSE, _COARSE * _TOP)
         if threads.threaded(len(s.speed)):
-            return temporal_kernels.temporal_pairs_threaded(*args, threads.count())
+            return temporal_kernels.temporal_pairs_threaded(*args, threads.shares(len(s.speed)))
         return temporal_kernels.temporal_pairs(*args)
 
     def extend_others(self, steps: int) -> None:

@@ -20,10 +20,12 @@ benchmarks that run several plans side by side.
 from __future__ import annotations
 
 import importlib
+import math
 import os
 
-# A batch of fewer rows than this is evaluated on one thread: the start of a parallel section
-# costs more than it saves (an agent's last generations, a single curve's re-evaluation).
+# A threaded batch is cut into shares of at least this many candidates, and one too small for
+# two shares is evaluated on one thread: the start of a parallel section costs about what a
+# few candidates' evaluation does (measured on two cores: even at 10 candidates, a gain at 20).
 _MIN_ROWS = 8
 
 _LAYERS = (("tbb", "numba.np.ufunc.tbbpool"), ("omp", "numba.np.ufunc.omppool"))
@@ -57,13 +59,30 @@ def layer() -> str | None:
     return _layer
 
 
+def _cpu_quota() -> int | None:
+    """The CPUs a cgroup v2 quota allows this process (a container's `--cpus`), rounded up;
+    None without a quota. The affinity mask does not show it: a container limited to 2 CPUs
+    on a 64-core host sees 64."""
+    try:
+        quota, period = open("/sys/fs/cgroup/cpu.max").read().split()[:2]
+        if quota != "max":
+            return max(1, math.ceil(int(quota) / int(period)))
+    except (OSError, ValueError, ZeroDivisionError):
+        pass
+    return None
+
+
 def available() -> int:
-    """The threads this process could use: the cores it may run on, at most MAPP_THREADS and
-    numba's NUMBA_NUM_THREADS; 1 without a thread-safe layer."""
+    """The threads this process could use: the cores it may run on (its affinity, and its
+    container's CPU quota), at most MAPP_THREADS and numba's NUMBA_NUM_THREADS; 1 without a
+    thread-safe layer."""
     try:
         cores = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         cores = os.cpu_count() or 1
+    quota = _cpu_quota()
+    if quota is not None:
+        cores = min(cores, quota)
     cap = os.environ.get("MAPP_THREADS", "").strip()
     if cap:
         try:
@@ -95,5 +114,13 @@ def count() -> int:
 
 
 def threaded(rows: int) -> bool:
-    """Whether a batch of `rows` candidates goes to the threaded kernels."""
-    return _threads > 1 and rows >= _MIN_ROWS
+    """Whether a batch of `rows` candidates goes to the threaded kernels: where it makes two
+    shares or more."""
+    return shares(rows) >= 2
+
+
+def shares(rows: int) -> int:
+    """How many shares a threaded batch of `rows` candidates is cut into: one per thread, but
+    none of fewer than _MIN_ROWS candidates (on a many-core machine the last generations'
+    few candidates would otherwise be spread one or two per thread)."""
+    return max(1, min(_threads, rows // _MIN_ROWS))

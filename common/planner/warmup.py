@@ -112,7 +112,7 @@ def _warm_threaded() -> None:
     geometry = ScenarioGeometry(_warm_up_scenario())
     ref0 = geometry.encodings[0].straight_reference()
     problem = RobotProblem(geometry, 0, ref0, {1: geometry.encodings[1].straight_reference()})
-    x = np.tile(geometry.encodings[0].encode_at_reference(ref0), (threads._MIN_ROWS, 1))
+    x = np.tile(geometry.encodings[0].encode_at_reference(ref0), (2 * threads._MIN_ROWS, 1))
     before = threads.count()
     threads.use(2)
     try:
