@@ -41,7 +41,10 @@ def warm(route_seeds: bool = True) -> bool:
             except subprocess.TimeoutExpired:
                 helper.kill()
                 helper.wait(timeout=10)
-        _warm_search()   # loaded from the helper's work, or compiled here after all
+        # loaded from the helper's work, or compiled here after all; the threaded kernels only
+        # on a cold cache: a warm one has them, and an agent that uses them loads them with
+        # its first request (a parallel-schedule agent never does; 30 ms of every start)
+        _warm_search(threaded=cold)
         return cold
     except CompiledUnavailable:
         raise
@@ -121,9 +124,9 @@ def _warm_threaded() -> None:
         threads.use(before)
 
 
-def _warm_search() -> None:
-    """LSHADE-COP's generation steps, the seed plan's conflict table and the threaded
-    evaluation kernels (the slowest to compile after the random draws)."""
+def _warm_search(threaded: bool = True) -> None:
+    """LSHADE-COP's generation steps, the seed plan's conflict table and (`threaded`) the
+    threaded evaluation kernels (the slowest to compile after the random draws)."""
     from common.planner.search.lshade import LshadeCop
     from common.planner.seeding.seed_plan import pair_conflicts, window_boxes
     opt = LshadeCop(np.zeros(2), np.ones(2), max_nfe=16, rng=np.random.default_rng(0),
@@ -133,7 +136,8 @@ def _warm_search() -> None:
         opt.tell(trial.sum(axis=1), np.zeros(len(trial)))
     a = np.zeros((2, 3))
     pair_conflicts(a, a, a, a, np.ones((2, 2)), window_boxes(a, a), window_boxes(a, a), 16)
-    _warm_threaded()
+    if threaded:
+        _warm_threaded()
 
 
 def main(argv: list[str] | None = None) -> int:
