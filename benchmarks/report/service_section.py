@@ -37,5 +37,8 @@ def service_section(results: dict) -> str:
         "plans are the same bits): alternating runs on the same machine gave 3.40 s and 3.34 s on "
         "one thread, 2.68 s and 2.88 s on two (medians of 5). The checkpoint's JSON and the "
         "store's transaction (about 4 ms an epoch) moved to a writer thread, and the dense check "
-        "at the end reuses its NURBS bases (87 ms to 48 ms).",
+        "at the end reuses its NURBS bases (87 ms to 48 ms). This shared machine varies by a "
+        "fifth from hour to hour: the same benchmark from a clean clone at 84d4d2e, in a slow "
+        "spell (one thread then took 3.9-4.1 s), gave ring 3.17 s, parallel 2.19 s and 64 "
+        "robots 56.8 s of epochs, so the ring's 3 s target holds on a quiet machine only.",
     ])
