@@ -93,7 +93,7 @@ def test_threads_only_where_asked_and_within_the_cap(monkeypatch):
     monkeypatch.setenv("MAPP_THREADS", "lots")     # malformed: ignored
     assert threads.available() >= 1
     monkeypatch.setattr(threads, "_threads", 2)
-    rows = 2 * threads._MIN_ROWS     # the smallest batch that makes two shares
+    rows = threads.SMALLEST_BATCH    # the smallest batch that makes two shares
     assert threads.threaded(rows) and not threads.threaded(rows - 1)
     # shares of at least _MIN_ROWS candidates, at most one per thread
     monkeypatch.setattr(threads, "_threads", 64)

@@ -6,10 +6,8 @@ control points and weights, is then evaluated at S samples with a handful of mat
 """
 from __future__ import annotations
 
-import threading
-from collections import OrderedDict
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -90,11 +88,6 @@ def _derivative(knots: np.ndarray, p: int, lower: np.ndarray) -> np.ndarray:
     return a * lower[:, :n] - b * lower[:, 1:n + 1]
 
 
-_BASIS_CACHE: "OrderedDict[tuple, np.ndarray]" = OrderedDict()
-_BASIS_CACHE_SIZE = 16   # a team's robots share a knot vector and their dense samples
-_BASIS_LOCK = threading.Lock()   # the service plans jobs on threads
-
-
 def basis_matrices(knots: np.ndarray, degree: int, params: np.ndarray) -> np.ndarray:
     """B-spline basis values and first two derivatives: array (3, S, Np), read-only.
 
@@ -103,18 +96,13 @@ def basis_matrices(knots: np.ndarray, degree: int, params: np.ndarray) -> np.nda
     took 87 ms computing each, 48 ms with them kept, 2026-12-22)."""
     knots = np.asarray(knots, dtype=float)
     params = np.asarray(params, dtype=float)
-    key = (int(degree), knots.tobytes(), params.tobytes())
-    with _BASIS_LOCK:
-        cached = _BASIS_CACHE.get(key)
-        if cached is not None:
-            _BASIS_CACHE.move_to_end(key)
-            return cached
-    stacked = _basis_matrices(knots, degree, params)
+    return _kept_basis(int(degree), knots.tobytes(), params.tobytes())
+
+
+@lru_cache(maxsize=16)   # a team's robots share a knot vector and their dense samples
+def _kept_basis(degree: int, knots: bytes, params: bytes) -> np.ndarray:
+    stacked = _basis_matrices(np.frombuffer(knots), degree, np.frombuffer(params))
     stacked.flags.writeable = False
-    with _BASIS_LOCK:
-        _BASIS_CACHE[key] = stacked
-        while len(_BASIS_CACHE) > _BASIS_CACHE_SIZE:
-            _BASIS_CACHE.popitem(last=False)
     return stacked
 
 

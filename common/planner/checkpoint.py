@@ -46,17 +46,18 @@ def capture(coevo: Coevolution) -> State:
 
 
 def to_dict(coevo: Coevolution | State) -> dict:
+    state = coevo if isinstance(coevo, State) else capture(coevo)
     return {
         "format": CHECKPOINT_FORMAT,
-        "scenario": coevo.scenario.to_dict(),
-        "schedule": coevo.schedule,
-        "epoch": coevo.epoch,
-        "cost": coevo.cost,
-        "violation": coevo.violation,
-        "evaluations": coevo.evaluations,
+        "scenario": state.scenario.to_dict(),
+        "schedule": state.schedule,
+        "epoch": state.epoch,
+        "cost": state.cost,
+        "violation": state.violation,
+        "evaluations": state.evaluations,
         "shared": [{"robot": s.robot, "version": s.version, **s.curve.to_wire()}
-                   for s in coevo.shared],
-        "history": [dict(h) if isinstance(h, dict) else vars(h) for h in coevo.history],
+                   for s in state.shared],
+        "history": list(state.history),
     }
 
 

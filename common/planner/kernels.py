@@ -293,8 +293,8 @@ def _own_one(p, points, weights, first, band, params, fine_first, fine_band, ref
              + _turning_term(speed, tx, ty, arc[p], stationary, kappa_max[p]))
 
 
-
 _own_one_inlined = njit(cache=True, inline="always")(_own_one.py_func)
+
 
 @njit(cache=True, inline="always")
 def _sample(first, band, hom, params, x, y, arc, speed, cross, tx, ty):

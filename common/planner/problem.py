@@ -141,8 +141,9 @@ class RobotProblem:
         args = (points, weights, *pb.band, pb.basis.params, *pb.fine_band, _REFINE,
                 _REFINE_FROM, _STATIONARY_FRACTION, kappa_max,
                 clearance_needed(robot.safety_radius, cfg), *geo.compiled_field)
-        xs, ys, arc, h0, h1 = (kernels.own_terms_threaded(*args, threads.shares(len(x)))
-                               if threads.threaded(len(x)) else kernels.own_terms(*args))
+        shares = threads.shares(len(x))
+        xs, ys, arc, h0, h1 = (kernels.own_terms_threaded(*args, shares) if shares > 1
+                               else kernels.own_terms(*args))
         length, travel_time, arrival, cost = kernels.timing_and_cost(
             arc, speed, departure, cfg.alpha1, cfg.alpha2, robot.v_pref)
         return PopulationSample(self, points, weights, speed, departure, xs, ys, arc, length,
@@ -166,8 +167,9 @@ class RobotProblem:
                                    self.robot.a_max, self.others_a_max)
         args = (s.xs, s.ys, s.arc, s.speed, s.departure, arrival, self.others_x, self.others_y,
                 needed, self.others_reach, dt, horizon, _COARSE, _COARSE * _TOP)
-        if threads.threaded(len(s.speed)):
-            return temporal_kernels.temporal_pairs_threaded(*args, threads.shares(len(s.speed)))
+        shares = threads.shares(len(s.speed))
+        if shares > 1:
+            return temporal_kernels.temporal_pairs_threaded(*args, shares)
         return temporal_kernels.temporal_pairs(*args)
 
     def extend_others(self, steps: int) -> None:

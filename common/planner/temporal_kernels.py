@@ -64,10 +64,8 @@ def _pairs_one(p, xs, ys, arc, speed, departure, arrival, others_x, others_y, ne
                                  v * rate + others_reach[j], dt, steps, coarse, top)
 
 
-
-
-
 _pairs_one_inlined = njit(cache=True, inline="always")(_pairs_one.py_func)
+
 
 @njit(cache=True, inline="always")
 def _positions(x, y, arc, v, wait, dt, steps):

@@ -27,6 +27,7 @@ import os
 # two shares is evaluated on one thread: the start of a parallel section costs about what a
 # few candidates' evaluation does (measured on two cores: even at 10 candidates, a gain at 20).
 _MIN_ROWS = 8
+SMALLEST_BATCH = 2 * _MIN_ROWS   # the fewest candidates the threaded kernels take
 
 _LAYERS = (("tbb", "numba.np.ufunc.tbbpool"), ("omp", "numba.np.ufunc.omppool"))
 

@@ -5,8 +5,8 @@ Each kernel is called once with the argument types the planner passes, on a smal
 scenario, so that later processes load it instead of compiling it. On a cold cache the work is
 split between this process (the evaluation kernels and the route fit) and one helper
 interpreter (the search: LSHADE-COP's generation steps, whose random draws are numba's slowest
-code to compile, the seed plan, and the threaded evaluation kernels), so that compiling takes about as long as the larger half
-on two cores.
+code to compile, the seed plan, and the threaded evaluation kernels), so that compiling takes
+about as long as the larger half on two cores.
 """
 from __future__ import annotations
 
@@ -115,7 +115,7 @@ def _warm_threaded() -> None:
     geometry = ScenarioGeometry(_warm_up_scenario())
     ref0 = geometry.encodings[0].straight_reference()
     problem = RobotProblem(geometry, 0, ref0, {1: geometry.encodings[1].straight_reference()})
-    x = np.tile(geometry.encodings[0].encode_at_reference(ref0), (2 * threads._MIN_ROWS, 1))
+    x = np.tile(geometry.encodings[0].encode_at_reference(ref0), (threads.SMALLEST_BATCH, 1))
     before = threads.count()
     threads.use(2)
     try:
