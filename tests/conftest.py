@@ -1,6 +1,8 @@
 """Suite-wide set-up."""
 import importlib
 import os
+import shutil
+from pathlib import Path
 
 import pytest
 
@@ -35,9 +37,27 @@ def pytest_configure(config):
     pytest.importorskip = importorskip
 
 
+def cold_warm_up_copy(tmp_path_factory) -> Path:
+    """Where the session keeps a copy of numba's cache made right after its warm-up, when that
+    warm-up found the cache cold (a fresh clone, CI): exactly what warm() compiles, before any
+    test added to it. tests/test_compiled.py checks that an agent needs nothing more, without
+    compiling it all again. Under pytest-xdist, in the folder its workers' basetemps share."""
+    session = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        session = session.parent
+    return session / "cold-warm-up-cache"
+
+
 @pytest.fixture(scope="session", autouse=True)
-def compiled_evaluator():
+def compiled_evaluator(tmp_path_factory):
     """Compile the evaluator into numba's cache once, before any test starts agent processes:
-    on a fresh clone, agents started by a test would otherwise each compile it at once."""
+    on a fresh clone, agents started by a test would otherwise each compile it at once. Under
+    pytest-xdist one worker compiles while the others wait on a lock, then load."""
+    import fcntl
+
     from common.planner.warmup import warm
-    warm()
+    copy = cold_warm_up_copy(tmp_path_factory)
+    with open(copy.with_name("warm-up.lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if warm():
+            shutil.copytree(os.environ["NUMBA_CACHE_DIR"], copy)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -131,8 +132,14 @@ def test_compiled_result_does_not_depend_on_blas_threads(tmp_path):
     assert outputs[0] == outputs[1] and outputs[0]
 
 
-def test_warm_module_compiles_into_the_given_cache(tmp_path):
+def test_warm_module_compiles_into_the_given_cache(tmp_path, tmp_path_factory):
+    """A cold cache warmed up holds every kernel an agent's run needs. The cache is a copy of
+    the session's own cold warm-up where there was one (tests/conftest.py: a fresh clone, CI);
+    otherwise `python -m common.planner.warmup` compiles into a new folder here (30 s)."""
+    from conftest import cold_warm_up_copy
     env = dict(os.environ, PYTHONPATH=str(ROOT), NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    if cold_warm_up_copy(tmp_path_factory).is_dir():
+        shutil.copytree(cold_warm_up_copy(tmp_path_factory), tmp_path / "cache")
     done = subprocess.run([sys.executable, "-m", "common.planner.warmup"], env=env,
                           capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
