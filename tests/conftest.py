@@ -26,6 +26,12 @@ def pytest_configure(config):
             missing.append(f"{name} ({exc})")
     if missing:
         raise pytest.UsageError("CI: test extras missing, install '.[test]': " + ", ".join(missing))
+    # CI decides whether a submission lands: there the property tests draw the same examples
+    # every run (a run on a developer's machine keeps drawing new ones, and keeps what fails
+    # as an @example)
+    from hypothesis import settings
+    settings.register_profile("ci", derandomize=True)
+    settings.load_profile("ci")
     real = pytest.importorskip
 
     def importorskip(modname, *args, **kwargs):

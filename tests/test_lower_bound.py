@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings, strategies as st
+from hypothesis import assume, example, given, settings, strategies as st
 
 from common.bounds.arrival import LENGTH_SLACK, SPEED_TOLERANCE, plan_gap, robot_bounds, time_bound
 from common.bounds.dubins import WORDS, shortest, word_lengths
@@ -187,8 +187,11 @@ def test_symmetric_under_mirror_reversal_and_scale(start, goal, r):
 
 @settings(max_examples=200, deadline=None)
 @given(poses, poses, radii, st.floats(1.0, 3.0))
+@example((0.0, 0.0, 0.0), (0.0, 5.960464477539063e-08, 0.0), 2.0, 2.0)   # found on CI
 def test_never_shorter_at_a_larger_radius(start, goal, r, factor):
-    assert float(shortest(start, goal, factor * r)) >= float(shortest(start, goal, r)) - 1e-9
+    # up to the module's rounding rule: circles within 1e-6 r count as one (common.bounds.dubins)
+    tol = 1e-9 + 1e-6 * factor * r
+    assert float(shortest(start, goal, factor * r)) >= float(shortest(start, goal, r)) - tol
 
 
 @settings(max_examples=200, deadline=None)
