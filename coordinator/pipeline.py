@@ -38,6 +38,7 @@ class RunResult:
     execution: Execution | None = None
     refusal: str | None = None        # why tracking was refused (safety margin)
     report: dict | None = None        # built once, by finish_run
+    seconds: dict = field(default_factory=dict)   # stage -> wall seconds (time_spent)
 
     @property
     def feasible(self) -> bool:
@@ -66,10 +67,37 @@ def execution_exit(result: RunResult, prog: str, note: Callable[[str], None]) ->
 def planned(coevo: Coevolution, *, transport: str, agents: list[dict], dropped: dict | None = None,
             events: list[str] | None = None, messages: dict | None = None) -> RunResult:
     """The result of the planning stage: the plan (dense-checked) of a finished co-evolution."""
+    began = time.perf_counter()
     plan = build_plan(coevo)
+    checked = time.perf_counter() - began
     coordinator = {"pid": os.getpid(), "max_rss_mb": peak_rss_mb(), "cpu_s": time.process_time()}
     return RunResult(coevo, plan, transport, agents, coordinator, dict(dropped or {}),
-                     list(events or []), messages)
+                     list(events or []), messages, seconds={"check": checked})
+
+
+def time_spent(result: RunResult) -> dict:
+    """report.json's `time`: where a run's wall time went, in seconds (docs/formats.md)."""
+    s = result.seconds
+    history = result.coevo.history
+    epochs = history[-1].wall_s if history else 0.0
+    budgeted = result.coevo.scenario.planner.epochs
+    within = [h.wall_s for h in history if h.epoch <= budgeted]
+    return {"planning_s": s.get("planning"),
+            "start_s": None if "planning" not in s else max(
+               0.0, s["planning"] - epochs - s.get("check", 0.0)),
+            "epochs_s": epochs,
+            "extra_epochs_s": epochs - (within[-1] if within else 0.0),
+            "check_s": s.get("check"),
+            "tracking_s": s.get("tracking")}
+
+
+def time_words(spent: dict) -> str:
+    """The progress line's words for time_spent: the stages that took any time."""
+    names = (("start_s", "start-up"), ("epochs_s", "epochs"), ("extra_epochs_s", "of them extra"),
+             ("check_s", "dense check and fallback"), ("tracking_s", "tracking"))
+    parts = [f"{label} {spent[key]:.2f} s" for key, label in names
+             if spent.get(key) is not None and (key != "extra_epochs_s" or spent[key] > 0)]
+    return ", ".join(parts)
 
 
 # --- the tracking stage ----------------------------------------------------------------------
@@ -157,7 +185,9 @@ def track(result: RunResult, scenario: Scenario, settings: TrackSettings | None,
                       + (" in lockstep" if options.time_scale <= 0 else
                          f" at {options.time_scale:g}x real time"))
     trackers = trackers or InProcessTrackers()
+    began = time.perf_counter()
     result.execution_summary, result.execution = trackers.execute(result.plan, scenario, options)
+    result.seconds["tracking"] = time.perf_counter() - began
     result.dropped.update(trackers.dropped_messages())
     return result
 
@@ -171,7 +201,7 @@ def finish_run(result: RunResult, scenario: Scenario, out: Path, *, started: flo
         result.coevo, result.plan, agents=result.agents, started=started,
         transport=result.transport, dropped=result.dropped, events=result.events,
         messages=result.messages, coordinator=result.coordinator,
-        execution=result.execution_summary, extra=result.extra)
+        execution=result.execution_summary, extra={**result.extra, "time": time_spent(result)})
     write_outputs(out, result.plan, result.report)
     if figures:
         write_figures(result, scenario, out, gif=gif)
@@ -199,7 +229,9 @@ def run_pipeline(plan: Callable[[], RunResult], scenario: Scenario, out: Path, *
     """plan() -> track -> report and files. `planned_hook()` runs between planning and
     tracking (`mapp run` lets its agents go there; the cluster keeps them until the files
     are written: a deployment may end as soon as they exit)."""
+    began = time.perf_counter()
     result = plan()
+    result.seconds["planning"] = time.perf_counter() - began
     if planned_hook is not None:
         planned_hook()
     gif = settings is not None and settings.gif

@@ -13,7 +13,7 @@ def run_outcome(result, out: Path, progress, started: float, *, figures: bool,
     """What `mapp run` (or `prog`: a job of `mapp serve`) says about a finished run on stderr,
     and its exit code."""
     from .execution_report import tracking_line
-    from .pipeline import execution_exit
+    from .pipeline import execution_exit, time_words
     feasible = result.feasible
     # the co-evolution's own plan's verdict (kept under `coevolution` when the fallback won)
     check = (result.plan.get("coevolution") or result.plan).get("dense_check") or {}
@@ -46,6 +46,9 @@ def run_outcome(result, out: Path, progress, started: float, *, figures: bool,
                   f"{out}/plan.json, report.json"
                   + (", paths.png, convergence.png" if figures else "")
                   + f" in {time.perf_counter() - started:.1f} s")
+    spent = time_words(result.report.get("time") or {})
+    if spent:
+        progress.note(f"time: {spent}")
     if result.report.get("failures"):
         from .outputs import failure_lines
         progress.note("still failing (the dense check of mapp validate):")

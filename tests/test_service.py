@@ -98,3 +98,19 @@ def test_bad_scenario_is_refused_with_exit_2(tmp_path):
     assert "bad.toml" in proc.stderr and "workspace" in proc.stderr
     assert mapp("run", "no-such-scenario").returncode == 2
     assert mapp("run", "scenario1-2", "--epochs", "0").returncode == 2
+
+
+def test_the_report_splits_the_time_into_start_up_epochs_extra_epochs_and_check():
+    from types import SimpleNamespace as NS
+
+    from coordinator.pipeline import time_spent, time_words
+    history = [NS(epoch=e, wall_s=w) for e, w in ((0, 0.1), (1, 0.4), (2, 0.7), (3, 1.5))]
+    coevo = NS(history=history, scenario=NS(planner=NS(epochs=2)))
+    result = NS(coevo=coevo, seconds={"planning": 3.0, "check": 0.2, "tracking": 5.0})
+    spent = time_spent(result)
+    assert spent == pytest.approx({"planning_s": 3.0, "start_s": 1.3, "epochs_s": 1.5,
+                                   "extra_epochs_s": 0.8, "check_s": 0.2, "tracking_s": 5.0})
+    assert time_words(spent) == ("start-up 1.30 s, epochs 1.50 s, of them extra 0.80 s, "
+                                 "dense check and fallback 0.20 s, tracking 5.00 s")
+    untracked = time_spent(NS(coevo=coevo, seconds={"planning": 3.0, "check": 0.2}))
+    assert untracked["tracking_s"] is None and "tracking" not in time_words(untracked)

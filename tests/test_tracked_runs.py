@@ -112,6 +112,16 @@ def test_tracked_run_over_zenoh(tmp_path):
         assert robot["arrival_time_s"] >= robot["planned_time_s"] - early
     assert (out / "execution.png").stat().st_size > 0 and (out / "execution.gif").exists()
     assert not [t["pid"] for t in ex["trackers"] if pid_alive(t["pid"])]
+    # where the time went: every stage, adding up to no more than the run
+    spent = report["time"]
+    assert all(spent[k] > 0 for k in ("planning_s", "start_s", "epochs_s", "check_s",
+                                      "tracking_s"))
+    assert spent["start_s"] + spent["epochs_s"] + spent["check_s"] == pytest.approx(
+        spent["planning_s"])
+    assert spent["planning_s"] + spent["tracking_s"] <= report["wall_s"]
+    assert spent["extra_epochs_s"] == 0.0   # the plan passed after the budgeted epochs
+    time_line = next(line for line in proc.stderr.splitlines() if line.startswith("time: "))
+    assert f"tracking {spent['tracking_s']:.2f} s" in time_line
     # Lockstep trackers are deterministic: the in-process execution is the same.
     scenario = load_scenario("scenario1-2").with_planner(epochs=3, evaluations=300)
     options = track_options(read_json(out / "plan.json"), scenario, None)
