@@ -209,7 +209,7 @@ def latency(cfg: BenchConfig, served: Served, load_scenario) -> dict:
 
 
 def many_clients(cfg: BenchConfig, served: Served, load_scenario) -> dict:
-    jobs, clients = (8, 4) if cfg.quick else (50, 4)
+    jobs, clients = (4, 2) if cfg.quick else (50, 4)
     names = ("scenario1-2", "scenario1-4")
     scenarios = [load_scenario(names[k % 2]).with_planner(seed=k + 1, epochs=3,
                                                           evaluations=200)
@@ -309,7 +309,7 @@ def _listed(c, job: str) -> dict:
 def scaling(cfg: BenchConfig) -> dict:
     from ..scenarios import write_generated
     from common.world.scenario import load_scenario
-    n = 4 if cfg.quick else 64
+    n = 2 if cfg.quick else 64
     path = write_generated(n, cfg.workdir / "scenarios")
     scenario = load_scenario(str(path)).with_planner(
         seed=1, schedule="parallel", **({"epochs": 2, "evaluations": 40} if cfg.quick else {}))
