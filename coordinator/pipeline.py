@@ -229,9 +229,9 @@ def run_pipeline(plan: Callable[[], RunResult], scenario: Scenario, out: Path, *
     """plan() -> track -> report and files. `planned_hook()` runs between planning and
     tracking (`mapp run` lets its agents go there; the cluster keeps them until the files
     are written: a deployment may end as soon as they exit)."""
-    began = time.perf_counter()
     result = plan()
-    result.seconds["planning"] = time.perf_counter() - began
+    # from the command's start: a zenoh run starts its router and agents before plan()
+    result.seconds["planning"] = time.perf_counter() - started
     if planned_hook is not None:
         planned_hook()
     gif = settings is not None and settings.gif
