@@ -10,6 +10,7 @@ passes at the samples also passes the dense check of `common.plans.validate`.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -160,7 +161,7 @@ class RobotProblem:
         cap = self.geometry.time_cap
         arrival = np.minimum(s.arrival, cap)
         horizon = min(self.others_horizon, cap)
-        steps = int(np.ceil(max(arrival.max(), horizon) / dt)) + 1
+        steps = math.ceil(max(float(arrival.max()), horizon) / dt) + 1
         self.extend_others(steps)
         needed = separation_needed(self.others_radius, self.robot.safety_radius,
                                    s.speed[:, None], self.others_speed, cfg,       # (P, J)
@@ -176,9 +177,11 @@ class RobotProblem:
         """self.others_x / others_y (J, >= steps): the other robots' positions at
         t_k = k * dt (they rest at their goals); computed once per run, extended on demand."""
         if self.others_x.shape[1] < steps:
-            t = self.geometry.config.time_step * np.arange(steps)
-            at = np.stack([o.position_at(t) for o in self.others])                 # (J, K, 2)
-            self.others_x, self.others_y = at[..., 0].copy(), at[..., 1].copy()
+            grids = [o.grid_positions(self.geometry.config.time_step, steps)
+                     for o in self.others]
+            k = min(x.shape[0] for x, _ in grids)   # >= steps: what every series holds
+            self.others_x = np.stack([x[:k] for x, _ in grids])                    # (J, K)
+            self.others_y = np.stack([y[:k] for _, y in grids])
 
 
 def evaluate_solution(geometry: ScenarioGeometry, curves: list[Curve]) -> list[Evaluation]:
