@@ -177,8 +177,7 @@ class RobotProblem:
         """self.others_x / others_y (J, >= steps): the other robots' positions at
         t_k = k * dt (they rest at their goals); computed once per run, extended on demand."""
         if self.others_x.shape[1] < steps:
-            grids = [o.grid_positions(self.geometry.config.time_step, steps)
-                     for o in self.others]
+            grids = [self.geometry.grid_positions(o, steps) for o in self.others]
             k = min(x.shape[0] for x, _ in grids)   # >= steps: what every series holds
             self.others_x = np.stack([x[:k] for x, _ in grids])                    # (J, K)
             self.others_y = np.stack([y[:k] for _, y in grids])

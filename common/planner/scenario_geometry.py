@@ -259,6 +259,23 @@ class ScenarioGeometry:
         basis = self.basis_for(len(curve.control_points)).basis
         return basis.evaluate(curve.control_points[None], curve.weights[None])
 
+    def grid_positions(self, trajectory: Trajectory, steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """x and y (each of length >= steps) of `trajectory` at t_k = k * time_step: its
+        position_at on the temporal check's grid, kept for the trajectories in use (every
+        robot's problem asks for the others' again, and a shared curve changes one turn at a
+        time) and grown by half again when later instants are asked for. Each instant is
+        computed on its own, so a longer series starts with the same values."""
+        cache = self.__dict__.setdefault("_grid_positions", {})
+        kept = cache.get(id(trajectory))   # the entry holds the trajectory: its id stays its own
+        if kept is None or kept[1].shape[0] < steps:
+            have = 0 if kept is None else kept[1].shape[0]
+            t = self.config.time_step * np.arange(max(steps, have + have // 2))
+            at = trajectory.position_at(t)
+            if kept is None and len(cache) >= 2 * len(self.scenario.robots) + 16:
+                cache.pop(next(iter(cache)))   # oldest first
+            kept = cache[id(trajectory)] = (trajectory, at[:, 0].copy(), at[:, 1].copy())
+        return kept[1], kept[2]
+
     def trajectory(self, index: int, curve: Curve) -> Trajectory:
         """The timed path of robot `index` along `curve` (memoised: the coordinator evaluates
         the same shared curves again for every candidate it considers)."""

@@ -2,7 +2,7 @@
 positions at given arc lengths along many sampled curves at once (`ArcLookup`)."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
@@ -57,8 +57,6 @@ class Trajectory:
     speed: float
     safety_radius: float
     departure: float = 0.0
-    # dt -> (x, y) on the time grid, kept by grid_positions
-    _grid: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def length(self) -> float:
@@ -85,15 +83,3 @@ class Trajectory:
             [np.interp(s, self.arc, self.points[:, 0]), np.interp(s, self.arc, self.points[:, 1])],
             axis=-1,
         )
-
-    def grid_positions(self, dt: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
-        """x and y (each of length >= steps) at t_k = k dt: position_at on the time grid, kept
-        and grown by half again at least when later instants are asked for (the geometry
-        memoises trajectories, and every robot's problem asks for the others'). Each instant
-        is computed on its own, so a longer series starts with the same values."""
-        kept = self._grid.get(dt)
-        if kept is None or kept[0].shape[0] < steps:
-            have = 0 if kept is None else kept[0].shape[0]
-            at = self.position_at(dt * np.arange(max(steps, have + have // 2)))
-            kept = self._grid[dt] = (at[:, 0].copy(), at[:, 1].copy())
-        return kept
