@@ -2,8 +2,8 @@
 # running as the non-root user `mapp` (uid/gid 10001). Build it from the repository root:
 #   docker build -f deploy/Dockerfile -t mapp:latest .
 # (deploy/docker-compose.yml does this for `docker compose build` / `up --build`).
-# Only pip downloads anything: the project and its dependencies are installed from the
-# checkout in the build context, nothing else is fetched.
+# Only pip downloads anything (and apt, libgomp1 alone, where the base image lacks it): the
+# project and its dependencies are installed from the checkout in the build context.
 FROM python:3.11-slim
 
 # the zenoh of the processes, equal to the router image's tag in the compose files
@@ -18,6 +18,13 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     MPLBACKEND=Agg \
     MPLCONFIGDIR=/tmp/matplotlib \
     NUMBA_CACHE_DIR=/opt/mapp/numba-cache
+
+# numba's OpenMP threading layer loads the system's libgomp: without it an agent under the ring
+# evaluates its population on one thread (common/planner/threads.py). python:3.11-slim lacks
+# it; deploy/offline-base.sh's stand-in brings it.
+RUN ldconfig -p | grep -q 'libgomp\.so\.1' || { apt-get update \
+        && apt-get install -y --no-install-recommends libgomp1 \
+        && rm -rf /var/lib/apt/lists/*; }
 
 RUN groupadd --system --gid 10001 mapp \
  && useradd --system --uid 10001 --gid mapp --home-dir /home/mapp --create-home \
@@ -44,7 +51,8 @@ COPY deploy/zenoh/client.json5 deploy/zenoh/client-tls.json5 /etc/mapp/zenoh/
 RUN mkdir -p "$NUMBA_CACHE_DIR" && chown mapp:0 "$NUMBA_CACHE_DIR" \
  && chmod 2775 "$NUMBA_CACHE_DIR"
 USER mapp
-RUN python -m common.planner.warmup && chmod -R g+rwX "$NUMBA_CACHE_DIR"
+RUN python -m common.planner.warmup && chmod -R g+rwX "$NUMBA_CACHE_DIR" \
+ && python -c "from common.planner import threads; raise SystemExit(threads.layer() is None)"
 WORKDIR /data
 # plans go to /data/out (the named volume mapp-out in deploy/docker-compose.yml), the service's
 # store to /data/state (mapp-state): both belong to `mapp`, and so do the volumes made from them

@@ -46,8 +46,15 @@ def test_dockerfile_installs_the_checkout_as_a_non_root_user():
             assert not any(s.startswith("--from") for s in sources)
             copied += sources
         if word == "RUN":
-            assert not re.search(r"\b(curl|wget|git clone|apt-get)\b", arg), \
+            # besides pip, apt for libgomp1 alone, and only where the base image lacks it
+            # (numba's OpenMP layer: an agent's threads; deploy/offline-base.sh brings it)
+            guarded = arg.startswith("ldconfig -p | grep -q 'libgomp\\.so\\.1' || {")
+            assert not re.search(r"\b(curl|wget|git clone)\b", arg), \
                 f"only pip may download at build time: {arg}"
+            assert guarded or "apt-get" not in arg, f"only pip may download at build time: {arg}"
+            if guarded:
+                assert re.findall(r"apt-get install -y --no-install-recommends (\S+)", arg) == \
+                    ["libgomp1"], arg
     for source in copied:
         matches = list(ROOT.glob(source))
         assert matches or "*" in source, f"COPY {source}: not in the checkout"
@@ -81,3 +88,13 @@ def test_dockerfile_compiles_the_evaluator_at_build_time_for_the_runtime_user():
 
 if __name__ == "__main__":
     sys.exit(pytest.main([__file__, "-v"]))
+
+
+def test_the_image_has_numbas_openmp_layer_for_an_agents_threads():
+    """An agent under the ring evaluates its population on threads only with a thread-safe
+    numba layer (common/planner/threads.py): the build fails without one, and the offline base
+    image brings the library it loads."""
+    runs = [arg for word, arg in dockerfile() if word == "RUN"]
+    assert any("threads.layer() is None" in arg and "SystemExit" in arg for arg in runs)
+    include = re.search(r"--include=(\S+)", (DEPLOY / "offline-base.sh").read_text())
+    assert include and "libgomp1" in include.group(1).split(",")
