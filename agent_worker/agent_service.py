@@ -126,6 +126,10 @@ class AgentService(Worker):
         for old in sorted(versions)[:-4]:  # a few versions back cover the parallel snapshot
             del versions[old]
 
+    def process_stats(self) -> dict:
+        """The worker's, and the threads its last run evaluated its population with."""
+        return {**super().process_stats(), "threads": threads.count()}
+
     def _on_evolve(self, msg: dict) -> None:
         if self.core is None or msg["robot"] != self.core.robot:
             self.to_coordinator("error", request=msg["request"],
@@ -133,9 +137,14 @@ class AgentService(Worker):
             return
         try:
             wanted = P.evolve_versions(msg)
+            share = P.evolve_share(msg)
         except P.BadMessage as exc:
             self.drop(str(exc))
             return
+        if self.core.scenario.planner.schedule == "ring":
+            # its share of the cores while other runs' agents compute too (a service's ring
+            # jobs at once); plans do not depend on the thread count
+            threads.use(max(1, threads.available() // share))
         if "inline" in msg:   # the curve accepted last, sent along (see BusPool._dispatch)
             self._store_inline(msg["inline"])
         try:

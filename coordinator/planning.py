@@ -67,11 +67,12 @@ def coordinator_presence(bus: Bus, run_id: str):
 def agent_pool(bus: Bus, run_id: str, scenario: Scenario, *,
                agent_wait: float = 60.0, request_timeout: float = 600.0,
                on_tick: Callable[[], None] | None = None, on_lost: Callable | None = None,
-               on_event: Callable[[str], None] | None = None) -> Iterator[BusPool]:
+               on_event: Callable[[str], None] | None = None,
+               thread_share: Callable[[], int] | None = None) -> Iterator[BusPool]:
     """The run's agents over the bus; on leaving, every agent is told to stop."""
     pool = BusPool(bus, run_id, scenario, agent_wait=agent_wait,
-                     request_timeout=request_timeout, on_event=on_event, on_tick=on_tick,
-                     on_lost=on_lost).open()
+                   request_timeout=request_timeout, on_event=on_event, on_tick=on_tick,
+                   on_lost=on_lost, thread_share=thread_share).open()
     try:
         yield pool
     finally:

@@ -55,8 +55,12 @@ class BusPool:
                  request_timeout: float = 600.0, agent_wait: float = 60.0,
                  on_event: Callable[[str], None] | None = None,
                  on_tick: Callable[[], None] | None = None,
-                 on_lost: Callable[["AgentInfo"], None] | None = None):
+                 on_lost: Callable[["AgentInfo"], None] | None = None,
+                 thread_share: Callable[[], int] | None = None):
         self.run = run
+        # how many runs' agents compute side by side on the agents' cores (a service's ring
+        # jobs at once): each evolve request says so, and the agent takes its share of them
+        self.thread_share = thread_share
         self.scenario = scenario
         self.scenario_dict = scenario.to_dict()   # every assignment carries it (64 robots: 0.2 s each)
         self.n_control_of = P.n_control_of(scenario)
@@ -266,7 +270,9 @@ class BusPool:
             robot, version, _curve = self.last_accepted
             if any(o.robot == robot and o.version == version for o in request.others):
                 inline = self.last_accepted
-        self._send(P.agent_inbox(self.run, agent), "evolve", **P.evolve_body(rid, request, inline))
+        share = self.thread_share() if self.thread_share is not None else 1
+        self._send(P.agent_inbox(self.run, agent), "evolve",
+                   **P.evolve_body(rid, request, inline, share))
         return Pending(request, agent, time.monotonic())
 
     def _result(self, msg: dict, pending: Pending) -> EvolveResult | None:

@@ -296,3 +296,19 @@ def test_epoch_0_seed_plan_comes_from_the_coordinator_over_the_wire(monkeypatch)
                 [{"weights": [1.0]}], 5):
         with pytest.raises(P.BadMessage):
             P.routes_from_wire(bad, agent.encoding.n_free)
+
+
+def test_an_evolve_message_carries_the_agents_share_of_the_cores_and_a_bad_one_is_refused():
+    from common.wire import protocol as P
+    sc = load_scenario("scenario1-2")
+    coevo = Coevolution(sc)
+    request = coevo.request(0, 1, list(coevo.shared))
+    plain = P.decode(P.encode("evolve", "run", "coordinator", 1, **P.evolve_body(1, request)),
+                     "run")
+    assert "share" not in plain and P.evolve_share(plain) == 1     # as before: every core
+    shared = P.decode(P.encode("evolve", "run", "coordinator", 2,
+                               **P.evolve_body(2, request, share=3)), "run")
+    assert P.evolve_share(shared) == 3
+    for bad in (0, -1, True, 2.5, "2", 1 << 20):
+        with pytest.raises(P.BadMessage):
+            P.evolve_share({**shared, "share": bad})

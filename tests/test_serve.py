@@ -204,6 +204,27 @@ def test_clients_at_once_lose_and_duplicate_nothing(service, tmp_path):
     assert sorted(seeds.values()) == sorted(10 * k + j for k in range(4) for j in range(3))
 
 
+def test_ring_jobs_at_once_share_the_cores_and_keep_their_plans(service, tmp_path):
+    """Under the ring one agent of a job computes at a time, on every core it may use; two ring
+    jobs at once each take half (with threads on every core both took 4x as long on two
+    cores). The thread count changes no plan."""
+    from common.planner import threads
+    long = service.mapp("submit", "scenario1-2", "--seed", "4", "--epochs", "60",
+                        "--evaluations", "300", "--no-track", "--no-figures")
+    assert long.returncode == 0, long.stderr
+    first = long.stdout.strip()
+    assert wait_for(lambda: job_state(service.endpoint, first)["epoch"] >= 1, 120, step=0.2)
+    out = tmp_path / "short"
+    short = service.mapp("submit", "scenario1-2", "--seed", "5", *SMALL, "--no-track",
+                         "--no-figures", "--wait", "-o", str(out))
+    assert short.returncode == 0, short.stderr
+    assert job_state(service.endpoint, first)["state"] == "running"   # they overlapped
+    report = read_json(out / "report.json")
+    assert [a["threads"] for a in report["agents"]] == [max(1, threads.available() // 2)] * 2
+    assert (out / "plan.json").read_text() == json_text(reference_plan("scenario1-2", 5, "ring"))
+    assert wait_for(lambda: job_state(service.endpoint, first)["state"] == "done", 300, step=1.0)
+
+
 def read_json_bytes(data: bytes) -> dict:
     import json
     return json.loads(data)

@@ -202,12 +202,15 @@ class ReplayGuard:
 
 # --- the evolve request and its result ------------------------------------------------------
 def evolve_body(request_id: int, request: "EvolveRequest",
-                inline: tuple[int, int, Curve] | None = None) -> dict:
+                inline: tuple[int, int, Curve] | None = None, share: int = 1) -> dict:
     """The `evolve` message's fields; `inline` (robot, version, curve): a shared curve sent
-    along, the one accepted last (docs/protocol.md)."""
+    along, the one accepted last; `share` > 1: as many runs' agents compute at once, so the
+    agent takes that fraction of its cores (docs/protocol.md)."""
     body = {"request": request_id, "epoch": request.epoch, "robot": request.robot,
             "reference": request.reference.version,
             "others": {str(o.robot): o.version for o in request.others}}
+    if share > 1:
+        body["share"] = int(share)
     if inline is not None:
         robot, version, curve = inline
         body["inline"] = {"robot": robot, "version": version, "curve": curve.to_wire()}
@@ -249,6 +252,14 @@ def seed_from_wire(seed: Any, robot: int, n_control_of: Callable[[int], int]) ->
     except (KeyError, TypeError, ValueError, AttributeError):
         raise BadMessage("evolve.seed: malformed") from None
     return InitialSeed(planned, others)
+
+
+def evolve_share(msg: dict) -> int:
+    """How many runs' agents compute at once, by an `evolve` message (1 without `share`)."""
+    share = msg.get("share", 1)
+    if isinstance(share, bool) or not isinstance(share, int) or not 1 <= share <= 1 << 16:
+        raise BadMessage("evolve.share: must be a whole number from 1 to 65536")
+    return share
 
 
 def evolve_versions(msg: dict) -> dict[int, int]:

@@ -9,7 +9,7 @@ import shutil
 import threading
 import time
 import traceback
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -37,6 +37,30 @@ class JobStopped(Exception):
         self.state = state
 
 
+class RingJobs:
+    """The service's ring jobs that are planning now. Under the ring one agent of a job computes
+    at a time, on every core it may use: with K such jobs at once, K agents compute side by
+    side, so each is told to take 1/K of its cores (the evolve message's `share`). Measured on
+    two cores (2026-12-22, two scenario1-8 ring jobs at once through a warm service): both
+    done in 26.9 s with every agent on two threads, 6.8 s with one thread each."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._planning: set[str] = set()
+
+    def start(self, job: str) -> None:
+        with self._lock:
+            self._planning.add(job)
+
+    def end(self, job: str) -> None:
+        with self._lock:
+            self._planning.discard(job)
+
+    def share(self) -> int:
+        with self._lock:
+            return max(1, len(self._planning))
+
+
 @dataclass
 class Context:
     """What every job of a service shares."""
@@ -49,6 +73,7 @@ class Context:
     watchers: Callable[[str], list[str]]     # job -> clients watching it
     kill_local: Callable[[int | None], None]  # end a local worker that froze
     agent_wait: float = 60.0
+    ring_jobs: RingJobs = field(default_factory=RingJobs)
 
 
 class JobLog:
@@ -176,18 +201,31 @@ class JobRunner:
             ctx.kill_local(agent.pid)
             ctx.warm.want(job.id, self.run_id, "agent")
 
+        ring = scenario.planner.schedule == "ring"
+        share = ctx.ring_jobs.share if ring else None
+
+        def planned() -> None:
+            pool.close()
+            ctx.ring_jobs.end(job.id)
+
         with coordinator_presence(ctx.bus, self.run_id):
             trackers = LentTrackers(
                 BusTrackerPool(ctx.bus, self.run_id, wait=ctx.agent_wait, on_tick=self._tick),
                 lambda n: ctx.warm.want(job.id, self.run_id, "tracker", n))
-            with agent_pool(ctx.bus, self.run_id, scenario, agent_wait=ctx.agent_wait,
-                            on_tick=self._tick, on_event=event, on_lost=lost) as pool:
-                result = run_pipeline(
-                    lambda: plan_over_zenoh(pool, scenario, progress=self.log, events=events,
-                                            coevo=coevo,
-                                            checkpoints=store_checkpoints(ctx.store, job.id)),
-                    scenario, out, settings=track, started=started, progress=self.log,
-                    trackers=trackers, planned_hook=pool.close, figures=False)
+            if ring:
+                ctx.ring_jobs.start(job.id)
+            try:
+                with agent_pool(ctx.bus, self.run_id, scenario, agent_wait=ctx.agent_wait,
+                                on_tick=self._tick, on_event=event, on_lost=lost,
+                                thread_share=share) as pool:
+                    result = run_pipeline(
+                        lambda: plan_over_zenoh(pool, scenario, progress=self.log,
+                                                events=events, coevo=coevo,
+                                                checkpoints=store_checkpoints(ctx.store, job.id)),
+                        scenario, out, settings=track, started=started, progress=self.log,
+                        trackers=trackers, planned_hook=planned, figures=False)
+            finally:
+                ctx.ring_jobs.end(job.id)
         if figures:
             with FIGURES:
                 write_figures(result, scenario, out, gif=track is not None and track.gif)
