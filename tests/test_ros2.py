@@ -312,8 +312,10 @@ def test_a_tracker_that_is_stopped_mid_drive_sends_a_zero_command(tmp_path):
                          "--no-figures", "--out", str(tmp_path / "out"), "--connect", endpoint,
                          "--ros2")   # real time: 13 s of motion
         try:
-            assert wait_for(lambda: len(counts) == 2 and min(counts.values()) >= 10, 120)
-            assert all(t.linear.x > 0 for t in last.values())   # moving
+            # both under way (a robot the shared clock holds for a lagging one, on a loaded
+            # machine, stands a moment with a zero command)
+            assert wait_for(lambda: len(counts) == 2 and min(counts.values()) >= 10
+                            and all(t.linear.x > 0 for t in list(last.values())), 120)
             trackers = [pid for pid in processes_with("agent_worker.tracker_service")
                         if endpoint in open(f"/proc/{pid}/cmdline").read().replace("\0", " ")]
             assert len(trackers) == 2

@@ -209,7 +209,8 @@ def test_ring_jobs_at_once_share_the_cores_and_keep_their_plans(service, tmp_pat
     jobs at once each take half (with threads on every core both took 4x as long on two
     cores). The thread count changes no plan."""
     from common.planner import threads
-    long = service.mapp("submit", "scenario1-2", "--seed", "4", "--epochs", "60",
+    # a job that plans for minutes (it is cancelled once the other is done)
+    long = service.mapp("submit", "scenario1-2", "--seed", "4", "--epochs", "5000",
                         "--evaluations", "300", "--no-track", "--no-figures")
     assert long.returncode == 0, long.stderr
     first = long.stdout.strip()
@@ -219,10 +220,12 @@ def test_ring_jobs_at_once_share_the_cores_and_keep_their_plans(service, tmp_pat
                          "--no-figures", "--wait", "-o", str(out))
     assert short.returncode == 0, short.stderr
     assert job_state(service.endpoint, first)["state"] == "running"   # they overlapped
+    assert service.mapp("cancel", first).returncode == 0
     report = read_json(out / "report.json")
     assert [a["threads"] for a in report["agents"]] == [max(1, threads.available() // 2)] * 2
     assert (out / "plan.json").read_text() == json_text(reference_plan("scenario1-2", 5, "ring"))
-    assert wait_for(lambda: job_state(service.endpoint, first)["state"] == "done", 300, step=1.0)
+    assert wait_for(lambda: job_state(service.endpoint, first)["state"] == "cancelled", 60)
+    wait_for_pool(service.endpoint, 4, 4, timeout=60)
 
 
 def read_json_bytes(data: bytes) -> dict:
