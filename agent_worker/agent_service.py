@@ -144,7 +144,7 @@ class AgentService(Worker):
         if self.core.scenario.planner.schedule == "ring":
             # its share of the cores while other runs' agents compute too (a service's ring
             # jobs at once); plans do not depend on the thread count
-            threads.use(max(1, threads.available() // share))
+            threads.use(share=share)
         if "inline" in msg:   # the curve accepted last, sent along (see BusPool._dispatch)
             self._store_inline(msg["inline"])
         try:

@@ -81,12 +81,12 @@ def time_spent(result: RunResult) -> dict:
     history = result.coevo.history
     epochs = history[-1].wall_s if history else 0.0
     budgeted = result.coevo.scenario.planner.epochs
-    within = [h.wall_s for h in history if h.epoch <= budgeted]
+    within = next((h.wall_s for h in reversed(history) if h.epoch <= budgeted), 0.0)
     return {"planning_s": s.get("planning"),
             "start_s": None if "planning" not in s else max(
                0.0, s["planning"] - epochs - s.get("check", 0.0)),
             "epochs_s": epochs,
-            "extra_epochs_s": epochs - (within[-1] if within else 0.0),
+            "extra_epochs_s": epochs - within,
             "check_s": s.get("check"),
             "tracking_s": s.get("tracking")}
 

@@ -138,8 +138,9 @@ def test_warm_module_compiles_into_the_given_cache(tmp_path, tmp_path_factory):
     otherwise `python -m common.planner.warmup` compiles into a new folder here (30 s)."""
     from conftest import cold_warm_up_copy
     env = dict(os.environ, PYTHONPATH=str(ROOT), NUMBA_CACHE_DIR=str(tmp_path / "cache"))
-    if cold_warm_up_copy(tmp_path_factory).is_dir():
-        shutil.copytree(cold_warm_up_copy(tmp_path_factory), tmp_path / "cache")
+    session_copy = cold_warm_up_copy(tmp_path_factory)
+    if session_copy.is_dir():
+        shutil.copytree(session_copy, tmp_path / "cache")
     done = subprocess.run([sys.executable, "-m", "common.planner.warmup"], env=env,
                           capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert done.returncode == 0, done.stderr

@@ -97,11 +97,13 @@ def available() -> int:
     return cores if cores > 1 and layer() is not None else 1
 
 
-def use(n: int | None = None) -> int:
-    """Evaluate populations with up to `n` threads from now on (None: `available()`; 1: one
+def use(n: int | None = None, *, share: int = 1) -> int:
+    """Evaluate populations with up to `n` threads from now on (None: `available()`, or its
+    `share`-th part, at least 1, while as many processes compute side by side; 1: one
     thread); the count in effect, which is at most `available()`."""
     global _threads
-    count = available() if n is None else max(1, min(int(n), available()))
+    most = available()
+    count = max(1, most // share) if n is None else max(1, min(int(n), most))
     if count > 1:
         import numba
         numba.set_num_threads(count)
